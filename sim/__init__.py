@@ -1,0 +1,16 @@
+"""IceCarve simulator: multiphase SPH ice / water / air with heat transfer, latent-heat melting and emitters.
+
+After Domaradzki & Martyn, "Improved Particle-based Ice Melting Simulation with SPH Air Model". See
+README.md for a worked example.
+"""
+
+from .builder import SceneBuilder
+from .config import CFL_MAX, PRESETS, EmitterConfig, SimConfig
+from .materials import DEFAULT_MATERIALS, Material, MaterialProps
+from .solver import Simulation
+from .stability import UnstableSimulationError
+
+__all__ = [
+    "CFL_MAX", "DEFAULT_MATERIALS", "PRESETS", "EmitterConfig", "Material", "MaterialProps", "SceneBuilder",
+    "SimConfig", "Simulation", "UnstableSimulationError",
+]

@@ -1,0 +1,227 @@
+"""Scene description -> particles: boxes of media on one lattice, tank walls, emitters.
+
+All boxes sample one simple-cubic lattice of spacing dx anchored at the tank's lower corner, so
+boxes tile without gaps or overlaps; a later box never overwrites an earlier one (fill the air last).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import SimConfig
+from .materials import Material, MaterialProps, parse_material, resolve_materials
+
+
+@dataclass
+class BoxSpec:
+    medium: Material
+    lo: tuple
+    hi: tuple
+    temperature: float
+    fixed_temperature: bool
+    velocity: tuple
+    depth_map: tuple | None
+    body: int
+
+
+@dataclass
+class EmitterSpec:
+    position: tuple
+    direction: tuple
+    power: float
+    world: int = 0
+
+
+def _vec3(name: str, v) -> tuple[float, float, float]:
+    try:
+        t = tuple(float(c) for c in v)
+    except TypeError as exc:
+        raise ValueError(f"{name} must be 3 numbers, got {v!r}") from exc
+    if len(t) != 3 or not all(math.isfinite(c) for c in t):
+        raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
+    return t
+
+
+class SceneBuilder:
+    """Build a scene in a few lines::
+
+        cfg = SimConfig.preset("paper", spacing=0.005)
+        b = SceneBuilder(cfg, tank=((0, 0, 0), (0.12, 0.12, 0.10)))
+        b.add_box("ice", (0.03, 0.03, 0.0), (0.09, 0.09, 0.04), temperature=-5.0)
+        b.add_air(temperature=20.0)
+        b.add_emitter(position=(0.06, 0.06, 0.08), direction=(0, 0, -1), power=1.0)
+        sim = b.build(device="cpu")
+
+    Args:
+        config: the simulation switches and resolution.
+        tank: ((x0, y0, z0), (x1, y1, z1)) [m], the simulation tank (walls, wall cooling, neighbour grid).
+        materials: overrides of material properties, ``{medium: MaterialProps or {field: value}}``.
+    """
+
+    def __init__(self, config: SimConfig, tank, materials: dict | None = None):
+        if not isinstance(config, SimConfig):
+            raise ValueError(f"config must be a SimConfig, got {type(config).__name__}")
+        self.config = config
+        try:
+            lo, hi = tank
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"tank must be ((x0, y0, z0), (x1, y1, z1)) in m, got {tank!r}") from exc
+        self.tank_lo, self.tank_hi = _vec3("tank lower corner", lo), _vec3("tank upper corner", hi)
+        dx = config.spacing
+        self.cells = []
+        for k in range(3):
+            span = self.tank_hi[k] - self.tank_lo[k]
+            if span < 2 * dx:
+                raise ValueError(f"tank must be at least 2 spacings ({2 * dx} m) long on axis {'xyz'[k]}, got {span} m")
+            n = int(math.floor(span / dx + 1e-6))
+            if config.periodic[k] and abs(n * dx - span) > 1e-6 * span:
+                raise ValueError(f"periodic axis {'xyz'[k]}: tank length {span} m must be a multiple of spacing {dx} m")
+            self.cells.append(n)
+        self.materials: dict[Material, MaterialProps] = resolve_materials(materials)
+        self.boxes: list[BoxSpec] = []
+        self.emitters: list[EmitterSpec] = []
+        self._air_fill: float | None = None
+
+    # Scene description -----------------------------------------------------------------------
+    def add_box(self, medium, lo, hi, temperature: float, fixed_temperature: bool = False,
+                velocity=(0.0, 0.0, 0.0), depth_map: tuple | None = None) -> int:
+        """Add a box of one medium; returns its body id.
+
+        Args:
+            medium: ``Material`` or its name ("ice", "water", "air", "solid").
+            lo, hi: opposite corners [m]; particles are placed at lattice sites inside.
+            temperature: initial temperature [C].
+            fixed_temperature: solids only: hold the temperature (heating plate); the ledger counts the heat.
+            velocity: solids: surface velocity of the (static) boundary [m/s]; fluids: initial velocity [m/s].
+            depth_map: ice only: (nx, ny) cells of the carved-depth map of its top face; default one per column.
+        """
+        mat = parse_material(medium)
+        lo, hi = _vec3("box lo", lo), _vec3("box hi", hi)
+        for k in range(3):
+            if not hi[k] > lo[k]:
+                raise ValueError(f"box hi must exceed lo on every axis, got lo={lo}, hi={hi}")
+            if lo[k] < self.tank_lo[k] - 1e-9 or hi[k] > self.tank_hi[k] + 1e-9:
+                raise ValueError(f"box {lo}..{hi} leaves the tank {self.tank_lo}..{self.tank_hi}")
+        t = float(temperature)
+        if not math.isfinite(t) or t <= -273.15:
+            raise ValueError(f"temperature must be a finite number above -273.15 C, got {temperature!r}")
+        if fixed_temperature and mat != Material.SOLID:
+            raise ValueError("fixed_temperature is only valid for medium 'solid'")
+        if mat == Material.AIR and self.config.air_model != "sph":
+            raise ValueError(f"air particles need air_model='sph'; this config uses air_model={self.config.air_model!r}")
+        if mat == Material.ICE and t > 0.0:
+            raise ValueError(f"ice temperature must be <= 0 C, got {t}")
+        if mat == Material.WATER and t < 0.0:
+            raise ValueError(f"water temperature must be >= 0 C, got {t}")
+        if depth_map is not None:
+            if mat != Material.ICE:
+                raise ValueError("depth_map is only valid for ice boxes")
+            if len(depth_map) != 2 or min(int(d) for d in depth_map) < 1:
+                raise ValueError(f"depth_map must be (nx, ny) with both >= 1, got {depth_map!r}")
+        body = len(self.boxes)
+        self.boxes.append(BoxSpec(mat, lo, hi, t, bool(fixed_temperature), _vec3("velocity", velocity),
+                                  tuple(int(d) for d in depth_map) if depth_map else None, body))
+        return body
+
+    def add_air(self, temperature: float | None = None) -> int:
+        """Fill every free lattice site of the tank with air (add it after the other boxes)."""
+        t = self.config.ambient_temperature if temperature is None else temperature
+        return self.add_box(Material.AIR, self.tank_lo, self.tank_hi, t)
+
+    def add_emitter(self, position, direction=(0.0, 0.0, -1.0), power: float = 0.0) -> int:
+        """Add a heat emitter (Sec 7); its pose and power can be changed between steps. Returns its index."""
+        p = _vec3("emitter position", position)
+        d = np.asarray(_vec3("emitter direction", direction))
+        if np.linalg.norm(d) < 1e-9:
+            raise ValueError("emitter direction must be a non-zero vector")
+        power = float(power)
+        if not (0.0 <= power <= 1.0):
+            raise ValueError(f"emitter power must be in [0, 1], got {power!r}")
+        self.emitters.append(EmitterSpec(p, tuple(d / np.linalg.norm(d)), power))
+        return len(self.emitters) - 1
+
+    # Particles -------------------------------------------------------------------------------
+    def _lattice_indices(self, lo, hi) -> np.ndarray:
+        dx = self.config.spacing
+        rng = []
+        for k in range(3):
+            a = math.ceil((lo[k] - self.tank_lo[k]) / dx - 0.5 - 1e-6)
+            b = math.floor((hi[k] - self.tank_lo[k]) / dx - 0.5 + 1e-6)
+            a, b = max(a, 0), min(b, self.cells[k] - 1)
+            rng.append(np.arange(a, b + 1))
+        g = np.meshgrid(*rng, indexing="ij")
+        return np.stack([c.ravel() for c in g], 1).astype(np.int64)
+
+    def particles(self) -> dict[str, np.ndarray]:
+        """Host arrays of all particles (boxes in order, then tank walls if the scene moves fluid)."""
+        cfg, dx = self.config, self.config.spacing
+        nx, ny, nz = self.cells
+        occupied = np.zeros(nx * ny * nz, dtype=bool)
+        parts = []
+        for box in self.boxes:
+            idx = self._lattice_indices(box.lo, box.hi)
+            flat = (idx[:, 2] * ny + idx[:, 1]) * nx + idx[:, 0]
+            keep = ~occupied[flat]
+            idx, flat = idx[keep], flat[keep]
+            occupied[flat] = True
+            if len(idx) == 0:
+                continue
+            parts.append((box, idx))
+        media_present = {box.medium for box, _ in parts}
+        fluids = media_present & {Material.WATER, Material.AIR}
+        if cfg.melt_water == "particles" and Material.ICE in media_present:
+            fluids |= {Material.WATER}
+        walls = None
+        if cfg.fluid_dynamics and fluids:
+            walls = self._wall_indices()
+        x, medium, temp, body, fixed, vel = [], [], [], [], [], []
+        lo = np.asarray(self.tank_lo)
+        for box, idx in parts:
+            n = len(idx)
+            x.append(lo + (idx + 0.5) * dx)
+            medium.append(np.full(n, int(box.medium)))
+            temp.append(np.full(n, box.temperature))
+            body.append(np.full(n, box.body))
+            fixed.append(np.full(n, int(box.fixed_temperature)))
+            vel.append(np.tile(box.velocity, (n, 1)))
+        if walls is not None and len(walls):
+            n = len(walls)
+            x.append(lo + (walls + 0.5) * dx)
+            medium.append(np.full(n, int(Material.SOLID)))
+            temp.append(np.full(n, cfg.ambient_temperature))
+            body.append(np.full(n, -1))
+            fixed.append(np.zeros(n, dtype=int))
+            vel.append(np.zeros((n, 3)))
+        if not x:
+            raise ValueError("the scene has no particles: add at least one box inside the tank")
+        return dict(x=np.concatenate(x), medium=np.concatenate(medium), temperature=np.concatenate(temp),
+                    body=np.concatenate(body), fixed=np.concatenate(fixed), velocity=np.concatenate(vel))
+
+    def _wall_indices(self) -> np.ndarray:
+        """Two layers of boundary particles outside every non-periodic tank face (Akinci 2012)."""
+        rng = []
+        for k in range(3):
+            n = self.cells[k]
+            rng.append(np.arange(0, n) if self.config.periodic[k] else np.arange(-2, n + 2))
+        g = np.meshgrid(*rng, indexing="ij")
+        idx = np.stack([c.ravel() for c in g], 1)
+        inside = np.ones(len(idx), dtype=bool)
+        for k in range(3):
+            inside &= (idx[:, k] >= 0) & (idx[:, k] < self.cells[k])
+        return idx[~inside]
+
+    def build(self, device: str | None = None):
+        """Allocate the Model, State and Control on a Warp device and return a ready :class:`Simulation`.
+
+        Args:
+            device: Warp device name ("cpu", "cuda:0"); default: Warp's default device.
+
+        Raises:
+            ValueError: if the configuration cannot be stable or the scene is invalid (names the parameter).
+        """
+        from .solver import Simulation
+
+        return Simulation(self, device)

@@ -1,0 +1,201 @@
+"""Frozen configuration: what a scene simulates and how finely. Presets are named entries.
+
+Every field has SI units in its docstring. Derived values (support radii, time step, substeps)
+are computed from the fields, never stored as defaults. Unknown override keys raise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+AIR_MODELS = ("sph", "surface_flux")
+MELT_WATER_MODES = ("particles", "drained")
+HEAT_FORMS = ("gradient", "laplacian")
+
+#: Largest CFL factor accepted; above it the explicit scheme is not stable (checked in tests).
+CFL_MAX = 0.5
+#: Accepted particle spacing range [m].
+SPACING_RANGE = (5.0e-4, 0.05)
+
+
+@dataclass(frozen=True)
+class EmitterConfig:
+    """Fixed properties of one hair-dryer-like heat emitter (Sec 7). Pose and power are Control.
+
+    Attributes:
+        cone_angle: half-angle of the cone the emitter acts in [deg].
+        reach: length of the cone along its axis [m].
+        outlet_speed: air speed the emitter relaxes air toward, along its axis [m/s].
+        max_temperature_rise: outlet temperature at full power minus ambient [K]; T_out = T_amb + power * this.
+        relaxation_time: time constant of the relaxation of air temperature and velocity toward the outlet values [s].
+        nozzle_radius: radius of the cone's apex disc [m]; the cone starts as a disc, not a point.
+    """
+
+    cone_angle: float = 15.0
+    reach: float = 0.03
+    outlet_speed: float = 1.5
+    max_temperature_rise: float = 80.0
+    relaxation_time: float = 0.005
+    nozzle_radius: float = 0.006
+
+    def __post_init__(self) -> None:
+        _check_range("EmitterConfig.cone_angle", self.cone_angle, 0.5, 60.0)
+        _check_range("EmitterConfig.reach", self.reach, 1.0e-3, 1.0)
+        _check_range("EmitterConfig.outlet_speed", self.outlet_speed, 0.0, 50.0)
+        _check_range("EmitterConfig.max_temperature_rise", self.max_temperature_rise, 0.0, 500.0)
+        _check_range("EmitterConfig.relaxation_time", self.relaxation_time, 1.0e-5, 10.0)
+        _check_range("EmitterConfig.nozzle_radius", self.nozzle_radius, 0.0, 0.5)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation switches and numerical parameters.
+
+    Attributes:
+        spacing: initial particle spacing dx [m].
+        support_factor: SPH support radius of the fluid kernels, h_F / dx (Eq 2-5).
+        heat_support_factor: support radius of the heat kernel, h_H / dx (Eq 1); at most support_factor.
+        cfl: safety factor applied to every stability limit (CFL, viscous, diffusion, force); (0, CFL_MAX].
+        thermal_factor: F >= 1 divides heat capacities and latent heat: thermal processes run F times faster.
+        gravity: gravitational acceleration [m/s^2], +z up.
+        ambient_temperature: temperature of the surroundings [C] (walls, Eq 8 reference, emitter base).
+        fluid_dynamics: move water and air by SPH (Eq 2-8); False = heat transfer only, nothing moves.
+        convection: natural convection of SPH air: Eq 7 rest density and Eq 8 buoyancy.
+        air_model: "sph" (air particles, Sec 6) or "surface_flux" (no air particles; heat flux on exposed ice).
+        melt_water: "particles" (melted ice becomes SPH water) or "drained" (it leaves, mass and heat counted).
+        heat_form: Eq 1 as "laplacian" (the paper) or "gradient" [Cleary & Monaghan 1999] (default).
+        interface_pressure: Eq 6, non-negative pressure for particles at an interface between media.
+        convection_theta: theta of Eq 7 [1/K].
+        buoyancy_sigma: sigma of Eq 8 [m K / s^2] (the force per unit mass is sigma/(T_max - T)).
+        buoyancy_t_max: T_max of Eq 8 [C]; no temperature in the scene may reach it.
+        wall_heat_transfer: Newton cooling coefficient toward ambient at the tank walls [W/(m^2 K)].
+        artificial_viscosity: Monaghan alpha between fluid particles (stabilises weakly compressible SPH).
+        surface_tension: cohesion coefficient gamma between water particles [m^4/(kg s^2)] [Akinci 2013].
+        jet_heat_transfer: surface-flux model: heat-transfer coefficient on the emitter axis [W/(m^2 K)].
+        ambient_heat_transfer: surface-flux model: coefficient toward ambient on exposed ice [W/(m^2 K)].
+        periodic: tank axes (x, y, z) that wrap around instead of having walls.
+        max_neighbors: capacity of the per-particle neighbour list; overflow stops the step with an error.
+    """
+
+    spacing: float = 0.005
+    support_factor: float = 2.0
+    heat_support_factor: float = 2.0
+    cfl: float = 0.4
+    thermal_factor: float = 1.0
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    ambient_temperature: float = 20.0
+    fluid_dynamics: bool = True
+    convection: bool = True
+    air_model: str = "sph"
+    melt_water: str = "particles"
+    heat_form: str = "gradient"
+    interface_pressure: bool = True
+    convection_theta: float = 0.005
+    buoyancy_sigma: float = 200.0
+    buoyancy_t_max: float = 150.0
+    wall_heat_transfer: float = 25.0
+    artificial_viscosity: float = 0.05
+    surface_tension: float = 0.05
+    jet_heat_transfer: float = 400.0
+    ambient_heat_transfer: float = 10.0
+    periodic: tuple[bool, bool, bool] = (False, False, False)
+    max_neighbors: int = 96
+    emitter: EmitterConfig = field(default_factory=EmitterConfig)
+
+    def __post_init__(self) -> None:
+        _check_range("spacing", self.spacing, *SPACING_RANGE)
+        _check_range("support_factor", self.support_factor, 1.5, 3.0)
+        _check_range("heat_support_factor", self.heat_support_factor, 1.2, self.support_factor)
+        if not (0.0 < self.cfl <= CFL_MAX):
+            raise ValueError(f"cfl must be in (0, {CFL_MAX}] for a stable explicit step, got {self.cfl!r}")
+        _check_range("thermal_factor", self.thermal_factor, 1.0, 1.0e4)
+        if len(self.gravity) != 3 or not all(math.isfinite(g) for g in self.gravity):
+            raise ValueError(f"gravity must be 3 finite numbers [m/s^2], got {self.gravity!r}")
+        _check_range("ambient_temperature", self.ambient_temperature, -100.0, self.buoyancy_t_max - 1.0)
+        _check_choice("air_model", self.air_model, AIR_MODELS)
+        _check_choice("melt_water", self.melt_water, MELT_WATER_MODES)
+        _check_choice("heat_form", self.heat_form, HEAT_FORMS)
+        _check_range("convection_theta", self.convection_theta, 0.0, 0.1)
+        _check_range("buoyancy_sigma", self.buoyancy_sigma, 0.0, 1.0e5)
+        _check_range("wall_heat_transfer", self.wall_heat_transfer, 0.0, 1.0e5)
+        _check_range("artificial_viscosity", self.artificial_viscosity, 0.0, 1.0)
+        _check_range("surface_tension", self.surface_tension, 0.0, 100.0)
+        _check_range("jet_heat_transfer", self.jet_heat_transfer, 0.0, 1.0e6)
+        _check_range("ambient_heat_transfer", self.ambient_heat_transfer, 0.0, 1.0e5)
+        if len(self.periodic) != 3:
+            raise ValueError(f"periodic must be 3 booleans (x, y, z), got {self.periodic!r}")
+        if not (8 <= int(self.max_neighbors) <= 512):
+            raise ValueError(f"max_neighbors must be in [8, 512], got {self.max_neighbors!r}")
+        if not isinstance(self.emitter, EmitterConfig):
+            raise ValueError("emitter must be an EmitterConfig")
+
+    # Derived values ------------------------------------------------------------------------
+    @property
+    def support_radius(self) -> float:
+        """h_F [m]: support of the fluid kernels (Eq 2-6) and of the neighbour search."""
+        return self.support_factor * self.spacing
+
+    @property
+    def heat_support_radius(self) -> float:
+        """h_H [m]: support of the heat kernel (Eq 1)."""
+        return self.heat_support_factor * self.spacing
+
+    # Presets -------------------------------------------------------------------------------
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "SimConfig":
+        """A named preset with explicit overrides.
+
+        Raises:
+            ValueError: on an unknown preset name or override key (both list the valid ones).
+        """
+        if name not in PRESETS:
+            raise ValueError(f"unknown preset {name!r}; valid: {sorted(PRESETS)}")
+        base = dict(PRESETS[name])
+        valid = {f.name for f in dataclasses.fields(cls)}
+        bad = set(overrides) - valid
+        if bad:
+            raise ValueError(f"unknown SimConfig field(s) {sorted(bad)}; valid: {sorted(valid)}")
+        base.update(overrides)
+        return cls(**base)
+
+    def replace(self, **changes) -> "SimConfig":
+        """A copy with fields changed (validated again)."""
+        valid = {f.name for f in dataclasses.fields(self)}
+        bad = set(changes) - valid
+        if bad:
+            raise ValueError(f"unknown SimConfig field(s) {sorted(bad)}; valid: {sorted(valid)}")
+        return dataclasses.replace(self, **changes)
+
+
+#: The speed/accuracy ladder, cheapest first. Each level models only what it needs.
+PRESETS: dict[str, dict] = {
+    # Heat only: no air or water particles; emitters heat exposed ice through a surface flux.
+    "surface_flux": dict(fluid_dynamics=False, convection=False, air_model="surface_flux", melt_water="drained",
+                         spacing=0.005, thermal_factor=20.0),
+    # SPH air moved by the emitters, no natural convection; melt water drained.
+    "sph_air": dict(fluid_dynamics=True, convection=False, air_model="sph", melt_water="drained",
+                    spacing=0.005, thermal_factor=20.0),
+    # SPH air with natural convection (Eq 7-8); melt water drained.
+    "sph_air_convection": dict(fluid_dynamics=True, convection=True, air_model="sph", melt_water="drained",
+                               spacing=0.005, thermal_factor=20.0),
+    # The paper's full model: SPH air + SPH melt water + convection.
+    "paper": dict(fluid_dynamics=True, convection=True, air_model="sph", melt_water="particles",
+                  spacing=0.005, thermal_factor=20.0),
+    # The paper's model at half the spacing: the accuracy reference.
+    "reference": dict(fluid_dynamics=True, convection=True, air_model="sph", melt_water="particles",
+                      spacing=0.0025, thermal_factor=20.0),
+}
+
+
+def _check_range(name: str, value, lo: float, hi: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number in [{lo}, {hi}], got {value!r}")
+    if not (lo <= value <= hi):
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+
+
+def _check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")

@@ -1,0 +1,200 @@
+"""Hair-dryer-like heat emitters (Sec 7) and the surface-flux model that stands in for SPH air.
+
+An emitter is a cone: apex disc of radius r_n at the nozzle position p, unit axis d, half-angle
+theta, length ``reach``. Its outlet temperature is T_out = T_amb + power * max_temperature_rise.
+
+* SPH air: air particles inside the cone relax their enthalpy toward that of air at T_out and their
+  velocity toward outlet_speed * d, with weight 1 - exp(-dt / tau) per substep (unconditionally
+  stable). The enthalpy change is the heat the emitter injects; it is added to the ledger.
+* Surface flux (ours, not the paper's; DESIGN.md): no air particles. An exposed ice particle with
+  outward normal n and surface area A receives
+      Q = A [h_amb (T_amb - T) + h_jet w(s, rho) max(0, n . u) (T_out - T)]        [W]
+  where u points from the particle to the nozzle, s is the distance along the axis, rho the distance
+  from it, and the footprint w = exp(-(rho / R(s))^2) / (1 + (s / reach)^2) with R(s) = r_n + s tan(theta).
+  A and n come from the colour-field gradient g = sum_j V_j grad W over condensed neighbours:
+  n = -g/|g| and A = V |g| / kappa, kappa calibrated on a flat lattice so that areas sum to the face area.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from .kernels import cubic_grad
+from .materials import Material
+from .neighbors import min_image
+from .phase import temperature_to_enthalpy
+from .types import LEDGER_AMBIENT, LEDGER_EMITTER
+
+AIR = wp.constant(int(Material.AIR))
+ICE = wp.constant(int(Material.ICE))
+WATER = wp.constant(int(Material.WATER))
+SOLID = wp.constant(int(Material.SOLID))
+L_EMIT = wp.constant(LEDGER_EMITTER)
+L_AMB = wp.constant(LEDGER_AMBIENT)
+
+
+@wp.func
+def cone_coordinates(x: wp.vec3, p: wp.vec3, d: wp.vec3):
+    """(s, rho): distance of x along the emitter axis from the nozzle, and from the axis [m]."""
+    rel = x - p
+    s = wp.dot(rel, d)
+    rho = wp.length(rel - d * s)
+    return wp.vec2(s, rho)
+
+
+@wp.func
+def jet_footprint(s: float, rho: float, reach: float, nozzle_radius: float, tan_angle: float):
+    """Surface-flux footprint w(s, rho) in [0, 1]: Gaussian across the cone, decaying along it."""
+    if s <= 0.0:
+        return 0.0
+    radius = nozzle_radius + s * tan_angle
+    return wp.exp(-(rho * rho) / (radius * radius)) / (1.0 + (s / reach) * (s / reach))
+
+
+@wp.kernel
+def emit_into_air(
+    # Model:
+    emitter_world: wp.array[wp.int32],
+    n_emitters: int,
+    reach: float,
+    nozzle_radius: float,
+    tan_angle: float,
+    outlet_speed: float,
+    dt_max: float,
+    t_amb: float,
+    relax: float,
+    world: wp.array[wp.int32],
+    c_lo: wp.array[float],
+    c_hi: wp.array[float],
+    latent: wp.array[float],
+    # Control:
+    emitter_position: wp.array[wp.vec3],
+    emitter_direction: wp.array[wp.vec3],
+    emitter_power: wp.array[float],
+    # State in:
+    x: wp.array[wp.vec3],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    # State in/out (own slot):
+    enthalpy: wp.array[float],
+    v: wp.array[wp.vec3],
+    ledger: wp.array2d[wp.float64],
+):
+    """Sec 7: relax temperature and velocity of air inside each emitter's cone toward the outlet values."""
+    i = wp.tid()
+    if active[i] == 0 or medium[i] != AIR:
+        return
+    w = world[i]
+    for e in range(n_emitters):
+        if emitter_world[e] != w:
+            continue
+        d = emitter_direction[e]
+        sc = cone_coordinates(x[i], emitter_position[e], d)
+        s = sc[0]
+        if s < 0.0 or s > reach or sc[1] > nozzle_radius + s * tan_angle:
+            continue
+        t_out = t_amb + emitter_power[e] * dt_max
+        e_target = temperature_to_enthalpy(t_out, c_lo[i], c_hi[i], latent[i], 1)
+        de = relax * (e_target - enthalpy[i])
+        enthalpy[i] = enthalpy[i] + de
+        wp.atomic_add(ledger, w, L_EMIT, wp.float64(de))
+        v[i] = v[i] + (d * outlet_speed - v[i]) * relax
+
+
+@wp.kernel
+def surface_flux_heat(
+    # Model:
+    emitter_world: wp.array[wp.int32],
+    n_emitters: int,
+    reach: float,
+    nozzle_radius: float,
+    tan_angle: float,
+    dt_max: float,
+    t_amb: float,
+    h_jet: float,
+    h_amb: float,
+    kappa: float,
+    h: float,
+    dt: float,
+    world: wp.array[wp.int32],
+    length: wp.vec3,
+    periodic: wp.vec3,
+    nbr_count: wp.array[wp.int32],
+    nbr_index: wp.array2d[wp.int32],
+    # Control:
+    emitter_position: wp.array[wp.vec3],
+    emitter_direction: wp.array[wp.vec3],
+    emitter_power: wp.array[float],
+    # State in:
+    x: wp.array[wp.vec3],
+    temperature: wp.array[float],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    volume: wp.array[float],
+    # State in/out (own slot):
+    enthalpy: wp.array[float],
+    ledger: wp.array2d[wp.float64],
+):
+    """Surface-flux model: jet and ambient heat flux into exposed ice (and resting water) particles."""
+    i = wp.tid()
+    mi = medium[i]
+    if active[i] == 0 or (mi != ICE and mi != WATER):
+        return
+    xi = x[i]
+    g = wp.vec3(0.0)
+    for n in range(nbr_count[i]):
+        j = nbr_index[i, n]
+        if medium[j] != AIR:
+            g += cubic_grad(min_image(xi - x[j], length, periodic), h) * volume[j]
+    gl = wp.length(g)
+    area = volume[i] * gl / kappa
+    if area <= 1.0e-6 * volume[i] / h:
+        return
+    normal = -g / gl
+    ti = temperature[i]
+    q_amb = h_amb * area * (t_amb - ti)
+    q_jet = float(0.0)
+    w = world[i]
+    for e in range(n_emitters):
+        if emitter_world[e] != w:
+            continue
+        p = emitter_position[e]
+        sc = cone_coordinates(xi, p, emitter_direction[e])
+        fp = jet_footprint(sc[0], sc[1], reach, nozzle_radius, tan_angle)
+        if fp <= 0.0:
+            continue
+        u = wp.normalize(p - xi)
+        facing = wp.max(wp.dot(normal, u), 0.0)
+        t_out = t_amb + emitter_power[e] * dt_max
+        q_jet += h_jet * area * fp * facing * (t_out - ti)
+    enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
+    wp.atomic_add(ledger, w, L_AMB, wp.float64(q_amb * dt))
+    wp.atomic_add(ledger, w, L_EMIT, wp.float64(q_jet * dt))
+
+
+def surface_area_calibration(spacing: float, h: float) -> float:
+    """kappa [1/m^2 * m] of the surface-area estimate A = V |g| / kappa, from a flat simple-cubic slab.
+
+    Sums |g| over the layers of one column below a flat free face and returns dx * sum |g|, so that
+    the areas of a flat face's particles add up to its true area.
+    """
+    n = int(math.ceil(h / spacing)) + 1
+    rng = np.arange(-n, n + 1)
+    gx, gy, gz = np.meshgrid(rng, rng, np.arange(-2 * n - 2, 1), indexing="ij")
+    lattice = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], 1) * spacing  # slab with its top face at z = 0
+    vol = spacing**3
+    total = 0.0
+    for layer in range(0, n + 2):
+        xi = np.array([0.0, 0.0, -layer * spacing])
+        d = xi - lattice
+        r = np.linalg.norm(d, axis=1)
+        q = r / h
+        k = 8.0 / (math.pi * h**3)
+        dw = np.where(q <= 0.5, k * (18 * q**2 - 12 * q) / h, np.where(q <= 1.0, -6 * k * (1 - q) ** 2 / h, 0.0))
+        ok = r > 1e-12
+        g = (d[ok] * (dw[ok] / r[ok])[:, None]).sum(0) * vol
+        total += np.linalg.norm(g)
+    return spacing * total

@@ -1,0 +1,145 @@
+"""Heat transfer between all media (Eq 1), Newton cooling at the tank walls (Sec 7) and held solids.
+
+Both forms of Eq 1 are here, selected by ``SimConfig.heat_form``:
+
+* ``"laplacian"`` — the paper's Eq 1, dT_i/dt = alpha_i sum_j m_j/rho_j (T_j - T_i) lap W(r_ij, h_H).
+  In enthalpy form dE_i/dt = k_i V_i sum_j V_j (T_j - T_i) lap W: it uses the particle's own
+  conductivity, so it does not conserve heat where conductivity jumps.
+* ``"gradient"`` (default) — Cleary & Monaghan (1999), dE_i/dt = sum_j V_i V_j 4 k_i k_j/(k_i + k_j)
+  (T_i - T_j) (r_ij . grad_i W)/(r_ij^2 + eta^2): harmonic-mean conductivity, pairwise antisymmetric,
+  so heat is conserved to round-off across any interface.
+
+E is the particle enthalpy [J]; V the particle volume [m^3]; heat capacities are already divided by
+the thermal factor F, which is how F speeds thermal processes up.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .kernels import cubic_grad, viscosity_laplacian
+from .materials import Material
+from .neighbors import min_image
+from .types import FLAG_NONFINITE, LEDGER_FIXED, LEDGER_WALL
+
+WALL_BODY = wp.constant(-1)
+SOLID = wp.constant(int(Material.SOLID))
+L_WALL = wp.constant(LEDGER_WALL)
+L_FIXED = wp.constant(LEDGER_FIXED)
+F_NONFINITE = wp.constant(FLAG_NONFINITE)
+
+HEAT_FORM_GRADIENT = 0
+HEAT_FORM_LAPLACIAN = 1
+
+
+@wp.func
+def heat_flux_gradient(d: wp.vec3, vi: float, vj: float, ki: float, kj: float, ti: float, tj: float, h: float):
+    """Eq 1, gradient form [Cleary & Monaghan 1999]: heat flow into i from j [W].
+
+    Q_ij = V_i V_j * 4 k_i k_j / (k_i + k_j) * (T_i - T_j) * (r_ij . grad_i W) / (r_ij^2 + 0.01 h^2).
+    Antisymmetric in (i, j); harmonic mean conductivity handles jumps in k.
+    """
+    ksum = ki + kj
+    if ksum <= 0.0:
+        return 0.0
+    kij = 4.0 * ki * kj / ksum
+    r2 = wp.dot(d, d)
+    return vi * vj * kij * (ti - tj) * wp.dot(d, cubic_grad(d, h)) / (r2 + 0.01 * h * h)
+
+
+@wp.func
+def heat_flux_laplacian(r: float, vi: float, vj: float, ki: float, ti: float, tj: float, h: float):
+    """Eq 1, the paper's Laplacian form: heat flow into i from j [W].
+
+    dT_i/dt = alpha_i sum_j m_j (T_j - T_i)/rho_j lap W(r_ij, h_H); times C_i = k_i V_i / alpha_i gives
+    Q_ij = k_i V_i V_j (T_j - T_i) lap W. Uses i's own conductivity (not symmetric across media).
+    """
+    return ki * vi * vj * (tj - ti) * viscosity_laplacian(r, h)
+
+
+@wp.func
+def wall_cooling(x: wp.vec3, vol: float, t: float, t_amb: float, coeff: float, h: float,
+                 lo: wp.vec3, hi: wp.vec3, periodic: wp.vec3):
+    """Newton cooling toward ambient at the tank walls (Sec 7, Fig 6) [W].
+
+    Q = coeff * A * (T_amb - T) for a particle within h of a wall face, with A = V / h: the particles
+    in a layer of thickness h then sum to the face area.
+    """
+    q = float(0.0)
+    for k in range(3):
+        if periodic[k] == 0.0:
+            if x[k] - lo[k] < h:
+                q += coeff * vol / h * (t_amb - t)
+            if hi[k] - x[k] < h:
+                q += coeff * vol / h * (t_amb - t)
+    return q
+
+
+@wp.kernel
+def conduct_heat(
+    # Model:
+    mat_conductivity: wp.array[float],
+    body: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    fixed: wp.array[wp.int32],
+    fixed_enthalpy: wp.array[float],
+    heat_form: int,
+    h_heat: float,
+    h_wall: float,
+    wall_coeff: float,
+    t_amb: float,
+    tank_lo: wp.vec3,
+    tank_hi: wp.vec3,
+    length: wp.vec3,
+    periodic: wp.vec3,
+    dt: float,
+    nbr_count: wp.array[wp.int32],
+    nbr_index: wp.array2d[wp.int32],
+    # State in:
+    x: wp.array[wp.vec3],
+    temperature: wp.array[float],
+    volume: wp.array[float],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    # State out (own slot):
+    enthalpy: wp.array[float],
+    ledger: wp.array2d[wp.float64],
+    error_flags: wp.array[wp.int32],
+):
+    """E_i += dt * (Eq 1 over neighbours + wall cooling); held particles reset to their fixed enthalpy.
+
+    Reads temperatures only (written by update_phase), writes only its own enthalpy: safe in place.
+    """
+    i = wp.tid()
+    if active[i] == 0 or body[i] == WALL_BODY:
+        return
+    xi = x[i]
+    ti = temperature[i]
+    vi = volume[i]
+    ki = mat_conductivity[medium[i]]
+    q = float(0.0)
+    for n in range(nbr_count[i]):
+        j = nbr_index[i, n]
+        if body[j] == WALL_BODY:
+            continue
+        d = min_image(xi - x[j], length, periodic)
+        r = wp.length(d)
+        if r >= h_heat:
+            continue
+        kj = mat_conductivity[medium[j]]
+        if heat_form == 0:
+            q += heat_flux_gradient(d, vi, volume[j], ki, kj, ti, temperature[j], h_heat)
+        elif kj > 0.0:
+            q += heat_flux_laplacian(r, vi, volume[j], ki, ti, temperature[j], h_heat)
+    w = world[i]
+    if wall_coeff > 0.0 and medium[i] != SOLID:
+        qw = wall_cooling(xi, vi, ti, t_amb, wall_coeff, h_wall, tank_lo, tank_hi, periodic)
+        q += qw
+        wp.atomic_add(ledger, w, L_WALL, wp.float64(qw * dt))
+    e = enthalpy[i] + q * dt
+    if fixed[i] != 0:
+        wp.atomic_add(ledger, w, L_FIXED, wp.float64(fixed_enthalpy[i] - e))
+        e = fixed_enthalpy[i]
+    if not wp.isfinite(e):
+        error_flags[F_NONFINITE] = 1
+    enthalpy[i] = e

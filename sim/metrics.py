@@ -1,0 +1,108 @@
+"""On-device reductions: carved-depth map of a block's top face and the per-world energy ledger.
+
+Sums over many particles accumulate in float64 (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .materials import Material
+
+ICE = wp.constant(int(Material.ICE))
+WALL_BODY = wp.constant(-1)
+
+
+@dataclass
+class DepthBlock:
+    """A box of ice whose top (x, y) face carries a carved-depth map."""
+
+    body: int
+    world: int
+    lo: tuple  #: (x, y) of the map's lower corner [m]
+    hi: tuple  #: (x, y) upper corner [m]
+    z_bottom: float  #: bottom of the block [m]
+    resolution: tuple  #: (nx, ny) cells
+    initial_top: np.ndarray = None  #: (ny, nx) top height at build [m]
+    top: wp.array = None  #: scratch (ny, nx) float32 on the device
+
+
+@wp.kernel
+def column_top_heights(
+    body_id: int,
+    lo: wp.vec2,
+    hi: wp.vec2,
+    nx: int,
+    ny: int,
+    spacing: float,
+    # Model:
+    body: wp.array[wp.int32],
+    # State in:
+    x: wp.array[wp.vec3],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    liquid_fraction: wp.array[float],
+    # Out:
+    top: wp.array2d[float],
+):
+    """Top of the ice column per map cell: max over the block's ice particles of z + dx (1/2 - f) [m].
+
+    A particle is a cube of side dx whose top sinks as it melts (liquid fraction f), so the map moves
+    continuously rather than in whole-particle jumps.
+    """
+    i = wp.tid()
+    if active[i] == 0 or medium[i] != ICE or body[i] != body_id:
+        return
+    p = x[i]
+    u = (p[0] - lo[0]) / (hi[0] - lo[0])
+    w = (p[1] - lo[1]) / (hi[1] - lo[1])
+    if u < 0.0 or u >= 1.0 or w < 0.0 or w >= 1.0:
+        return
+    cx = int(u * float(nx))
+    cy = int(w * float(ny))
+    wp.atomic_max(top, cy, cx, p[2] + spacing * (0.5 - liquid_fraction[i]))
+
+
+def measure_top(block: DepthBlock, spacing: float, body, x, medium, active, liquid_fraction, device) -> np.ndarray:
+    """Top heights (ny, nx) [m] of a block's ice columns (one device->host copy)."""
+    nx, ny = block.resolution
+    block.top.fill_(block.z_bottom)
+    wp.launch(column_top_heights, x.shape[0],
+              inputs=[block.body, wp.vec2(*block.lo), wp.vec2(*block.hi), nx, ny, spacing, body, x, medium,
+                      active, liquid_fraction], outputs=[block.top], device=device)
+    return block.top.numpy().astype(np.float64)
+
+
+# Ledger sums: 0 total enthalpy (active + drained) [J], 1 drained enthalpy [J], 2 liquid mass of the water
+# substance sum m f [kg], 3 drained mass [kg]
+N_SUMS = 4
+
+
+@wp.kernel
+def ledger_sums(
+    # Model:
+    mass: wp.array[float],
+    latent: wp.array[float],
+    body: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    # State in:
+    enthalpy: wp.array[float],
+    liquid_fraction: wp.array[float],
+    active: wp.array[wp.int32],
+    # Out:
+    sums: wp.array2d[wp.float64],
+):
+    i = wp.tid()
+    if body[i] == WALL_BODY:
+        return
+    w = world[i]
+    e = wp.float64(enthalpy[i])
+    wp.atomic_add(sums, w, 0, e)
+    if latent[i] > 0.0:
+        wp.atomic_add(sums, w, 2, wp.float64(mass[i] * liquid_fraction[i]))
+    if active[i] == 0:
+        wp.atomic_add(sums, w, 1, e)
+        wp.atomic_add(sums, w, 3, wp.float64(mass[i]))

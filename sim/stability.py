@@ -1,0 +1,99 @@
+"""Time step from the stability limits (DESIGN.md, Numerical stability), and up-front refusals.
+
+dt = cfl * min(dt_cfl, dt_visc, dt_diff, dt_force) with
+    dt_cfl   = h / (c_max + v_max)                     sound + flow (Courant, Monaghan 1992)
+    dt_visc  = 0.125 h^2 / nu_max                      explicit viscosity (Eq 4-5)
+    dt_diff  = 0.125 h_H^2 / alpha_max                 explicit heat diffusion (Eq 1), alpha with F
+    dt_force = sqrt(h / a_max)                         external accelerations (gravity, Eq 8)
+Each limit is divided by the same factor ``cfl`` in (0, CFL_MAX]; 0.5 is the largest value that the
+test suite shows stable for every limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .config import SimConfig
+from .materials import Material, MaterialProps
+
+#: The weakly compressible model needs the flow well below the numerical speed of sound.
+MAX_MACH = 0.3
+
+
+class UnstableSimulationError(RuntimeError):
+    """Raised when a step produced non-finite values or runaway velocities, or the neighbour list overflowed."""
+
+
+@dataclass(frozen=True)
+class StepLimits:
+    """The individual limits [s] and the chosen substep dt [s]."""
+
+    cfl: float
+    viscous: float
+    diffusion: float
+    force: float
+    dt: float
+    max_speed: float  #: runaway threshold [m/s]: beyond the speed of sound the model is invalid
+
+
+def thermal_diffusivity_bound(present: list[Material], materials: dict[Material, MaterialProps], F: float) -> float:
+    """Largest effective diffusivity [m^2/s] over pairs of present media (either form of Eq 1), times F.
+
+    A pair (a, b) exchanges heat with conductivity K_ab/2 = 2 k_a k_b / (k_a + k_b) (gradient form) into
+    the smaller of the two heat capacities; the Laplacian form uses each particle's own k.
+    """
+    best = 0.0
+    for a in present:
+        ka, ca = materials[a].conductivity, materials[a].volumetric_heat_capacity
+        best = max(best, ka / ca)
+        for b in present:
+            kb, cb = materials[b].conductivity, materials[b].volumetric_heat_capacity
+            if ka + kb > 0.0:
+                best = max(best, 2.0 * ka * kb / (ka + kb) / min(ca, cb))
+    return best * F
+
+
+def step_limits(cfg: SimConfig, materials: dict[Material, MaterialProps], present: list[Material],
+                moving: list[Material], speed_bound: float, accel_bound: float) -> StepLimits:
+    """Compute the substep and refuse configurations that cannot be stable.
+
+    Args:
+        present: media with particles in the scene.
+        moving: media that move (fluids when fluid dynamics is on).
+        speed_bound: a priori bound on flow speed [m/s] (emitter outlet speed, free fall over the tank).
+        accel_bound: bound on external acceleration [m/s^2].
+
+    Raises:
+        ValueError: naming the parameter that makes the configuration unstable.
+    """
+    h = cfg.support_radius
+    inf = math.inf
+    dt_cfl = dt_visc = dt_force = inf
+    max_speed = inf
+    if moving:
+        c_max = max(math.sqrt(materials[m].stiffness) for m in moving)
+        c_min = min(math.sqrt(materials[m].stiffness) for m in moving)
+        for m in moving:
+            if materials[m].stiffness <= 0.0:
+                raise ValueError(f"materials[{m.name}].stiffness must be > 0 when fluid_dynamics is on")
+        if speed_bound > MAX_MACH * c_min:
+            slow = min(moving, key=lambda m: materials[m].stiffness)
+            raise ValueError(
+                f"flow speed bound {speed_bound:.3g} m/s exceeds {MAX_MACH} x the speed of sound of "
+                f"{slow.name} ({c_min:.3g} m/s): raise materials[{slow.name}].stiffness to at least "
+                f"{(speed_bound / MAX_MACH) ** 2:.3g} m^2/s^2 or lower emitter.outlet_speed"
+            )
+        dt_cfl = h / (c_max + speed_bound)
+        nu_max = max(materials[m].viscosity / materials[m].rest_density for m in moving)
+        # Artificial viscosity acts like nu = alpha c h / 10 (3D), and must obey the same limit.
+        nu_max = max(nu_max, cfg.artificial_viscosity * c_max * h / 10.0)
+        dt_visc = 0.125 * h * h / nu_max if nu_max > 0 else inf
+        dt_force = math.sqrt(h / accel_bound) if accel_bound > 0 else inf
+        max_speed = c_max
+    alpha = thermal_diffusivity_bound(present, materials, cfg.thermal_factor)
+    dt_diff = 0.125 * cfg.heat_support_radius**2 / alpha if alpha > 0 else inf
+    dt = cfg.cfl * min(dt_cfl, dt_visc, dt_diff, dt_force)
+    if not math.isfinite(dt):
+        dt = cfg.cfl * 1.0
+    return StepLimits(dt_cfl, dt_visc, dt_diff, dt_force, dt, max_speed)

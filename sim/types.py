@@ -1,0 +1,131 @@
+"""Model / State / Control: struct-of-arrays containers (STYLE 1-2).
+
+Model holds what is fixed for an episode, State what changes every substep, Control what the user
+or agent sets between steps. Every field is one Warp array, shape (n,) over particles unless said.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from .config import SimConfig
+from .materials import Material, MaterialProps
+
+# Sticky error flags, one int32 slot each in State.error_flags (set on the device, read once per step).
+FLAG_NONFINITE = 0
+FLAG_RUNAWAY = 1
+FLAG_NEIGHBOR_OVERFLOW = 2
+N_FLAGS = 3
+
+# Per-world float64 ledger slots in State.ledger (accumulated on the device) [J].
+LEDGER_EMITTER = 0  #: heat injected by emitters (SPH air relaxation or surface-flux jet)
+LEDGER_WALL = 1  #: heat gained through the tank walls (negative = lost), Newton cooling
+LEDGER_AMBIENT = 2  #: surface-flux model: heat gained from ambient air on exposed ice
+LEDGER_FIXED = 3  #: heat supplied by solids held at a fixed temperature
+N_LEDGER = 4
+
+
+@dataclass
+class Model:
+    """Static scene data (per episode). Arrays on ``device``; shapes (n,) unless stated."""
+
+    config: SimConfig
+    materials: dict[Material, MaterialProps]
+    device: str
+    n_particles: int
+    n_worlds: int
+    #: particle mass [kg]
+    particle_mass: wp.array = None
+    #: heat capacity of the particle in its low-temperature phase (ice, or the only phase) [J/K], already / F
+    particle_heat_capacity_lo: wp.array = None
+    #: heat capacity above the melting band (liquid water) [J/K], / F
+    particle_heat_capacity_hi: wp.array = None
+    #: latent heat of the whole particle [J], / F (0 for air and solids)
+    particle_latent: wp.array = None
+    #: 1 where the temperature is held fixed (heating plates), else 0
+    particle_fixed: wp.array = None
+    #: enthalpy a held particle is reset to each substep [J]
+    particle_fixed_enthalpy: wp.array = None
+    #: surface velocity of solid (boundary) particles [m/s]; they do not move (e.g. a conveyor or rotating wall)
+    particle_wall_velocity: wp.array = None
+    #: id of the body a particle was built in (box index); -1 for tank walls
+    particle_body: wp.array = None
+    #: world (scene) index; reductions and neighbour search are per world
+    particle_world: wp.array = None
+    #: per-medium tables indexed by Material: rest density [kg/m^3], viscosity [Pa s], stiffness [m^2/s^2],
+    #: conductivity [W/(m K)]
+    mat_rest_density: wp.array = None
+    mat_viscosity: wp.array = None
+    mat_stiffness: wp.array = None
+    mat_conductivity: wp.array = None
+    #: tank box [m]
+    tank_lo: tuple = (0.0, 0.0, 0.0)
+    tank_hi: tuple = (1.0, 1.0, 1.0)
+    #: neighbour grid: origin [m], cell size [m], cells per axis
+    grid_origin: tuple = (0.0, 0.0, 0.0)
+    grid_cell: tuple = (1.0, 1.0, 1.0)
+    grid_dims: tuple = (1, 1, 1)
+    #: emitters (Sec 7): world index per emitter (shape (n_emitters,))
+    n_emitters: int = 0
+    emitter_world: wp.array = None
+    #: carved-depth map blocks (one per ice box with a map)
+    depth_blocks: list = field(default_factory=list)
+    #: which media exist in the scene (the solver launches only what they need)
+    has_air: bool = False
+    has_water: bool = False
+    has_ice: bool = False
+    has_solid: bool = False
+    #: host copies of build-time quantities
+    initial_enthalpy_total: np.ndarray = None
+    initial_melted_mass: np.ndarray = None
+
+
+@dataclass
+class State:
+    """Per-substep particle state. Updated in place by the solver: each kernel writes only its own
+    particle's slots of its output arrays, and no kernel reads an array that it writes for other
+    particles, so no double buffer is needed."""
+
+    #: position [m], vec3
+    particle_x: wp.array = None
+    #: velocity [m/s], vec3 (leap-frog: at half steps)
+    particle_v: wp.array = None
+    #: enthalpy [J]; 0 = ice at 0 C, fully solid (all media share this origin: E = C T below, + latent above)
+    particle_enthalpy: wp.array = None
+    #: temperature [C], from the enthalpy
+    particle_temperature: wp.array = None
+    #: liquid fraction 0..1 (ice/water only)
+    particle_liquid_fraction: wp.array = None
+    #: Material, int32
+    particle_medium: wp.array = None
+    #: 1 = simulated, 0 = drained (melt water left the scene; mass and enthalpy still counted)
+    particle_active: wp.array = None
+    #: SPH density [kg/m^3]
+    particle_density: wp.array = None
+    #: pressure [Pa] (Eq 3 / Eq 6)
+    particle_pressure: wp.array = None
+    #: volume [m^3] used by the heat kernel and as the Akinci boundary volume for solids
+    particle_volume: wp.array = None
+    #: 1 where a neighbour of another medium lies within h_F (Eq 6)
+    particle_interface: wp.array = None
+    #: simulated time [s]
+    time: float = 0.0
+    #: sticky error flags, int32 (N_FLAGS,)
+    error_flags: wp.array = None
+    #: per-world energy ledger, float64 (n_worlds, N_LEDGER) [J]
+    ledger: wp.array = None
+
+
+@dataclass
+class Control:
+    """What is set between steps: emitter pose and power (Sec 7). Shapes (n_emitters,)."""
+
+    #: nozzle position [m], vec3
+    emitter_position: wp.array = None
+    #: unit axis direction, vec3
+    emitter_direction: wp.array = None
+    #: power level in [0, 1]; outlet temperature T_amb + power * max_temperature_rise
+    emitter_power: wp.array = None
