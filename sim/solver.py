@@ -312,10 +312,12 @@ class Simulation:
         cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
         n = m.n_particles
         h = cfg.support_radius
+        stages = ["neighbors"]
         # 1. Neighbour search (Sec 4).
         g.build(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
         # 2. Density and pressure (Eq 3, 6, 7): only when something moves.
         if cfg.fluid_dynamics:
+            stages.append("density_pressure")
             wp.launch(fluid.compute_density_pressure, n,
                       inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, int(cfg.convection),
                               cfg.convection_theta, int(cfg.interface_pressure), h, self._length, self._periodic,
@@ -323,6 +325,7 @@ class Simulation:
                               s.particle_active, s.particle_volume],
                       outputs=[s.particle_density, s.particle_pressure, s.particle_interface], device=dev)
         # 3. Heat transfer between all media (Eq 1), tank walls, held solids.
+        stages.append("conduct_heat")
         wp.launch(heat.conduct_heat, n,
                   inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
                           m.particle_fixed_enthalpy, 0 if cfg.heat_form == "gradient" else 1,
@@ -335,6 +338,7 @@ class Simulation:
         e = cfg.emitter
         tan_a = math.tan(math.radians(e.cone_angle))
         if cfg.air_model == "sph" and m.n_emitters and m.has_air:
+            stages.append("emit_into_air")
             wp.launch(em.emit_into_air, n,
                       inputs=[m.emitter_world, m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.outlet_speed,
                               e.max_temperature_rise, cfg.ambient_temperature, 1.0 - math.exp(-dt / e.relaxation_time),
@@ -343,6 +347,7 @@ class Simulation:
                               self.control.emitter_power, s.particle_x, s.particle_medium, s.particle_active],
                       outputs=[s.particle_enthalpy, s.particle_v, s.ledger], device=dev)
         elif cfg.air_model == "surface_flux":
+            stages.append("surface_flux_heat")
             wp.launch(em.surface_flux_heat, n,
                       inputs=[m.emitter_world, m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.max_temperature_rise,
                               cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
@@ -353,8 +358,10 @@ class Simulation:
                       outputs=[s.particle_enthalpy, s.ledger], device=dev)
         # 5. Phase change (Sec 5): temperature and liquid fraction from enthalpy, melting, draining.
         self._update_phase()
+        stages.append("update_phase")
         # 6. Forces and leap-frog motion of water and air (Eq 2, 5, 8).
         if cfg.fluid_dynamics and (m.has_air or m.has_water):
+            stages += ["accelerations", "integrate"]
             wp.launch(fluid.compute_accelerations, n,
                       inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness,
                               m.particle_wall_velocity, self._gravity, int(cfg.convection), cfg.convection_theta,
@@ -368,6 +375,8 @@ class Simulation:
                       inputs=[self._tank_lo, self._tank_hi, self._periodic, 0.25 * cfg.spacing,
                               self.limits.max_speed, dt, self._accel, s.particle_medium, s.particle_active],
                       outputs=[s.particle_x, s.particle_v, s.error_flags], device=dev)
+        #: the stages the last substep launched (a scene launches only what it needs; tests check it)
+        self.last_stages = tuple(stages)
 
     def _update_phase(self) -> None:
         m, s = self.model, self.state

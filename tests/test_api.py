@@ -1,0 +1,117 @@
+"""The public sim API: building, stepping, read-back, and modelling only what a scene needs."""
+
+import numpy as np
+import pytest
+
+import sim
+from sim import Material
+
+
+def _carving_scene(device, preset, **overrides):
+    cfg = sim.SimConfig.preset(preset, **overrides)
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.05, 0.05, 0.05)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.04, 0.04, 0.02), temperature=-1.0)
+    if cfg.air_model == "sph":
+        b.add_air()
+    b.add_emitter((0.025, 0.025, 0.035), power=1.0)
+    return b.build(device)
+
+
+def test_readback_shapes_units_and_world_ids(device):
+    """Every read-back is a fresh numpy array of the documented shape; all particles carry world 0."""
+    s = _carving_scene(device, "surface_flux")
+    n = s.n_particles
+    assert s.positions().shape == (n, 3) and s.velocities().shape == (n, 3)
+    assert s.temperatures().shape == (n,) and s.liquid_fraction().shape == (n,) and s.media().shape == (n,)
+    assert (s.model.particle_world.numpy() == 0).all()
+    a = s.positions()
+    a[:] = 123.0
+    assert not np.allclose(s.positions(), 123.0)  # a copy, not a view into the simulator
+    d = s.depth_map()
+    assert d.shape == (6, 6) and (d == 0).all()  # one cell per particle column, nothing carved yet
+    led = s.energy_ledger()
+    for key in ("total_enthalpy", "heat_emitter", "heat_wall", "heat_ambient", "melted_mass", "balance_error"):
+        assert np.isfinite(led[key])
+
+
+def test_surface_flux_level_models_only_ice(device):
+    """The heat-only surface-flux level has no air or wall particles and launches no fluid kernels."""
+    s = _carving_scene(device, "surface_flux")
+    assert set(np.unique(s.media())) == {int(Material.ICE)}
+    assert (s.bodies() >= 0).all()  # no tank-wall particles
+    s.step(s.dt)
+    assert "accelerations" not in s.last_stages and "density_pressure" not in s.last_stages
+    assert "emit_into_air" not in s.last_stages and "surface_flux_heat" in s.last_stages
+
+
+def test_sph_air_level_has_air_walls_and_fluid_kernels(device):
+    """The SPH-air level builds air and wall particles and runs the fluid and emitter stages."""
+    s = _carving_scene(device, "sph_air")
+    media = set(np.unique(s.media()))
+    assert {int(Material.AIR), int(Material.ICE), int(Material.SOLID)} <= media
+    s.step(s.dt)
+    assert {"density_pressure", "accelerations", "emit_into_air"} <= set(s.last_stages)
+
+
+def test_emitter_melts_and_drained_mass_and_energy_are_counted(device):
+    """A full-power emitter over ice (surface flux, drained) carves the map; drained mass equals melted mass."""
+    s = _carving_scene(device, "surface_flux", thermal_factor=200.0)
+    for _ in range(10):
+        s.step(0.5)
+    led = s.energy_ledger()
+    assert led["drained_mass"] > 0, "nothing melted"
+    assert (~s.active()).sum() > 0
+    # Melted mass counts partly melted particles too, so it is at least the drained (fully melted) mass.
+    assert led["melted_mass"] >= led["drained_mass"] - 1e-9
+    assert abs(led["balance_error"]) < 1e-3 * abs(led["heat_emitter"])
+    d = s.depth_map()
+    assert d.max() > 0.004 and d[2:4, 2:4].mean() > d[0, 0]  # deepest under the emitter, not at the corner
+
+
+def test_set_emitter_validates_and_moves(device):
+    """set_emitter moves and powers an emitter between steps and refuses bad values naming them."""
+    s = _carving_scene(device, "surface_flux")
+    s.set_emitter(0, position=(0.01, 0.01, 0.04), power=0.25)
+    st = s.emitter_state()
+    np.testing.assert_allclose(st["position"][0], (0.01, 0.01, 0.04), atol=1e-7)
+    assert st["power"][0] == pytest.approx(0.25)
+    with pytest.raises(ValueError, match="power"):
+        s.set_emitter(0, power=float("nan"))
+    with pytest.raises(ValueError, match="inside the tank"):
+        s.set_emitter(0, position=(0.5, 0.0, 0.0))
+    with pytest.raises(ValueError, match="index"):
+        s.set_emitter(3, power=0.1)
+    with pytest.raises(ValueError, match="duration"):
+        s.step(-1.0)
+
+
+def test_material_overrides_apply_and_unknown_fields_raise(device):
+    """Per-scene material overrides change the physics inputs; unknown fields are refused."""
+    cfg = sim.SimConfig.preset("surface_flux")
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)), materials={"ice": {"conductivity": 4.0}})
+    assert b.materials[Material.ICE].conductivity == 4.0
+    with pytest.raises(ValueError, match="conductivty"):
+        sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)), materials={"ice": {"conductivty": 4.0}})
+    with pytest.raises(ValueError, match="heat_capacity"):
+        sim.MaterialProps(rest_density=1, thermal_density=1, heat_capacity=-1, conductivity=1, viscosity=0,
+                          stiffness=1)
+
+
+def test_fixed_temperature_solid_heats_ice_and_ledger_counts_it(device):
+    """A heating plate held at 30 C melts the ice on it; the held-solid heat closes the energy balance."""
+    cfg = sim.SimConfig.preset("surface_flux", thermal_factor=500.0, ambient_heat_transfer=0.0,
+                               wall_heat_transfer=0.0, melt_water="particles")
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)))
+    b.add_box("solid", (0, 0, 0), (0.03, 0.03, 0.01), temperature=30.0, fixed_temperature=True)
+    b.add_box("ice", (0, 0, 0.01), (0.03, 0.03, 0.03), temperature=-5.0)
+    s = b.build(device)
+    s.step(5.0)
+    led = s.energy_ledger()
+    plate = s.bodies() == 0
+    assert np.allclose(s.temperatures()[plate], 30.0, atol=1e-3)
+    assert led["heat_fixed"] > 0 and led["melted_mass"] > 0
+    assert abs(led["balance_error"]) < 1e-3 * led["heat_fixed"]
+    z = s.positions()[:, 2]
+    lf = s.liquid_fraction()
+    ice = s.bodies() == 1
+    assert lf[ice & (z < 0.015)].mean() > lf[ice & (z > 0.025)].mean()  # melts from the plate up

@@ -1,0 +1,108 @@
+"""Neighbour search against brute force; SPH kernel normalisation, symmetry and consistency."""
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+import sim
+from sim.kernels import cubic_grad, cubic_w, viscosity_laplacian
+from sim.neighbors import brute_force_neighbors
+
+
+@wp.kernel
+def _eval_kernels(d: wp.array[wp.vec3], h: float, w: wp.array[float], g: wp.array[wp.vec3], lap: wp.array[float]):
+    i = wp.tid()
+    w[i] = cubic_w(wp.length(d[i]), h)
+    g[i] = cubic_grad(d[i], h)
+    lap[i] = viscosity_laplacian(wp.length(d[i]), h)
+
+
+def _kernels(d: np.ndarray, h: float, device):
+    n = len(d)
+    dd = wp.array(d.astype(np.float32), dtype=wp.vec3, device=device)
+    w = wp.zeros(n, dtype=float, device=device)
+    g = wp.zeros(n, dtype=wp.vec3, device=device)
+    lap = wp.zeros(n, dtype=float, device=device)
+    wp.launch(_eval_kernels, n, inputs=[dd, h], outputs=[w, g, lap], device=device)
+    return w.numpy().astype(np.float64), g.numpy().astype(np.float64), lap.numpy().astype(np.float64)
+
+
+def _lattice(h: float, dx: float) -> np.ndarray:
+    n = int(math.ceil(h / dx)) + 1
+    r = np.arange(-n, n + 1) * dx
+    g = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    return g
+
+
+def test_kernel_normalisation(device):
+    """The cubic spline integrates to 1: sum_j W(x_j) dx^3 over a fine lattice -> 1 (and a jittered one)."""
+    h = 0.01
+    for dx in (h / 8, h / 5):
+        d = _lattice(h, dx) + 0.3 * dx  # off-centre, so it is a quadrature and not a special symmetric point
+        w, _, _ = _kernels(d, h, device)
+        assert abs(w.sum() * dx**3 - 1.0) < 2e-3
+
+
+def test_kernel_gradient_antisymmetric_and_matches_derivative(device):
+    """grad W(d) = -grad W(-d) exactly, and equals the central finite difference of W."""
+    rng = np.random.default_rng(0)
+    h = 0.01
+    d = rng.uniform(-h, h, (500, 3))
+    d = d[np.linalg.norm(d, axis=1) > 0.05 * h]
+    _, g_pos, _ = _kernels(d, h, device)
+    _, g_neg, _ = _kernels(-d, h, device)
+    np.testing.assert_allclose(g_pos, -g_neg, rtol=0, atol=1e-6 * np.abs(g_pos).max())
+    eps = 1e-5
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = eps
+        wp_, _, _ = _kernels(d + e, h, device)
+        wm_, _, _ = _kernels(d - e, h, device)
+        fd = (wp_ - wm_) / (2 * eps)
+        np.testing.assert_allclose(g_pos[:, k], fd, rtol=0, atol=2e-2 * np.abs(g_pos).max())
+
+
+def test_kernel_sums_consistent_on_lattice(device):
+    """Lattice sums: sum grad W = 0 (symmetric neighbourhood) and the Laplacian's 2nd moment gives lap(r^2) = 6."""
+    h, dx = 0.01, 0.01 / 6
+    d = _lattice(h, dx)
+    d = d[np.linalg.norm(d, axis=1) > 0]
+    _, g, lap = _kernels(d, h, device)
+    assert np.abs(g.sum(0)).max() * dx**3 < 1e-6 / h
+    # sum_j V_j (f_j - f_i) lap W ~ lap f; for f = |x|^2 at x_i = 0: lap f = 6.
+    f = (d**2).sum(1)
+    assert abs((f * lap).sum() * dx**3 - 6.0) < 0.1
+
+
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, False)])
+def test_neighbor_search_equals_brute_force(device, periodic):
+    """The grid neighbour lists equal O(n^2) brute force, including across periodic boundaries."""
+    cfg = sim.SimConfig(spacing=0.004, fluid_dynamics=False, air_model="surface_flux", periodic=periodic)
+    tank = ((0.0, 0.0, 0.0), (0.04, 0.04, 0.032))
+    b = sim.SceneBuilder(cfg, tank)
+    b.add_box("ice", (0.0, 0.0, 0.0), (0.04, 0.04, 0.016), temperature=-5.0)
+    b.add_box("water", (0.0, 0.0, 0.016), (0.04, 0.02, 0.028), temperature=5.0)
+    s = b.build(device)
+    # Jitter positions so that cell boundaries and distances are not all lattice-aligned.
+    rng = np.random.default_rng(1)
+    x = s.positions() + rng.uniform(-0.45, 0.45, (s.n_particles, 3)) * cfg.spacing
+    x = np.clip(x, 1e-5, np.array(tank[1]) - 1e-5)
+    s.state.particle_x.assign(x.astype(np.float32))
+    s.grid.build(s.model.particle_world, s.state.particle_x, s.state.particle_active, s.state.error_flags, 2)
+    got = s.grid.to_sets()
+    want = brute_force_neighbors(x.astype(np.float32), cfg.support_radius, length=np.array(tank[1]), periodic=periodic)
+    mismatched = [i for i in range(s.n_particles) if got[i] != want[i]]
+    # Pairs at exactly the cut-off radius may differ by float rounding; none do in practice with jitter.
+    assert not mismatched, f"{len(mismatched)} particles differ, e.g. {mismatched[:3]}"
+    assert np.mean([len(w) for w in want]) > 15  # the test covers real neighbourhoods
+
+
+def test_neighbor_overflow_is_an_error(device):
+    """More neighbours than max_neighbors stops the step with an UnstableSimulationError, never silently."""
+    cfg = sim.SimConfig(spacing=0.004, fluid_dynamics=False, air_model="surface_flux", max_neighbors=8)
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.02, 0.02, 0.02)))
+    b.add_box("ice", (0, 0, 0), (0.02, 0.02, 0.02), temperature=-1.0)
+    with pytest.raises(sim.UnstableSimulationError, match="max_neighbors"):
+        b.build(device)
