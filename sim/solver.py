@@ -90,7 +90,10 @@ class Simulation:
             t_hi = self._max_temperature(builder, temp)
             accel_bound += cfg.buoyancy_sigma * abs(1.0 / (cfg.buoyancy_t_max - t_hi)
                                                     - 1.0 / (cfg.buoyancy_t_max - cfg.ambient_temperature))
-        self.limits = step_limits(cfg, mats, present, moving, speed_bound, accel_bound)
+        # Water can freeze into ice (and ice melt into water), so both bound the diffusion step if either exists.
+        thermal_media = sorted(set(present) | ({Material.ICE, Material.WATER}
+                                               if {Material.ICE, Material.WATER} & set(present) else set()))
+        self.limits = step_limits(cfg, mats, thermal_media, moving, speed_bound, accel_bound)
 
         # Device arrays ------------------------------------------------------------------------
         dev = self.device
@@ -180,10 +183,13 @@ class Simulation:
 
         self.grid.build(model.particle_world, state.particle_x, state.particle_active, state.error_flags,
                         FLAG_NEIGHBOR_OVERFLOW)
-        if model.has_solid:
+        # Akinci boundary volumes of the static solids, for the fluid kernels only: heat uses the lattice volume.
+        model.particle_boundary_volume = f32(np.zeros(n))
+        if model.has_solid and cfg.fluid_dynamics:
             wp.launch(fluid.compute_boundary_volume, n,
                       inputs=[self.grid.count, self.grid.index, self._length, self._periodic, h,
-                              state.particle_x, state.particle_medium], outputs=[state.particle_volume], device=dev)
+                              state.particle_x, state.particle_medium],
+                      outputs=[model.particle_boundary_volume], device=dev)
         self._update_phase()
         self._kappa = em.surface_area_calibration(dx, h) if cfg.air_model == "surface_flux" else 1.0
 
@@ -322,7 +328,7 @@ class Simulation:
                       inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, int(cfg.convection),
                               cfg.convection_theta, int(cfg.interface_pressure), h, self._length, self._periodic,
                               g.count, g.index, s.particle_x, s.particle_temperature, s.particle_medium,
-                              s.particle_active, s.particle_volume],
+                              s.particle_active, m.particle_boundary_volume],
                       outputs=[s.particle_density, s.particle_pressure, s.particle_interface], device=dev)
         # 3. Heat transfer between all media (Eq 1), tank walls, held solids.
         stages.append("conduct_heat")
@@ -369,7 +375,7 @@ class Simulation:
                               cfg.artificial_viscosity, cfg.surface_tension, h, self._length, self._periodic,
                               g.count, g.index, s.particle_x, s.particle_v, s.particle_temperature,
                               s.particle_medium, s.particle_active, s.particle_density, s.particle_pressure,
-                              s.particle_volume],
+                              m.particle_boundary_volume],
                       outputs=[self._accel], device=dev)
             wp.launch(integrate.integrate_leapfrog, n,
                       inputs=[self._tank_lo, self._tank_hi, self._periodic, 0.25 * cfg.spacing,

@@ -51,6 +51,8 @@ class Model:
     particle_fixed_enthalpy: wp.array = None
     #: surface velocity of solid (boundary) particles [m/s]; they do not move (e.g. a conveyor or rotating wall)
     particle_wall_velocity: wp.array = None
+    #: Akinci et al. 2012 boundary volume V_b of static solid particles [m^3] (0 for others); fluid kernels only
+    particle_boundary_volume: wp.array = None
     #: id of the body a particle was built in (box index); -1 for tank walls
     particle_body: wp.array = None
     #: world (scene) index; reductions and neighbour search are per world
@@ -107,7 +109,7 @@ class State:
     particle_density: wp.array = None
     #: pressure [Pa] (Eq 3 / Eq 6)
     particle_pressure: wp.array = None
-    #: volume [m^3] used by the heat kernel and as the Akinci boundary volume for solids
+    #: volume [m^3] used by the heat kernel (lattice cell; m / rho0 of the current phase for ice and water)
     particle_volume: wp.array = None
     #: 1 where a neighbour of another medium lies within h_F (Eq 6)
     particle_interface: wp.array = None
