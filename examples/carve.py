@@ -16,8 +16,9 @@ import numpy as np
 import sim
 
 
-def build(preset: str, device: str | None) -> sim.Simulation:
-    cfg = sim.SimConfig.preset(preset)
+def build(preset: str, device: str | None, thermal_factor: float) -> sim.Simulation:
+    # A room at 0 C: ambient air does not melt the ice, so only the emitter carves.
+    cfg = sim.SimConfig.preset(preset, thermal_factor=thermal_factor, ambient_temperature=0.0)
     b = sim.SceneBuilder(cfg, tank=((0.0, 0.0, 0.0), (0.10, 0.10, 0.06)))
     b.add_box("ice", lo=(0.01, 0.01, 0.0), hi=(0.09, 0.09, 0.03), temperature=-2.0, depth_map=(16, 16))
     if cfg.air_model == "sph":
@@ -30,10 +31,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="surface_flux", choices=sorted(sim.PRESETS))
     ap.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
-    ap.add_argument("--seconds", type=float, default=24.0, help="simulated time [s]")
+    ap.add_argument("--seconds", type=float, default=28.0, help="simulated time [s]")
+    ap.add_argument("--thermal-factor", type=float, default=200.0,
+                    help="F: heat capacities / F, so melting runs ~F times faster (real carving takes minutes)")
     args = ap.parse_args()
 
-    s = build(args.preset, args.device)
+    s = build(args.preset, args.device, args.thermal_factor)
     print(f"{s.n_particles} particles on {s.device}, substep {s.dt:.3g} s, preset {args.preset!r}")
     # The emitter goes down the stem of the L, then along its foot.
     path = [(0.03, y) for y in np.linspace(0.075, 0.025, 8)] + [(x, 0.025) for x in np.linspace(0.03, 0.07, 6)]
