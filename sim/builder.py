@@ -111,7 +111,7 @@ class SceneBuilder:
         if fixed_temperature and mat != Material.SOLID:
             raise ValueError("fixed_temperature is only valid for medium 'solid'")
         if mat == Material.AIR and self.config.air_model != "sph":
-            raise ValueError(f"air particles need air_model='sph'; this config uses air_model={self.config.air_model!r}")
+            raise ValueError(f"air particles need air_model='sph'; this config has air_model={self.config.air_model!r}")
         if mat == Material.ICE and t > 0.0:
             raise ValueError(f"ice temperature must be <= 0 C, got {t}")
         if mat == Material.WATER and t < 0.0:

@@ -97,8 +97,8 @@ class SimConfig:
     buoyancy_t_max: float = 150.0
     wall_heat_transfer: float = 25.0
     artificial_viscosity: float = 0.05
-    surface_tension: float = 0.05
-    jet_heat_transfer: float = 400.0
+    surface_tension: float = 0.05  # sigma = 4 rho0^2 gamma h^2 J ~ 0.015 N/m at spacing 0.005 (sim/fluid.py)
+    jet_heat_transfer: float = 25.0  # = SPH air at 2.5 mm in tests/test_air.py's emitter scene (400 melted 16x more)
     ambient_heat_transfer: float = 10.0
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
@@ -144,7 +144,7 @@ class SimConfig:
 
     # Presets -------------------------------------------------------------------------------
     @classmethod
-    def preset(cls, name: str, **overrides) -> "SimConfig":
+    def preset(cls, name: str, **overrides) -> SimConfig:
         """A named preset with explicit overrides.
 
         Raises:
@@ -160,7 +160,7 @@ class SimConfig:
         base.update(overrides)
         return cls(**base)
 
-    def replace(self, **changes) -> "SimConfig":
+    def replace(self, **changes) -> SimConfig:
         """A copy with fields changed (validated again)."""
         valid = {f.name for f in dataclasses.fields(self)}
         bad = set(changes) - valid

@@ -2,15 +2,51 @@
 
 Fluids are WATER and AIR; anchored ICE takes part in density and pressure like water (Sec 5.3: "we
 treat an ice particle as if it were a water particle") but does not move here. SOLID particles are
-static boundary particles [Akinci et al. 2012]: they add rho0_i V_b W to a fluid's density, mirror
-its pressure, and are left out of the density-ratio question.
+static boundary particles [Akinci et al. 2012]: they add rho0_i V_b W to a fluid's density, push it
+back with its own pressure, and are left out of the density-ratio question.
+
+Four choices here go beyond the paper's equations; each removes an artefact that kept still water
+from coming to rest or put a wall in the wrong place (tests/test_fluid.py measures them):
+
+* Pressure force. Eq 2 is used in its variational form m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W (see
+  :func:`pressure_acceleration`): as printed, Eq 2 recovers half of grad p and is not the gradient of
+  an energy, and it pumped energy into a still column.
+* Boundary volume. Akinci's V_b = 1 / sum_b' W counts only boundary neighbours, so a particle on the
+  surface of a solid that samples the fluid's own lattice gets V_b ~ 1.18 dx^3 (the fluid half of its
+  neighbourhood is missing); the first fluid layer then starts 2.6 % over-dense (4-5 % in edges and
+  corners), a 26 kPa kick that also held water off the walls of the shear-flow tests (Couette profile
+  8 % of U off, Poiseuille 33 %). V_b is capped at the lattice cell volume dx^3.
+* Free surface. Summation density is ~15 % low in the top layer of a free surface, so Eq 3 gives it
+  about -150 kPa, 250x the hydrostatic pressure of a 6 cm column: a strong spurious tension (it pulls
+  a cube of water round in ~6 ms without any cohesion, and with Eq 2 as printed it threw the column's
+  surface about at > 1.5 m/s). Water therefore carries no tension,
+  p = max(k (rho - rho0), 0): the paper's Eq 6 (which already applies wherever water meets air)
+  extended to a free surface, i.e. an interface with empty space [cf. Becker & Teschner 2007].
+  Surface tension comes only from the explicit cohesion term. Air keeps Eq 3: it fills the tank.
+* No-slip walls. A solid neighbour j is treated as the mirror image of fluid particle i across the
+  solid surface, carrying the velocity 2 U_w - v_i [Morris et al. 1997 with equal wall distances;
+  Adami et al. 2012]. This puts the no-slip plane on the solid surface, midway between the last
+  solid and the first fluid lattice layer; with the raw wall velocity U_w it sits on the first
+  boundary layer, half a spacing inside the solid on either wall.
+
+Surface tension is the cohesion force of Akinci et al. 2013 between water particles, a_i = -gamma K_ij
+m_j C(r) r_hat. Integrated over two half-spaces it gives sigma = 4 rho0^2 gamma h^2 J with
+J = int_0^1 q^4 c(q) dq = 7.457e-4 (c the dimensionless cohesion spline); sigma scales with h^2 at fixed
+gamma. The default gamma = 0.05 gives sigma ~ 0.015 N/m at the default spacing 0.005 m (h = 0.01 m), a
+fifth of water's 0.072 N/m (gamma = 0.24): at that resolution the capillary length of water (2.7 mm) is
+below one spacing, so surface tension matters only for droplets, while the cohesive "intrinsic pressure"
+it adds under a free surface (k (rho - rho0) ~ 0.1-0.2 rho0 g H in a 6 cm column at gamma = 0.24, and
+twice the residual motion) is an artefact that ice, which feels water's pressure but no cohesion,
+would take as a load. At gamma = 0.05 the column stays within 5 % of hydrostatic and a cube of water
+still rounds off on the capillary time of its sigma (tests/test_fluid.py). There is no adhesion term:
+walls and ice are not wetted, and cohesion pulls water off a wall that nothing presses it against.
 """
 
 from __future__ import annotations
 
 import warp as wp
 
-from .air import air_rest_density, buoyancy_acceleration
+from .air import air_pair_pressure_acceleration, air_rest_density, buoyancy_acceleration, density_weight
 from .kernels import cohesion_c, cubic_grad, cubic_w, viscosity_laplacian
 from .materials import Material
 from .neighbors import min_image
@@ -34,9 +70,18 @@ def interface_pressure(rho: float, rho0: float, k: float):
 
 
 @wp.func
-def pressure_acceleration(d: wp.vec3, rho_i: float, pi: float, pj: float, vj: float, h: float):
-    """Eq 2 divided by rho_i: -(1/rho_i) (p_i + p_j)/2 V_j grad W [m/s^2], V_j = m_j / rho_j."""
-    return cubic_grad(d, h) * (-(pi + pj) * 0.5 * vj / rho_i)
+def pressure_acceleration(d: wp.vec3, m_j: float, rho_i: float, rho_j: float, pi: float, pj: float, h: float):
+    """Pressure acceleration of i from j, -m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W [m/s^2] [Monaghan 1992].
+
+    Eq 2 in its variational form. For equal densities it is Eq 2 with (p_i + p_j) in place of (p_i + p_j)/2:
+    since sum_j V_j grad W = 0, Eq 2 as printed recovers only half of grad p (it acts with stiffness k/2).
+    This form is the exact gradient -(1/m_i) dE/dx_i of the SPH internal energy E = sum_k m_k e(rho_k),
+    de/drho = p / rho^2, the same energy the Akinci boundary force derives from, so fluid and walls act with
+    one stiffness and pressure forces cannot pump energy into still water. Eq 2 as printed is not such a
+    gradient: with it the hydrostatic column's corner and surface particles gained speed without bound
+    when unviscous (4 m/s after 0.2 s) and kept bursting to ~0.2 m/s with the default artificial viscosity.
+    """
+    return cubic_grad(d, h) * (-m_j * (pi / (rho_i * rho_i) + pj / (rho_j * rho_j)))
 
 
 @wp.func
@@ -62,12 +107,19 @@ def compute_boundary_volume(
     length: wp.vec3,
     periodic: wp.vec3,
     h: float,
+    cell_volume: float,
     x: wp.array[wp.vec3],
     medium: wp.array[wp.int32],
     # Out:
     volume: wp.array[float],
 ):
-    """Akinci 2012 boundary volume V_b = 1 / sum_{b'} W(x_b - x_b', h) over boundary neighbours (build time)."""
+    """Boundary volume V_b = min(1 / sum_{b'} W(x_b - x_b', h), dx^3) over boundary neighbours (build time).
+
+    The first term is Akinci et al. 2012; it is right for a boundary sampled more densely than the fluid,
+    but on the surface of a solid sampled on the fluid's lattice it over-estimates the volume (the fluid
+    side of the neighbourhood is empty: 1.18 dx^3 on a flat wall, a 2.6 % density kick to the first fluid
+    layer), so it is capped at the lattice cell volume dx^3 (all boxes and walls share one lattice).
+    """
     i = wp.tid()
     if medium[i] != SOLID:
         return
@@ -76,7 +128,7 @@ def compute_boundary_volume(
         j = nbr_index[i, n]
         if medium[j] == SOLID:
             s += cubic_w(wp.length(min_image(x[i] - x[j], length, periodic)), h)
-    volume[i] = 1.0 / s
+    volume[i] = wp.min(1.0 / s, cell_volume)
 
 
 @wp.kernel
@@ -104,7 +156,8 @@ def compute_density_pressure(
     pressure: wp.array[float],
     interface: wp.array[wp.int32],
 ):
-    """Summation density over all neighbours, interface flag, and pressure (Eq 3, or Eq 6 at interfaces)."""
+    """Summation density over all neighbours, interface flag, and pressure (Eq 3; Eq 6 at interfaces and for
+    all water, which has no tension at a free surface: see the module docstring)."""
     i = wp.tid()
     mi = medium[i]
     if active[i] == 0 or mi == SOLID:
@@ -120,13 +173,14 @@ def compute_density_pressure(
         if mj == SOLID:
             rho += rho0 * volume[j] * cubic_w(r, h)
         else:
-            rho += mass[j] * cubic_w(r, h)
+            # Air sums a number density (sim/air.py): heavy neighbours do not inflate it.
+            rho += density_weight(mi, mass[i], mass[j]) * cubic_w(r, h)
             if mj != mi:
                 on_interface = 1
     density[i] = rho
     interface[i] = on_interface
     k = mat_stiffness[mi]
-    if on_interface != 0 and eq6 != 0:
+    if (on_interface != 0 and eq6 != 0) or mi == WATER:
         pressure[i] = interface_pressure(rho, rho0, k)
     else:
         pressure[i] = eos_pressure(rho, rho0, k)
@@ -176,6 +230,7 @@ def compute_accelerations(
     vi = v[i]
     rho_i = density[i]
     p_i = pressure[i]
+    m_i = mass[i]
     mu_i = mat_viscosity[mi]
     rho0_i = rest_density(mi, temperature[i], mat_rest_density, convection, theta)
     c_i = wp.sqrt(mat_stiffness[mi])
@@ -187,16 +242,24 @@ def compute_accelerations(
         mj = medium[j]
         if mj == SOLID:
             vb = volume[j]
-            # Akinci 2012: boundary mirrors the fluid's pressure; push only (no suction from walls).
+            # Akinci 2012: -(p_i / rho_i^2) Psi_b grad W, the derivative of i's own energy (the boundary has
+            # none), so it matches the pair force above; push only (no suction from walls). The fluid layer
+            # on a wall therefore rests at up to ~2x the local hydrostatic pressure (0.03 % denser). A mirrored
+            # pair, 2 p_i / rho_i^2, is no energy gradient and kept a still column at 3x the rms speed.
             a += cubic_grad(d, h) * (-wp.max(p_i, 0.0) * rho0_i * vb / (rho_i * rho_i))
-            u_ji = wall_velocity[j] - vi
+            # Mirror image of i across the solid surface: velocity 2 U_w - v_i (no-slip on the surface).
+            u_ji = 2.0 * (wall_velocity[j] - vi)
             a += viscous_acceleration(r, rho_i, mu_i, mu_i, u_ji, rho0_i * vb / rho_i, h)
             m_j = rho0_i * vb
             rho_j = rho_i
             c_j = c_i
         else:
             vj = mass[j] / density[j]
-            a += pressure_acceleration(d, rho_i, p_i, pressure[j], vj, h)
+            if mi == AIR or mj == AIR:
+                # Energy-conserving pair force for the air's number density (sim/air.py).
+                a += air_pair_pressure_acceleration(d, h, mi, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
+            else:
+                a += pressure_acceleration(d, mass[j], rho_i, density[j], p_i, pressure[j], h)
             u_ji = v[j] - vi
             a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
             m_j = mass[j]

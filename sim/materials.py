@@ -123,7 +123,7 @@ def resolve_materials(overrides: dict | None) -> dict[Material, MaterialProps]:
                 raise ValueError(f"unknown MaterialProps field(s) {sorted(bad)} for {mat.name}; valid: {sorted(valid)}")
             out[mat] = dataclasses.replace(out[mat], **val)
         else:
-            raise ValueError(f"material override for {mat.name} must be MaterialProps or dict, got {type(val).__name__}")
+            raise ValueError(f"override for {mat.name} must be MaterialProps or dict, got {type(val).__name__}")
     return out
 
 

@@ -20,8 +20,7 @@ from .materials import Material
 from .metrics import DepthBlock
 from .neighbors import NeighborGrid
 from .stability import MAX_MACH, UnstableSimulationError, step_limits
-from .types import (FLAG_NEIGHBOR_OVERFLOW, FLAG_NONFINITE, FLAG_RUNAWAY, N_FLAGS, N_LEDGER, Control, Model,
-                    State)
+from .types import FLAG_NEIGHBOR_OVERFLOW, FLAG_NONFINITE, FLAG_RUNAWAY, N_FLAGS, N_LEDGER, Control, Model, State
 
 
 class Simulation:
@@ -187,7 +186,7 @@ class Simulation:
         model.particle_boundary_volume = f32(np.zeros(n))
         if model.has_solid and cfg.fluid_dynamics:
             wp.launch(fluid.compute_boundary_volume, n,
-                      inputs=[self.grid.count, self.grid.index, self._length, self._periodic, h,
+                      inputs=[self.grid.count, self.grid.index, self._length, self._periodic, h, dx**3,
                               state.particle_x, state.particle_medium],
                       outputs=[model.particle_boundary_volume], device=dev)
         self._update_phase()

@@ -240,12 +240,14 @@ class _PhaseParticle:
     def __init__(self, device: str, medium: Material, drain: bool = False, thermal_factor: float = 1.0):
         self.device = device
         # Constants rounded to float32 as the kernel sees them, so band-edge comparisons are exact.
-        as32 = lambda v: float(np.float32(v))
+        def as32(v):
+            return float(np.float32(v))
         self.mass = as32(ICE.rest_density * DX**3)
         self.c_lo = as32(self.mass * ICE.heat_capacity / thermal_factor)
         self.c_hi = as32(self.mass * WATER.heat_capacity / thermal_factor)
         self.lat = as32(self.mass * ICE.latent_heat / thermal_factor)
-        f32 = lambda v: wp.array(np.array([v], dtype=np.float32), dtype=float, device=device)
+        def f32(v):
+            return wp.array(np.array([v], dtype=np.float32), dtype=float, device=device)
         self.arrays = {"c_lo": f32(self.c_lo), "c_hi": f32(self.c_hi), "latent": f32(self.lat), "mass": f32(self.mass),
                        "enthalpy": f32(0.0), "volume": f32(self.mass / ICE.rest_density), "temperature": f32(0.0),
                        "liquid_fraction": f32(0.0)}
@@ -280,7 +282,7 @@ def test_phase_latent_band_and_hysteresis(device):
     states = [p.set(float(e)) for e in path]
     n_up = len(ramp)
     switches = 0
-    for k, (e, st) in enumerate(zip(path, states)):
+    for k, (e, st) in enumerate(zip(path, states, strict=False)):
         heating = k < n_up
         assert st["e"] == pytest.approx(e, rel=1e-6, abs=1e-9 * p.lat)  # update_phase never changes enthalpy
         # Energy: the observables carry the whole enthalpy, latent part included.
@@ -317,7 +319,7 @@ def test_phase_does_not_chatter(device):
         first = p.set(centre - eps if start == Material.ICE else centre + eps)
         assert first["medium"] == int(start)
         media = [p.set(centre + (eps if k % 2 == 0 else -eps))["medium"] for k in range(50)]
-        flips = sum(a != b for a, b in zip([first["medium"]] + media[:-1], media))
+        flips = sum(a != b for a, b in zip([first["medium"]] + media[:-1], media, strict=False))
         assert flips == 1 and media[-1] == int(end)
 
 
