@@ -130,14 +130,16 @@ class Simulation:
         state.particle_liquid_fraction = f32(np.zeros(n))
         state.particle_medium = i32(medium)
         state.particle_active = i32(np.ones(n))
-        state.particle_density = f32(np.array([mats[Material(m)].rest_density for m in medium]))
-        state.particle_pressure = f32(np.zeros(n))
+        # Dynamics arrays exist only for scenes that move fluid (heat-only levels allocate none of them).
+        nd = n if cfg.fluid_dynamics else 0
+        state.particle_density = f32(np.array([mats[Material(m)].rest_density for m in medium])[:nd])
+        state.particle_pressure = f32(np.zeros(nd))
         state.particle_volume = f32(volume)
-        state.particle_interface = i32(np.zeros(n))
+        state.particle_interface = i32(np.zeros(nd))
         state.error_flags = wp.zeros(N_FLAGS, dtype=wp.int32, device=dev)
         state.ledger = wp.zeros((1, N_LEDGER), dtype=wp.float64, device=dev)
         self.state = state
-        self._accel = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._accel = wp.zeros(nd, dtype=wp.vec3, device=dev)
 
         # Emitters (Control) ---------------------------------------------------------------------
         ne = len(builder.emitters)
@@ -183,7 +185,7 @@ class Simulation:
         self.grid.build(model.particle_world, state.particle_x, state.particle_active, state.error_flags,
                         FLAG_NEIGHBOR_OVERFLOW)
         # Akinci boundary volumes of the static solids, for the fluid kernels only: heat uses the lattice volume.
-        model.particle_boundary_volume = f32(np.zeros(n))
+        model.particle_boundary_volume = f32(np.zeros(nd))
         if model.has_solid and cfg.fluid_dynamics:
             wp.launch(fluid.compute_boundary_volume, n,
                       inputs=[self.grid.count, self.grid.index, self._length, self._periodic, h, dx**3,
@@ -463,7 +465,7 @@ class Simulation:
         return self.state.particle_active.numpy().astype(bool)
 
     def densities(self) -> np.ndarray:
-        """SPH densities [kg/m^3], (n,)."""
+        """SPH densities [kg/m^3], (n,); empty for heat-only scenes (fluid_dynamics off), which compute none."""
         return self.state.particle_density.numpy().copy()
 
     def bodies(self) -> np.ndarray:

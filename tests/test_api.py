@@ -39,6 +39,7 @@ def test_surface_flux_level_models_only_ice(device):
     s = _carving_scene(device, "surface_flux")
     assert set(np.unique(s.media())) == {int(Material.ICE)}
     assert (s.bodies() >= 0).all()  # no tank-wall particles
+    assert s.densities().size == 0 and s.state.particle_pressure.shape[0] == 0  # no dynamics arrays
     s.step(s.dt)
     assert "accelerations" not in s.last_stages and "density_pressure" not in s.last_stages
     assert "emit_into_air" not in s.last_stages and "surface_flux_heat" in s.last_stages
