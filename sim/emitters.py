@@ -147,7 +147,7 @@ def surface_flux_heat(
     g = wp.vec3(0.0)
     for n in range(nbr_count[i]):
         j = nbr_index[i, n]
-        if medium[j] != AIR:
+        if medium[j] != AIR and active[j] != 0:
             g += cubic_grad(min_image(xi - x[j], length, periodic), h) * volume[j]
     gl = wp.length(g)
     area = volume[i] * gl / kappa

@@ -120,7 +120,7 @@ def conduct_heat(
     q = float(0.0)
     for n in range(nbr_count[i]):
         j = nbr_index[i, n]
-        if body[j] == WALL_BODY:
+        if body[j] == WALL_BODY or active[j] == 0:  # lists of static scenes may still hold drained particles
             continue
         d = min_image(xi - x[j], length, periodic)
         r = wp.length(d)

@@ -319,9 +319,12 @@ class Simulation:
         cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
         n = m.n_particles
         h = cfg.support_radius
-        stages = ["neighbors"]
-        # 1. Neighbour search (Sec 4).
-        g.build(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
+        stages = []
+        # 1. Neighbour search (Sec 4). Heat-only scenes do not move: the list built with the scene stays valid,
+        # and the gather kernels skip neighbours that have drained since.
+        if cfg.fluid_dynamics:
+            stages.append("neighbors")
+            g.build(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
         # 2. Density and pressure (Eq 3, 6, 7): only when something moves.
         if cfg.fluid_dynamics:
             stages.append("density_pressure")
