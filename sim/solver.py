@@ -207,11 +207,32 @@ class Simulation:
             self.depth_blocks.append(blk)
 
         self._initial_sums = self._ledger_sums()
+        # Host copies of the initial state, so that reset() restores it without rebuilding the solver.
+        self._initial_state = {name: getattr(state, name).numpy().copy() for name in (
+            "particle_x", "particle_v", "particle_enthalpy", "particle_temperature", "particle_liquid_fraction",
+            "particle_medium", "particle_active", "particle_volume")}
+        self._initial_control = (self._emit_pos.copy(), self._emit_dir.copy(), self._emit_pow.copy())
         self.time = 0.0
         self.n_substeps = 0
         self._last_emitter_heat = 0.0
         self.emitter_power_w = 0.0
         self._check_flags()
+
+    def reset(self) -> None:
+        """Restore the state and emitters as built (no reallocation, no recompilation)."""
+        for name, arr in self._initial_state.items():
+            getattr(self.state, name).assign(arr)
+        self.state.error_flags.zero_()
+        self.state.ledger.zero_()
+        self._emit_pos[:], self._emit_dir[:], self._emit_pow[:] = (a.copy() for a in self._initial_control)
+        self._control_dirty = True
+        if self.config.fluid_dynamics:
+            self.grid.build(self.model.particle_world, self.state.particle_x, self.state.particle_active,
+                            self.state.error_flags, FLAG_NEIGHBOR_OVERFLOW)
+        self.time = 0.0
+        self.n_substeps = 0
+        self._last_emitter_heat = 0.0
+        self.emitter_power_w = 0.0
 
     # Validation helpers -------------------------------------------------------------------------
     def _max_temperature(self, builder: SceneBuilder, temp: np.ndarray) -> float:

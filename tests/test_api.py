@@ -116,3 +116,19 @@ def test_fixed_temperature_solid_heats_ice_and_ledger_counts_it(device):
     lf = s.liquid_fraction()
     ice = s.bodies() == 1
     assert lf[ice & (z < 0.015)].mean() > lf[ice & (z > 0.025)].mean()  # melts from the plate up
+
+
+def test_reset_restores_the_built_state(device):
+    """reset() returns state, ledger and emitters to the build values: a re-run reproduces the first exactly."""
+    s = _carving_scene(device, "surface_flux", thermal_factor=200.0)
+    x0, t0 = s.positions(), s.temperatures()
+    s.step(1.0)
+    d1, led1 = s.depth_map(), s.energy_ledger()
+    s.set_emitter(0, position=(0.01, 0.01, 0.04), power=0.0)
+    s.reset()
+    np.testing.assert_array_equal(s.positions(), x0)
+    np.testing.assert_array_equal(s.temperatures(), t0)
+    assert s.time == 0.0 and s.energy_ledger()["heat_emitter"] == 0.0
+    s.step(1.0)
+    np.testing.assert_array_equal(s.depth_map(), d1)
+    assert s.energy_ledger()["heat_emitter"] == led1["heat_emitter"]

@@ -1,0 +1,15 @@
+"""IceCarve-v0: a Gymnasium environment for carving a symbol into ice with heat emitters (over ``sim``).
+
+``import icecarve_env; gym.make("IceCarve-v0")``, or ``gym.make("icecarve_env:IceCarve-v0")`` without the import.
+"""
+
+from gymnasium.envs.registration import register
+
+from .config import EnvConfig, RewardWeights
+
+#: Default episode length (env steps) at registration; override with gym.make(..., max_episode_steps=N).
+DEFAULT_MAX_EPISODE_STEPS = 200
+
+register(id="IceCarve-v0", entry_point="icecarve_env.env:IceCarveEnv", max_episode_steps=DEFAULT_MAX_EPISODE_STEPS)
+
+__all__ = ["DEFAULT_MAX_EPISODE_STEPS", "EnvConfig", "RewardWeights"]

@@ -1,0 +1,142 @@
+"""Frozen configuration of the IceCarve task: block, emitters, timing, reward weights.
+
+Units are SI (m, s, J) and degrees Celsius. Derived values (work area, tank, map size) are computed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import sim
+
+OBS_MODES = ("dict", "flat")
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the named reward terms (reward = sum of weight * term, every term logged in info).
+
+    Attributes:
+        score_progress: weight of the change of the match score this step (score in [0, 1]).
+        energy: weight of the emitter heat spent this step, in units of the heat that would melt the whole
+            target volume (so spending that much once costs ``energy``).
+        off_target: weight of new carving outside the target this step, as a fraction of the target's
+            carve volume (on top of what the score already loses for it).
+    """
+
+    score_progress: float = 10.0
+    energy: float = 0.05
+    off_target: float = 2.0
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The carving task.
+
+    Attributes:
+        preset: simulator preset (``sim.PRESETS``): the speed/accuracy level.
+        block_size: (x, y, z) size of the ice block [m]; the top (x, y) face is carved.
+        map_resolution: cells per side of the carved-depth and target maps; default one cell per particle column.
+        n_emitters: number of heat emitters, each moved and powered by the agent.
+        emitter_height: height of the nozzles above the block's top face [m].
+        max_emitter_speed: emitter speed at action +-1 [m/s].
+        step_duration: simulated time per env step [s]; the same for every preset so presets are comparable.
+        thermal_factor: F of the simulator (heat capacities / F): carving runs ~F times faster than in reality.
+        ambient_temperature: room temperature [C]; the default cold workshop leaves melting to the emitters.
+        ice_temperature: initial temperature of the block [C].
+        max_temperature_rise: emitter outlet temperature at full power above ambient [K].
+        nozzle_radius: emitter nozzle radius [m].
+        cone_angle: half-angle of the emitter cone [deg].
+        target_depth: carve depth wanted inside the target [m].
+        iou_depth_fraction: a cell counts as carved for IoU when its depth >= this fraction of target_depth.
+        score_threshold: the episode terminates once the match score reaches this value.
+        target_min_stroke: minimum stroke width of drawn glyphs [m] (wider than the emitter's footprint).
+        obs_mode: "dict" (images + emitter vector, for MultiInputPolicy) or "flat" (one float vector, for MLPs).
+        reward: weights of the reward terms.
+    """
+
+    preset: str = "surface_flux"
+    block_size: tuple[float, float, float] = (0.16, 0.16, 0.02)
+    map_resolution: int | None = None
+    n_emitters: int = 1
+    emitter_height: float = 0.012
+    max_emitter_speed: float = 0.04
+    step_duration: float = 0.25
+    thermal_factor: float = 200.0
+    ambient_temperature: float = -2.0
+    ice_temperature: float = -2.0
+    max_temperature_rise: float = 300.0
+    nozzle_radius: float = 0.003
+    cone_angle: float = 10.0
+    target_depth: float = 0.003
+    iou_depth_fraction: float = 0.5
+    score_threshold: float = 0.9
+    target_min_stroke: float = 0.018
+    obs_mode: str = "dict"
+    reward: RewardWeights = dataclasses.field(default_factory=RewardWeights)
+
+    def __post_init__(self) -> None:
+        if self.preset not in sim.PRESETS:
+            raise ValueError(f"unknown preset {self.preset!r}; valid: {sorted(sim.PRESETS)}")
+        if len(self.block_size) != 3 or not all(_finite(v) and v > 0 for v in self.block_size):
+            raise ValueError(f"block_size must be 3 positive lengths [m], got {self.block_size!r}")
+        spacing = self.sim_config().spacing
+        if min(self.block_size[:2]) < 4 * spacing or self.block_size[2] < 2 * spacing:
+            raise ValueError(f"block_size {self.block_size} is too small for the preset's spacing {spacing} m "
+                             f"(need >= 4 spacings across and >= 2 deep)")
+        cols = self.columns
+        if self.map_resolution is not None:
+            if not isinstance(self.map_resolution, int) or not (4 <= self.map_resolution <= min(cols)):
+                raise ValueError(f"map_resolution must be an int in [4, {min(cols)}] (at most one cell per particle "
+                                 f"column at this preset), got {self.map_resolution!r}")
+        if not isinstance(self.n_emitters, int) or not (1 <= self.n_emitters <= 8):
+            raise ValueError(f"n_emitters must be an int in [1, 8], got {self.n_emitters!r}")
+        _check("emitter_height", self.emitter_height, 0.002, 0.2)
+        _check("max_emitter_speed", self.max_emitter_speed, 1e-4, 1.0)
+        _check("step_duration", self.step_duration, 1e-3, 10.0)
+        _check("thermal_factor", self.thermal_factor, 1.0, 1e4)
+        _check("ambient_temperature", self.ambient_temperature, -50.0, 50.0)
+        _check("ice_temperature", self.ice_temperature, -50.0, 0.0)
+        _check("max_temperature_rise", self.max_temperature_rise, 1.0, 400.0)
+        _check("target_depth", self.target_depth, 1e-4, self.block_size[2])
+        _check("iou_depth_fraction", self.iou_depth_fraction, 0.01, 1.0)
+        _check("score_threshold", self.score_threshold, 0.0, 1.0)
+        _check("target_min_stroke", self.target_min_stroke, 0.0, min(self.block_size[:2]) / 2)
+        if self.obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {list(OBS_MODES)}, got {self.obs_mode!r}")
+
+    @property
+    def columns(self) -> tuple[int, int]:
+        """Particle columns of the block along x and y."""
+        dx = self.sim_config().spacing
+        return (max(1, round(self.block_size[0] / dx)), max(1, round(self.block_size[1] / dx)))
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        """(nx, ny) cells of the observation maps."""
+        if self.map_resolution is None:
+            return self.columns
+        return (self.map_resolution, self.map_resolution)
+
+    def sim_config(self) -> sim.SimConfig:
+        """The simulator configuration of this task."""
+        emitter = sim.EmitterConfig(max_temperature_rise=self.max_temperature_rise, nozzle_radius=self.nozzle_radius,
+                                    cone_angle=self.cone_angle)
+        overrides = dict(thermal_factor=self.thermal_factor, ambient_temperature=self.ambient_temperature,
+                         emitter=emitter)
+        t_peak = self.ambient_temperature + self.max_temperature_rise
+        base = sim.SimConfig.preset(self.preset)
+        if base.convection and t_peak >= base.buoyancy_t_max - 1.0:
+            overrides["buoyancy_t_max"] = t_peak + 30.0  # Eq 8 needs T_max above every temperature in the scene
+        return sim.SimConfig.preset(self.preset, **overrides)
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check(name: str, v, lo: float, hi: float) -> None:
+    if not _finite(v) or not (lo <= v <= hi):
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {v!r}")

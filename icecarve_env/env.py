@@ -1,0 +1,271 @@
+"""IceCarve-v0: move and power heat emitters over a block of ice to melt a target symbol into its top face.
+
+The paper's Fig. 12 task, over the ``sim`` simulator. See ``IceCarveEnv`` for the spaces and the reward.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+import sim
+
+from .config import EnvConfig
+from .rewards import carved_iou, match_score, off_target_volume, reward_terms
+from .targets import make_target
+
+#: Horizontal margin of air around the block in SPH-air presets [m] (room for the jet to leave).
+AIR_MARGIN = 0.02
+#: Headroom above the nozzles [m].
+HEADROOM = 0.01
+
+
+class IceCarveEnv(gym.Env):
+    """Carve a target symbol into the top of an anchored block of ice with hair-dryer-like heat emitters.
+
+    ## Description
+    A block of ice sits in a cold workshop. Above it, ``n_emitters`` nozzles blow hot air straight down
+    (Sec 7 of Domaradzki & Martyn). Each step the agent moves every emitter in the horizontal plane and sets
+    its power; the simulator then advances ``step_duration`` seconds of heat transfer and melting. The goal
+    is to carve the target (a letter, digit, shape or user mask) ``target_depth`` deep and nothing else.
+
+    ## Action Space
+    ``Box(-1, 1, (3 * n_emitters,), float32)``: per emitter (dx, dy, power). dx, dy scale to
+    ``max_emitter_speed`` [m/s]; the emitters cannot leave the block's footprint (the work area). power in
+    [-1, 1] maps to [0, 1]: outlet temperature = ambient + power * max_temperature_rise. Values outside the
+    space, NaNs and wrong shapes raise ``ValueError``.
+
+    ## Observation Space
+    ``obs_mode="dict"`` (default; SB3's ``MultiInputPolicy`` takes it as is):
+    ``{"depth": Box(0, 1, (1, ny, nx), float32), "target": Box(0, 1, (1, ny, nx), float32),
+    "emitters": Box(-1, 1, (3 * n_emitters,), float32)}`` — carved depth scaled so that 1 is twice the
+    target depth (clipped), the target mask, and per emitter (x, y) in the work area scaled to [-1, 1] and the power
+    scaled to [-1, 1]. Map row 0 is the block's low-y edge. ``obs_mode="flat"``: the same, concatenated into
+    one ``Box(-1, 1, float32)`` vector.
+
+    ## Rewards
+    The weighted sum of named terms (``EnvConfig.reward``), each logged in ``info["reward_terms"]``:
+    ``score_progress`` (change of the match score), ``energy`` (emitter heat spent, relative to the heat
+    that melts the whole target) and ``off_target`` (new carving outside the target). The match score
+    ``1 - sum|carved - target| / sum target`` lies in [0, 1] and melting off target lowers it.
+
+    ## Starting State
+    The block at ``ice_temperature``, nothing carved, emitters at power 0 at uniformly random positions in
+    the work area (``self.np_random``). ``reset(options={"target": spec})`` sets the target (see
+    ``icecarve_env.targets.make_target``); random targets are drawn from ``self.np_random``.
+
+    ## Episode End
+    ``terminated`` when the score reaches ``score_threshold`` or the ice is gone; truncation by
+    ``max_episode_steps`` (TimeLimit, 200 by default at registration). If the simulation becomes unstable the
+    episode ends with ``truncated=True``, the last finite observation and ``info["unstable"] = True``.
+
+    ## Info
+    ``score``, ``iou`` (cells carved >= iou_depth_fraction * target_depth vs target cells), ``depth_error``
+    (mean |carved - target| [m]), ``melted_mass`` [kg], ``heat_injected`` [J, physical: simulated joules x F],
+    ``sim_time`` [s], ``reward_terms``, ``unstable``, ``target``. After an unstable step they hold the values
+    of the last finite step.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, preset: str = "surface_flux", target: Any = "random_letter", n_emitters: int = 1,
+                 render_mode: str | None = None, device: str | None = None, **task: Any):
+        valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
+        bad = set(task) - valid
+        if bad:
+            raise ValueError(f"unknown IceCarve-v0 keyword(s) {sorted(bad)}; valid: "
+                             f"{sorted(valid | {'preset', 'target', 'n_emitters', 'render_mode', 'device'})}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
+        self.render_mode = render_mode
+        self._target_spec = target
+        self._nx, self._ny = self.cfg.resolution
+        self._cell = (self.cfg.block_size[0] / self._nx, self.cfg.block_size[1] / self._ny)
+        # Validate the target now so that a bad spec fails at make(), not at the first reset.
+        make_target(target, (self._nx, self._ny), np.random.default_rng(0), min_stroke=self._min_stroke_cells)
+
+        self.sim = self._build_scene(device)
+        ne = self.cfg.n_emitters
+        self.action_space = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
+        # float32 maps in [0, 1]: SB3's MultiInputPolicy flattens them into its MLP as they are (a uint8 image
+        # would be sent to NatureCNN, which needs at least 36x36 pixels; our maps are one cell per particle column).
+        img = spaces.Box(0.0, 1.0, (1, self._ny, self._nx), dtype=np.float32)
+        emit = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
+        if self.cfg.obs_mode == "dict":
+            self.observation_space = spaces.Dict({"depth": img, "target": img, "emitters": emit})
+        else:
+            self.observation_space = spaces.Box(-1.0, 1.0, (2 * self._nx * self._ny + 3 * ne,), dtype=np.float32)
+        self._renderer = None
+        self._target_mask = None
+        self._last_obs = None
+
+    # Scene -----------------------------------------------------------------------------------------
+    @property
+    def _min_stroke_cells(self) -> float:
+        return self.cfg.target_min_stroke / min(self._cell)
+
+    def _build_scene(self, device: str | None) -> sim.Simulation:
+        cfg = self.cfg
+        scfg = cfg.sim_config()
+        lx, ly, lz = cfg.block_size
+        margin = AIR_MARGIN if scfg.air_model == "sph" else 0.0
+        dx = scfg.spacing
+        # Snap the tank to the lattice so the block starts exactly at its margin.
+        margin = round(margin / dx) * dx
+        self._block_lo = (margin, margin, 0.0)
+        self._block_hi = (margin + lx, margin + ly, lz)
+        self._nozzle_z = lz + cfg.emitter_height
+        tank_hi = (lx + 2 * margin, ly + 2 * margin, self._nozzle_z + HEADROOM)
+        b = sim.SceneBuilder(scfg, tank=((0.0, 0.0, 0.0), tank_hi))
+        b.add_box("ice", self._block_lo, self._block_hi, temperature=cfg.ice_temperature,
+                  depth_map=(self._nx, self._ny))
+        if scfg.air_model == "sph":
+            b.add_air()
+        centre = (margin + lx / 2, margin + ly / 2, self._nozzle_z)
+        for _ in range(cfg.n_emitters):
+            b.add_emitter(centre, direction=(0.0, 0.0, -1.0), power=0.0)
+        s = b.build(device)
+        ice = sim.DEFAULT_MATERIALS[sim.Material.ICE]
+        self._ice_mass = float(ice.rest_density * np.prod([round(v / dx) for v in cfg.block_size]) * dx**3)
+        self._heat_per_volume = ice.rest_density * (ice.latent_heat - ice.heat_capacity * cfg.ice_temperature)
+        return s
+
+    # Gymnasium API -----------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        spec = options.pop("target", self._target_spec)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['target']")
+        mask, name = make_target(spec, (self._nx, self._ny), self.np_random, min_stroke=self._min_stroke_cells)
+        self._target_mask = mask.astype(np.float32)
+        self._target_name = name
+        self._target_depth_map = self._target_mask.astype(np.float64) * self.cfg.target_depth
+        self._target_sum = float(self._target_depth_map.sum())
+        cell_area = self._cell[0] * self._cell[1]
+        self._heat_ref = self._heat_per_volume * self._target_sum * cell_area / self.cfg.thermal_factor
+
+        self.sim.reset()
+        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
+        self._emitter_xy = self.np_random.uniform(lo, hi, size=(self.cfg.n_emitters, 2))
+        self._power = np.zeros(self.cfg.n_emitters)
+        for k in range(self.cfg.n_emitters):
+            self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=0.0)
+        self._carved = np.zeros((self._ny, self._nx))
+        self._score = match_score(self._carved, self._target_depth_map)
+        self._off = 0.0
+        self._heat = 0.0
+        self._melted = 0.0
+        self._steps = 0
+        obs = self._observation()
+        self._last_obs = obs
+        return self._copy_obs(obs), self._info(reward_terms={}, unstable=False)
+
+    def step(self, action):
+        if self._target_mask is None:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_action(action)
+        ne = self.cfg.n_emitters
+        a = a.reshape(ne, 3)
+        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
+        # The work area is the block's footprint: emitters stop at its edge.
+        self._emitter_xy = np.clip(self._emitter_xy + a[:, :2] * self.cfg.max_emitter_speed * self.cfg.step_duration,
+                                   lo, hi)
+        self._power = (a[:, 2] + 1.0) / 2.0
+        for k in range(ne):
+            self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=float(self._power[k]))
+        heat_before = self.sim.energy_ledger()["heat_emitter"]
+        try:
+            self.sim.step(self.cfg.step_duration)
+            carved = self.sim.depth_map()
+            ledger = self.sim.energy_ledger()
+            if not (np.isfinite(carved).all() and all(np.isfinite(v) for v in ledger.values())):
+                raise sim.UnstableSimulationError("non-finite carved depth or ledger")
+        except sim.UnstableSimulationError:
+            info = self._info(reward_terms={k: 0.0 for k in ("score_progress", "energy", "off_target")},
+                              unstable=True)
+            return self._copy_obs(self._last_obs), 0.0, False, True, info
+        self._steps += 1
+        self._carved = carved
+        score = match_score(carved, self._target_depth_map)
+        off = off_target_volume(carved, self._target_mask)
+        heat = ledger["heat_emitter"] - heat_before
+        self._heat = ledger["heat_emitter"]
+        self._melted = ledger["melted_mass"]
+        terms = reward_terms(self.cfg.reward, score, self._score, heat, self._heat_ref, off, self._off,
+                             self._target_sum)
+        self._score, self._off = score, off
+        reward = float(sum(terms.values()))
+        ice_gone = ledger["melted_mass"] >= 0.999 * self._ice_mass
+        terminated = bool(score >= self.cfg.score_threshold or ice_gone)
+        obs = self._observation()
+        self._last_obs = obs
+        return self._copy_obs(obs), reward, terminated, False, self._info(reward_terms=terms, unstable=False)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from .render import SurfaceRenderer
+
+            self._renderer = SurfaceRenderer(self._block_lo, self._block_hi, self.sim.config.spacing)
+        s = self.sim
+        text = f"{self._target_name}  score {self._score:.2f}  t {s.time:.1f} s"
+        return self._renderer.render(s.positions(), s.media(), s.active(), s.liquid_fraction(), self._target_mask,
+                                     self._emitter_xy.copy(), self._power.copy(), self.cfg.target_depth, text=text)
+
+    # Helpers -------------------------------------------------------------------------------------------
+    def _check_action(self, action) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be a numeric array of shape {self.action_space.shape}") from exc
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape} (dx, dy, power per emitter), "
+                             f"got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action contains NaN or inf: {a}")
+        if (np.abs(a) > 1.0 + 1e-6).any():
+            raise ValueError(f"action values must lie in [-1, 1] (the action space), got {a}")
+        return np.clip(a, -1.0, 1.0)
+
+    def _emitter_vector(self) -> np.ndarray:
+        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
+        xy = 2.0 * (self._emitter_xy - lo) / (hi - lo) - 1.0
+        return np.concatenate([xy, 2.0 * self._power[:, None] - 1.0], axis=1).reshape(-1).astype(np.float32)
+
+    def _observation(self):
+        depth = np.clip(self._carved / (2.0 * self.cfg.target_depth), 0.0, 1.0)
+        emit = np.clip(self._emitter_vector(), -1.0, 1.0)
+        if self.cfg.obs_mode == "flat":
+            return np.concatenate([depth.reshape(-1), self._target_mask.reshape(-1), emit]).astype(np.float32)
+        return {
+            "depth": depth.astype(np.float32)[None],
+            "target": np.clip(self._target_mask, 0.0, 1.0).astype(np.float32)[None],
+            "emitters": emit,
+        }
+
+    @staticmethod
+    def _copy_obs(obs):
+        if isinstance(obs, dict):
+            return {k: v.copy() for k, v in obs.items()}
+        return obs.copy()
+
+    def _info(self, reward_terms: dict, unstable: bool) -> dict:
+        thr = self.cfg.iou_depth_fraction * self.cfg.target_depth
+        return {
+            "score": float(self._score),
+            "iou": carved_iou(self._carved, self._target_mask, thr),
+            "depth_error": float(np.abs(self._carved - self._target_depth_map).mean()),
+            "melted_mass": float(self._melted),
+            "heat_injected": float(self._heat * self.cfg.thermal_factor),
+            "sim_time": float(self.sim.time),
+            "reward_terms": dict(reward_terms),
+            "unstable": bool(unstable),
+            "target": self._target_name,
+        }

@@ -1,0 +1,502 @@
+"""Headless top-down renderer of the carved ice surface (numpy + scipy + Pillow, no OpenGL).
+
+The surface is the iso-surface of a metaball field of the active ice particles, the same surface marching cubes
+would extract (DESIGN.md, "Sec 4 surface: metaballs + marching cubes"). For a camera looking straight down only the
+top sheet of that surface is visible, so instead of a triangle mesh we extract it as a height field: per (x, y)
+column, the highest z at which the field crosses the iso-level, linearly interpolated between grid samples -- exactly
+where a marching-cubes vertex on that column's edge would lie.
+
+Pipeline of one frame (all vectorised, no Python loop over particles):
+
+1. Field. Each active ice particle deposits the weight ``1 - liquid_fraction`` onto a grid of cell size
+   ``spacing / pixels_per_particle`` (cloud-in-cell, i.e. trilinear), and a Gaussian filter of width ``0.55 spacing``
+   turns the deposits into a sum of Gaussian metaballs. The field is normalised so that the interior of an intact
+   lattice reads 1; a flat face of a half-space then reads 0.5 exactly on the face, so iso-level 0.5 puts the
+   surface of an intact block on the block's faces (the particles sit at cell centres, half a spacing inside).
+2. Height field of the iso-surface per column (see above); columns with no crossing are holes (melted through).
+3. Shading on the grid: slopes from ``np.gradient``, soft cast shadows by marching the height field toward the
+   light, and an ambient-occlusion term (how far a point lies below its blurred neighbourhood). Normals, depth and
+   light factors are resampled to the image bilinearly (Phong-style smooth shading) and lit there with a Lambert +
+   Blinn-Phong specular model. Colour follows the carved depth: frosty white on the intact top, blue at the target
+   depth, deep blue below it.
+4. Overlays with Pillow's ImageDraw: melt water as a translucent blue tint, the target outline (contour of the
+   target mask at 0.5, orange with a dark halo), the emitters (discs grey -> red with power, a glow when on), a
+   depth legend and optional text.
+
+Cost: a frame of ~2,900 ice particles at 384 x 384 (spacing 5 mm, 4 grid cells per spacing) took ~21 ms on a
+2-core CPU; ~30 ms for ~4,600 particles. It grows with the block's volume over cell**3 (the Gaussian filter) and the
+image area (the shading), hardly with the particle count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+from scipy import ndimage
+from skimage import measure
+
+__all__ = ["SurfaceRenderer"]
+
+# Integer values of sim.Material, repeated here so the renderer needs no simulator import.
+_WATER = 1
+_ICE = 2
+
+_KEY_RGB = np.array([1.00, 0.98, 0.95], np.float32)  # colour of the key light (slightly warm)
+_SKY_RGB = np.array([0.80, 0.92, 1.10], np.float32)  # colour of the ambient light (cool)
+_ICE_TOP = np.array([0.90, 0.96, 1.00], np.float32)  # albedo of the intact top face (frosty white)
+_ICE_TARGET = np.array([0.50, 0.76, 0.96], np.float32)  # at the target depth
+_ICE_DEEP = np.array([0.13, 0.38, 0.78], np.float32)  # at twice the target depth and below
+_FLOOR = np.array([0.16, 0.19, 0.24], np.float32)  # seen through a hole melted through the block
+_BACKGROUND_TOP = np.array([0.10, 0.12, 0.16], np.float32)
+_BACKGROUND_BOTTOM = np.array([0.05, 0.06, 0.08], np.float32)
+_WATER_RGB = np.array([0.10, 0.40, 0.85], np.float32)
+_TARGET_RGB = (255, 140, 20)
+_HALO_RGB = (25, 25, 30)
+
+
+class SurfaceRenderer:
+    """Top-down image of an ice block's carved top face, shaded from the simulated particles.
+
+    The view is orthographic, looking down -z at the block's (x, y) face, +x to the right and +y up.
+
+    Args:
+        block_lo: lower corner (x, y, z) of the ice block [m].
+        block_hi: upper corner (x, y, z) [m]; the carved face is z = block_hi[2].
+        spacing: particle spacing dx [m].
+        image_size: (height, width) of the returned image [px].
+        pixels_per_particle: field grid cells per particle spacing (higher: finer surface, slower).
+        iso_level: iso-level of the metaball field (interior of an intact lattice = 1, flat face = 0.5).
+        smoothing: width of each particle's Gaussian metaball [spacing units].
+        show_legend: draw the depth colour legend in the lower margin.
+    """
+
+    def __init__(self, block_lo: tuple[float, float, float], block_hi: tuple[float, float, float], spacing: float,
+                 image_size: tuple[int, int] = (384, 384), pixels_per_particle: int = 4, *, iso_level: float = 0.5,
+                 smoothing: float = 0.55, show_legend: bool = True):
+        self.lo = np.asarray(block_lo, np.float64)
+        self.hi = np.asarray(block_hi, np.float64)
+        if self.lo.shape != (3,) or self.hi.shape != (3,) or np.any(self.hi <= self.lo):
+            raise ValueError(f"block_hi must exceed block_lo on every axis, got {block_lo!r}, {block_hi!r}")
+        if not spacing > 0.0:
+            raise ValueError(f"spacing must be > 0 [m], got {spacing!r}")
+        if int(pixels_per_particle) < 1:
+            raise ValueError(f"pixels_per_particle must be >= 1, got {pixels_per_particle!r}")
+        self.height, self.width = (int(image_size[0]), int(image_size[1]))
+        if self.height < 16 or self.width < 16:
+            raise ValueError(f"image_size must be at least 16 x 16, got {image_size!r}")
+        self.spacing = float(spacing)
+        self.ppp = int(pixels_per_particle)
+        self.iso = float(iso_level)
+        self.show_legend = bool(show_legend)
+        self.cell = self.spacing / self.ppp
+        self.sigma = float(smoothing) * self.ppp  # Gaussian width in grid cells
+
+        # Field grid: the block plus a rim wide enough for the field to fall below the iso-level beyond its faces.
+        c = self.cell
+        rim = int(math.ceil(1.5 * self.sigma)) + 2
+        n_xy = np.ceil((self.hi[:2] - self.lo[:2]) / c - 1e-9).astype(int) + 2 * rim
+        n_z = int(math.ceil((self.hi[2] - self.lo[2]) / c - 1e-9)) + rim
+        self.f0 = np.array([self.lo[0] - rim * c, self.lo[1] - rim * c, self.lo[2]])
+        self.fshape = (int(n_xy[0]), int(n_xy[1]), n_z)  # (x, y, z), z fastest
+
+        # View: the block's top face centred with a margin, scale equal on both axes.
+        ext = self.hi[:2] - self.lo[:2]
+        margin = 0.09 * float(ext.max())
+        self.scale = min(self.width / (ext[0] + 2 * margin), self.height / (ext[1] + 2 * margin))  # [px/m]
+        centre = 0.5 * (self.lo[:2] + self.hi[:2])
+        half = 0.5 * np.array([self.width, self.height]) / self.scale
+        self.view_lo, self.view_hi = centre - half, centre + half
+
+        # 2-D map grid: the field grid's columns, padded (aligned, same cell) to cover the whole view.
+        pad_lo = np.maximum(np.ceil((self.f0[:2] - self.view_lo) / c).astype(int) + 1, 0)
+        f_hi = self.f0[:2] + n_xy * c
+        pad_hi = np.maximum(np.ceil((self.view_hi - f_hi) / c).astype(int) + 1, 0)
+        self.map_pad = ((int(pad_lo[0]), int(pad_hi[0])), (int(pad_lo[1]), int(pad_hi[1])))
+        self.m0 = self.f0[:2] - pad_lo * c
+        self.mshape = (int(n_xy[0] + pad_lo[0] + pad_hi[0]), int(n_xy[1] + pad_lo[1] + pad_hi[1]))
+        m_top = self.m0[1] + self.mshape[1] * c
+        self._box = (float((self.view_lo[0] - self.m0[0]) / c), float((m_top - self.view_hi[1]) / c),
+                     float((self.view_hi[0] - self.m0[0]) / c), float((m_top - self.view_lo[1]) / c))
+
+        # Light from the upper left (-x, +y), 40 degrees above the horizon; the camera looks straight down.
+        az, el = math.radians(135.0), math.radians(40.0)
+        self.light = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)], np.float32)
+        half_vec = self.light + np.array([0.0, 0.0, 1.0], np.float32)
+        self.half_vec = half_vec / np.linalg.norm(half_vec)
+        self._tan_el = math.tan(el)
+
+        # Static layers: background gradient with the floor under the block's footprint, a faint frost texture,
+        # and the albedo look-up table over carved depth u = depth / target depth in [0, 2].
+        rows = np.linspace(0.0, 1.0, self.height, dtype=np.float32)[:, None, None]
+        background = _BACKGROUND_TOP * (1 - rows) + _BACKGROUND_BOTTOM * rows
+        foot = self._footprint()[..., None]
+        self._under = np.ascontiguousarray(background * (1.0 - foot) + _FLOOR * foot, dtype=np.float32)
+        rng = np.random.default_rng(12345)
+        noise = rng.standard_normal((2, self.height, self.width)).astype(np.float32)
+        fine = ndimage.gaussian_filter(noise[0], 1.0)
+        coarse = ndimage.gaussian_filter(noise[1], 0.06 * min(self.height, self.width), mode="wrap")
+        self._frost = (1.0 + 0.012 * fine / max(float(fine.std()), 1e-6)
+                       + 0.035 * coarse / max(float(coarse.std()), 1e-6)).astype(np.float32)
+        self._lut = _albedo_ramp(np.linspace(0.0, 2.0, 256, dtype=np.float32))
+        self._font = _load_font(max(10, round(min(self.height, self.width) / 30)))
+        self._contour_cache: tuple[tuple, bytes, list[np.ndarray]] | None = None
+
+    # ------------------------------------------------------------------------------------------------ public
+    def world_to_pixel(self, xy: np.ndarray) -> np.ndarray:
+        """Image coordinates (column, row) [px, continuous, pixel centres at +0.5] of world points (..., 2) [m]."""
+        xy = np.asarray(xy, np.float64)
+        col = (xy[..., 0] - self.view_lo[0]) * self.scale
+        row = (self.view_hi[1] - xy[..., 1]) * self.scale
+        return np.stack([col, row], axis=-1)
+
+    def height_field(self, positions: np.ndarray, media: np.ndarray, active: np.ndarray,
+                     liquid_fraction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Top of the ice iso-surface per field-grid column.
+
+        Args:
+            positions: (n, 3) particle positions [m].
+            media: (n,) ints of sim.Material; only ICE particles count.
+            active: (n,) bool; inactive (drained) particles are skipped.
+            liquid_fraction: (n,) in [0, 1]; a particle's metaball weight is 1 - f.
+
+        Returns:
+            heights (nx, ny) [m], z of the iso-surface's top sheet (NaN where the column holds no ice), and
+            the (x, y) centres of the columns, shape (nx, ny, 2) [m].
+        """
+        sel = _ice_selection(media, active)
+        field = self._field(np.asarray(positions, np.float64)[sel],
+                            1.0 - np.clip(np.asarray(liquid_fraction, np.float64)[sel], 0.0, 1.0))
+        heights, _ = self._top_sheet(field)
+        ix = self.f0[0] + (np.arange(self.fshape[0]) + 0.5) * self.cell
+        iy = self.f0[1] + (np.arange(self.fshape[1]) + 0.5) * self.cell
+        centres = np.stack(np.meshgrid(ix, iy, indexing="ij"), axis=-1)
+        return heights, centres
+
+    def render(self, positions: np.ndarray, media: np.ndarray, active: np.ndarray, liquid_fraction: np.ndarray,
+               target_mask: np.ndarray, emitter_xy: np.ndarray, emitter_power: np.ndarray,
+               target_depth: float, text: str | None = None) -> np.ndarray:
+        """Render one frame.
+
+        Args:
+            positions: (n, 3) particle positions [m].
+            media: (n,) ints of sim.Material: ICE is drawn as the shaded surface, WATER as a blue tint, others
+                are ignored.
+            active: (n,) bool; False (melted and drained) particles are skipped.
+            liquid_fraction: (n,) in [0, 1]; a partly melted ice particle weighs 1 - f in the metaball field.
+            target_mask: (ny, nx) in [0, 1] over the block's top face, row 0 at low y; outlined at 0.5.
+            emitter_xy: (k, 2) emitter positions [m] (world x, y).
+            emitter_power: (k,) emitter power in [0, 1].
+            target_depth: carving depth the target asks for [m]; sets the depth colour scale.
+            text: optional text (may be multi-line) drawn in the upper-left corner.
+
+        Returns:
+            (H, W, 3) uint8 RGB image.
+        """
+        positions = np.asarray(positions, np.float64).reshape(-1, 3)
+        media = np.asarray(media).reshape(-1)
+        active = np.asarray(active).reshape(-1).astype(bool)
+        lf = np.asarray(liquid_fraction, np.float64).reshape(-1)
+        n = positions.shape[0]
+        if media.shape[0] != n or active.shape[0] != n or lf.shape[0] != n:
+            raise ValueError(f"positions, media, active, liquid_fraction must have the same length, got "
+                             f"{n}, {media.shape[0]}, {active.shape[0]}, {lf.shape[0]}")
+        exy = np.asarray(emitter_xy, np.float64)
+        exy = exy.reshape(-1, exy.shape[-1])[:, :2] if exy.size else np.zeros((0, 2))
+        power = np.clip(np.nan_to_num(np.asarray(emitter_power, np.float64).reshape(-1)), 0.0, 1.0)
+        if power.shape[0] != exy.shape[0]:
+            raise ValueError(f"emitter_power must have one value per emitter, got {power.shape[0]} for "
+                             f"{exy.shape[0]} emitters")
+        depth_scale = float(target_depth) if np.isfinite(target_depth) and target_depth > 0 else \
+            0.5 * float(self.hi[2] - self.lo[2])
+
+        # 1-2. Metaball field of the ice and the top sheet of its iso-surface.
+        sel = _ice_selection(media, active)
+        field = self._field(positions[sel], 1.0 - np.clip(lf[sel], 0.0, 1.0))
+        heights, has_ice = self._top_sheet(field)
+
+        # 3. Shading terms on the map grid, resampled to the image.
+        rgb = self._shade(heights, has_ice, depth_scale)
+
+        # 4a. Melt water: translucent blue tint where water particles are.
+        water = active & (media == _WATER)
+        if np.any(water):
+            alpha = self._to_image(self._water_layers(positions[water]))
+            alpha = (0.6 * (1.0 - np.exp(-0.9 * np.maximum(alpha, 0.0))))[..., None]
+            rgb = rgb * (1.0 - alpha) + _WATER_RGB * alpha
+
+        img = Image.fromarray(np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8))
+        # 4b. Overlays.
+        self._draw_block_frame(img)
+        self._draw_target(img, np.asarray(target_mask, np.float64))
+        img = self._draw_emitters(img, exy, power)
+        if self.show_legend:
+            self._draw_legend(img, depth_scale, "target depth" if depth_scale == target_depth else "depth scale")
+        if text:
+            self._draw_text(img, text)
+        return np.asarray(img, dtype=np.uint8)
+
+    # ------------------------------------------------------------------------------------------------ surface
+    def _field(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Metaball field (nx, ny, nz) float32: cloud-in-cell deposit of weights w, then a Gaussian filter."""
+        nx, ny, nz = self.fshape
+        g = (x - self.f0) / self.cell - 0.5
+        i0 = np.floor(g).astype(np.int64)
+        t = g - i0
+        inside = np.all((i0 >= 0) & (i0 < np.array([nx - 1, ny - 1, nz - 1])), axis=1)
+        i0, t, w = i0[inside], t[inside], w[inside] * float(self.ppp) ** 3
+        base = (i0[:, 0] * ny + i0[:, 1]) * nz + i0[:, 2]
+        corners = np.array([(a * ny + b) * nz + c for a in (0, 1) for b in (0, 1) for c in (0, 1)])
+        tx, ty, tz = (np.stack([1.0 - t[:, k], t[:, k]]) for k in range(3))  # (2, m) weights per axis
+        wc = (tx[:, None, None] * ty[None, :, None] * tz[None, None, :]).reshape(8, -1) * w  # (8, m)
+        dep = np.bincount((base[None, :] + corners[:, None]).ravel(), weights=wc.ravel(), minlength=nx * ny * nz)
+        dep = dep.reshape(nx, ny, nz).astype(np.float32)
+        return ndimage.gaussian_filter(dep, self.sigma, mode="constant", cval=0.0, truncate=2.5)
+
+    def _top_sheet(self, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Highest iso-crossing per column, linearly interpolated: (heights [m] NaN where none, has_ice bool)."""
+        nz = field.shape[2]
+        above = field >= self.iso
+        has = above.any(axis=2)
+        k = nz - 1 - np.argmax(above[:, :, ::-1], axis=2)
+        f_in = np.take_along_axis(field, k[..., None], axis=2)[..., 0]
+        f_out = np.take_along_axis(field, np.minimum(k + 1, nz - 1)[..., None], axis=2)[..., 0]
+        f_out = np.where(k + 1 < nz, f_out, 0.0)
+        frac = np.clip((f_in - self.iso) / np.maximum(f_in - f_out, 1e-12), 0.0, 1.0)
+        z = self.f0[2] + (k + 0.5 + frac) * self.cell
+        return np.where(has, z, np.nan), has
+
+    # ------------------------------------------------------------------------------------------------ shading
+    def _to_map(self, a: np.ndarray, value: float | str) -> np.ndarray:
+        """Pad a field-grid column array (nx, ny) to the map grid that covers the view."""
+        if value == "edge":
+            return np.pad(a, self.map_pad, mode="edge")
+        return np.pad(a, self.map_pad, mode="constant", constant_values=value)
+
+    def _to_image(self, a: np.ndarray) -> np.ndarray:
+        """Resample a map-grid array (mx, my) to the image (H, W), bilinearly (Pillow, float32)."""
+        src = Image.fromarray(np.ascontiguousarray(a.T[::-1], dtype=np.float32))
+        out = src.resize((self.width, self.height), Image.Resampling.BILINEAR, box=self._box)
+        return np.asarray(out, dtype=np.float32)
+
+    def _shade(self, heights: np.ndarray, has_ice: np.ndarray, depth_scale: float) -> np.ndarray:
+        """Lit RGB float image (H, W, 3) in [0, 1] of the height field over the background."""
+        c = self.cell
+        floor_z = float(self.lo[2]) - 0.5 * self.spacing
+        top_z = float(self.hi[2])
+        cover = self._to_map(has_ice.astype(np.float32), 0.0)
+        if not np.any(has_ice):
+            return self._under.copy()
+        # Heights for normals: holes take their nearest ice column's height so walls don't tilt the normals
+        # at the coverage edge (the edge itself is drawn by the coverage); heights for shadows: holes at the floor.
+        _, (ix, iy) = ndimage.distance_transform_edt(~has_ice, return_indices=True)
+        h_fill = self._to_map(heights[ix, iy], "edge").astype(np.float32)
+        h_cast = self._to_map(np.where(has_ice, heights, floor_z), floor_z).astype(np.float32)
+
+        gx, gy = np.gradient(h_fill, c)
+        depth = np.clip(top_z - h_fill, 0.0, None)
+        light = self._shadow(h_cast) * self._occlusion(h_fill)
+
+        gx_i, gy_i, depth_i = self._to_image(gx), self._to_image(gy), self._to_image(depth)
+        light_i, cover_i = self._to_image(light), self._to_image(cover)
+        # The map arrays are (x, y) and _to_image flips them into image rows, so gx, gy are d/dx, d/dy in world axes.
+        inv = 1.0 / np.sqrt(gx_i * gx_i + gy_i * gy_i + 1.0)
+        lx, ly, lz = (float(v) for v in self.light)
+        hx, hy, hz = (float(v) for v in self.half_vec)
+        lam = np.maximum((lz - lx * gx_i - ly * gy_i) * inv, 0.0)
+        ndh = np.maximum((hz - hx * gx_i - hy * gy_i) * inv, 0.0)
+        n8 = ndh * ndh
+        n8 *= n8
+        n8 *= n8
+        n64 = n8 * n8
+        n64 *= n64
+        n64 *= n64
+        spec = (0.40 * n64 + 0.08 * n8) * light_i
+
+        # Albedo ramp over the carved depth (look-up table): top -> target colour at the target depth -> deep blue.
+        lut_i = np.clip(depth_i * (self._lut.shape[0] - 1) / (2.0 * depth_scale), 0, self._lut.shape[0] - 1)
+        albedo = self._lut[lut_i.astype(np.intp)]
+        key = (0.66 * lam * light_i * self._frost)[..., None]
+        amb = ((0.30 + 0.16 * light_i) * self._frost)[..., None]
+        ice = albedo * (key * _KEY_RGB + amb * _SKY_RGB)
+        ice += spec[..., None]
+        return self._compose(ice, cover_i)
+
+    def _compose(self, ice: np.ndarray, cover: np.ndarray) -> np.ndarray:
+        """Ice over the floor (inside the block's footprint) over the background."""
+        cv = np.clip(cover, 0.0, 1.0)[..., None]
+        ice -= self._under
+        ice *= cv
+        ice += self._under
+        return ice
+
+    def _footprint(self) -> np.ndarray:
+        """Antialiased image mask (H, W) of the block's (x, y) footprint."""
+        lo = self.world_to_pixel(self.lo[:2])
+        hi = self.world_to_pixel(self.hi[:2])
+        cols = np.arange(self.width) + 0.5
+        rows = np.arange(self.height) + 0.5
+        fx = np.clip(np.minimum(cols - lo[0], hi[0] - cols) + 0.5, 0, 1)
+        fy = np.clip(np.minimum(rows - hi[1], lo[1] - rows) + 0.5, 0, 1)
+        return (fy[:, None] * fx[None, :]).astype(np.float32)
+
+    def _shadow(self, h: np.ndarray) -> np.ndarray:
+        """Soft cast-shadow light factor (mx, my) in [0.3, 1], marching the height field toward the light."""
+        c = self.cell
+        lx, ly = float(self.light[0]), float(self.light[1])
+        lxy = math.hypot(lx, ly)
+        dx, dy = lx / lxy, ly / lxy
+        relief = float(np.max(h) - np.min(h))
+        if relief <= 0.0:
+            return np.ones_like(h)
+        reach = relief / self._tan_el / c  # cells
+        n_steps = min(48, max(1, int(math.ceil(reach))))
+        stride = max(1.0, reach / n_steps)
+        soft = 0.4 * self.spacing
+        occ = np.zeros_like(h)
+        mx, my = h.shape
+        for s in range(1, n_steps + 1):
+            dist = s * stride
+            sx, sy = int(round(dist * dx)), int(round(dist * dy))
+            if abs(sx) >= mx or abs(sy) >= my:
+                break
+            shifted = np.full_like(h, -np.inf)
+            xs_dst = slice(max(0, -sx), mx - max(0, sx))
+            xs_src = slice(max(0, sx), mx - max(0, -sx))
+            ys_dst = slice(max(0, -sy), my - max(0, sy))
+            ys_src = slice(max(0, sy), my - max(0, -sy))
+            shifted[xs_dst, ys_dst] = h[xs_src, ys_src]
+            rise = math.hypot(sx, sy) * c * self._tan_el
+            np.maximum(occ, shifted - h - rise, out=occ)
+        shadow = np.clip(occ / soft, 0.0, 1.0)
+        shadow = ndimage.gaussian_filter(shadow, 0.5 * self.ppp)
+        return (1.0 - 0.7 * shadow).astype(np.float32)
+
+    def _occlusion(self, h: np.ndarray) -> np.ndarray:
+        """Ambient-occlusion factor (mx, my) in [0.6, 1]: darker where a point lies below its neighbourhood."""
+        blur = ndimage.gaussian_filter(h, 1.5 * self.ppp, mode="nearest")
+        occ = np.clip((blur - h) / self.spacing, 0.0, 1.0)
+        return (1.0 - 0.4 * occ).astype(np.float32)
+
+    def _water_layers(self, x: np.ndarray) -> np.ndarray:
+        """Water column thickness (map grid) in particle layers, smoothed."""
+        mx, my = self.mshape
+        g = np.floor((x[:, :2] - self.m0) / self.cell).astype(np.int64)
+        ok = (g[:, 0] >= 0) & (g[:, 0] < mx) & (g[:, 1] >= 0) & (g[:, 1] < my)
+        cnt = np.bincount(g[ok, 0] * my + g[ok, 1], minlength=mx * my).reshape(mx, my).astype(np.float32)
+        return ndimage.gaussian_filter(cnt * float(self.ppp) ** 2, self.sigma)
+
+    # ------------------------------------------------------------------------------------------------ overlays
+    def _line_width(self) -> int:
+        return max(1, round(min(self.width, self.height) / 190))
+
+    def _draw_block_frame(self, img: Image.Image) -> None:
+        lo = self.world_to_pixel(self.lo[:2])
+        hi = self.world_to_pixel(self.hi[:2])
+        ImageDraw.Draw(img).rectangle([lo[0] - 1, hi[1] - 1, hi[0], lo[1]], outline=(70, 80, 95), width=1)
+
+    def _contours(self, mask: np.ndarray) -> list[np.ndarray]:
+        """Target contours at 0.5 as image-space polylines [(m, 2) (col, row)], cached per mask."""
+        if mask.ndim != 2 or mask.size == 0:
+            return []
+        key = (mask.shape, mask.dtype.str)
+        raw = mask.tobytes()
+        if self._contour_cache is not None and self._contour_cache[0] == key and self._contour_cache[1] == raw:
+            return self._contour_cache[2]
+        ny, nx = mask.shape
+        padded = np.pad(np.nan_to_num(mask, nan=0.0), 1, mode="constant")
+        lines = []
+        ext = self.hi[:2] - self.lo[:2]
+        for cnt in measure.find_contours(padded, 0.5):
+            # (row, col) in the padded mask -> world (x, y): cell (r, c) centre at lo + (c + 0.5, r + 0.5) * size.
+            x = self.lo[0] + (cnt[:, 1] - 1 + 0.5) * ext[0] / nx
+            y = self.lo[1] + (cnt[:, 0] - 1 + 0.5) * ext[1] / ny
+            lines.append(self.world_to_pixel(np.stack([x, y], axis=-1)))
+        self._contour_cache = (key, raw, lines)
+        return lines
+
+    def _draw_target(self, img: Image.Image, mask: np.ndarray) -> None:
+        draw = ImageDraw.Draw(img)
+        lw = self._line_width()
+        lines = self._contours(mask)
+        for width, colour in ((lw + 2, _HALO_RGB), (lw, _TARGET_RGB)):
+            for pts in lines:
+                if len(pts) > 1:
+                    draw.line([tuple(p) for p in pts.tolist()], fill=colour, width=width, joint="curve")
+
+    def _draw_emitters(self, img: Image.Image, xy: np.ndarray, power: np.ndarray) -> Image.Image:
+        if xy.shape[0] == 0:
+            return img
+        pix = self.world_to_pixel(xy)
+        r = max(4.0, min(self.width, self.height) / 38.0)
+        lw = self._line_width()
+        overlay = Image.new("RGBA", img.size, (0, 0, 0, 0))
+        glow = ImageDraw.Draw(overlay)
+        for (cx, cy), p in zip(pix.tolist(), power.tolist(), strict=True):
+            cx = min(max(cx, 0.0), self.width - 1.0)
+            cy = min(max(cy, 0.0), self.height - 1.0)
+            if p > 0.0:
+                for k, a in ((2.4, 40), (1.7, 70)):
+                    glow.ellipse([cx - k * r, cy - k * r, cx + k * r, cy + k * r], fill=(255, 90, 30, int(a * p)))
+        img = Image.alpha_composite(img.convert("RGBA"), overlay).convert("RGB")
+        draw = ImageDraw.Draw(img)
+        for (cx, cy), p in zip(pix.tolist(), power.tolist(), strict=True):
+            outside = not (0.0 <= cx < self.width and 0.0 <= cy < self.height)
+            cx = min(max(cx, 0.0), self.width - 1.0)
+            cy = min(max(cy, 0.0), self.height - 1.0)
+            fill = tuple(int(round(v)) for v in (np.array([140, 140, 145]) * (1 - p) + np.array([235, 40, 20]) * p))
+            box = [cx - r, cy - r, cx + r, cy + r]
+            if outside:
+                draw.ellipse(box, outline=fill, width=lw + 1)
+            else:
+                draw.ellipse(box, fill=fill, outline=(20, 20, 25), width=lw)
+                rr = 0.35 * r
+                draw.ellipse([cx - rr, cy - rr, cx + rr, cy + rr], fill=(40, 40, 45))  # nozzle
+        return img
+
+    def _draw_legend(self, img: Image.Image, depth_scale: float, name: str) -> None:
+        """Depth colour bar (0 .. 2x target depth) with the target depth marked, in the lower margin."""
+        lo = self.world_to_pixel(self.lo[:2])
+        hi = self.world_to_pixel(self.hi[:2])
+        margin_px = self.height - lo[1]
+        bar_h = max(4, round(self.height / 70))
+        if margin_px < bar_h + 6:
+            return
+        x0, x1 = int(round(hi[0] - 0.4 * (hi[0] - lo[0]))), int(round(hi[0]))
+        y0 = int(round(lo[1] + 0.5 * (margin_px - bar_h) - 0.2 * margin_px))
+        y0 = max(y0, int(lo[1]) + 3)
+        ramp = _albedo_ramp(np.linspace(0.0, 2.0, max(x1 - x0, 2), dtype=np.float32))
+        bar = np.broadcast_to((ramp * 255).astype(np.uint8)[None], (bar_h, ramp.shape[0], 3))
+        img.paste(Image.fromarray(np.ascontiguousarray(bar)), (x0, y0))
+        draw = ImageDraw.Draw(img)
+        xm = 0.5 * (x0 + x1)
+        draw.line([(xm, y0 - 2), (xm, y0 + bar_h + 1)], fill=_TARGET_RGB, width=2)
+        label = f"{name} {depth_scale * 1000:.1f} mm"
+        draw.text((x0 - 4, y0 + 0.5 * bar_h), label, fill=(200, 205, 215), font=self._font, anchor="rm")
+
+    def _draw_text(self, img: Image.Image, text: str) -> None:
+        draw = ImageDraw.Draw(img, "RGBA")
+        pos = (6, 5)
+        box = draw.multiline_textbbox(pos, text, font=self._font, spacing=2)
+        draw.rectangle([box[0] - 3, box[1] - 2, box[2] + 3, box[3] + 3], fill=(0, 0, 0, 140))
+        draw.multiline_text(pos, text, fill=(235, 238, 245), font=self._font, spacing=2)
+
+
+def _albedo_ramp(u: np.ndarray) -> np.ndarray:
+    """Ice colour (..., 3) at carved depth u = depth / target depth: top at 0, target colour at 1, deep at >= 2."""
+    u = np.asarray(u, np.float32)[..., None]
+    a, b = np.clip(u, 0.0, 1.0), np.clip(u - 1.0, 0.0, 1.0)
+    return ((_ICE_TOP * (1 - a) + _ICE_TARGET * a) * (1 - b) + _ICE_DEEP * b).astype(np.float32)
+
+
+def _ice_selection(media: np.ndarray, active: np.ndarray) -> np.ndarray:
+    return (np.asarray(media).reshape(-1) == _ICE) & np.asarray(active).reshape(-1).astype(bool)
+
+
+def _load_font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
+    """Pillow's bundled font at ``size`` px (needs FreeType), else its fixed bitmap font."""
+    try:
+        return ImageFont.load_default(size=size)
+    except (TypeError, OSError, ImportError):  # old Pillow or no FreeType
+        return ImageFont.load_default()

@@ -1,0 +1,210 @@
+"""IceCarve-v0: the Gymnasium contract, reproducibility, errors, reward terms and the carving mechanics."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import icecarve_env  # noqa: F401  (registers IceCarve-v0)
+from icecarve_env.env import IceCarveEnv
+
+#: A small task for the SPH presets so that a CPU runs a few steps in seconds (same step for all of them).
+SMALL_SPH = dict(block_size=(0.03, 0.03, 0.01), step_duration=0.005, target_min_stroke=0.006)
+
+
+def _make(device, **kw):
+    kw.setdefault("target", "L")
+    return gym.make("IceCarve-v0", device=device, **kw)
+
+
+def test_registered_without_import(device):
+    """gym.make("icecarve_env:IceCarve-v0") imports the package itself and builds the env."""
+    env = gym.make("icecarve_env:IceCarve-v0", device=device, target="O")
+    assert env.spec.max_episode_steps == icecarve_env.DEFAULT_MAX_EPISODE_STEPS
+    env.close()
+
+
+def test_gymnasium_check_env_surface_flux(device):
+    """Gymnasium's env checker passes for the CPU-friendly surface-flux preset, dict and flat observations."""
+    from gymnasium.utils.env_checker import check_env
+
+    for mode in ("dict", "flat"):
+        env = IceCarveEnv(preset="surface_flux", target="random", obs_mode=mode, device=device)
+        check_env(env, skip_render_check=True)
+
+
+@pytest.mark.parametrize("preset", ["sph_air", "sph_air_convection", "paper"])
+def test_gymnasium_check_env_sph_presets(device, preset):
+    """Gymnasium's env checker passes for the SPH presets on a small block (the reference level is GPU-sized)."""
+    from gymnasium.utils.env_checker import check_env
+
+    env = IceCarveEnv(preset=preset, target="square", device=device, **SMALL_SPH)
+    check_env(env, skip_render_check=True)
+
+
+def test_sb3_check_env(device):
+    """stable-baselines3's env checker accepts the env (dict for MultiInputPolicy, and flat)."""
+    from stable_baselines3.common.env_checker import check_env
+
+    for mode in ("dict", "flat"):
+        check_env(IceCarveEnv(target="random", obs_mode=mode, device=device), warn=True)
+
+
+def test_seeded_rollouts_reproduce(device):
+    """Same seed + same actions give identical observations, rewards and infos on the CPU."""
+    def rollout(seed):
+        env = _make(device, target="random")
+        obs, _ = env.reset(seed=seed)
+        env.action_space.seed(seed)
+        out = [obs["depth"].copy(), obs["emitters"].copy()]
+        for _ in range(6):
+            obs, r, term, trunc, info = env.step(env.action_space.sample())
+            out += [obs["depth"].copy(), obs["emitters"].copy(), r, info["score"], info["target"]]
+        return out
+
+    a, b, c = rollout(3), rollout(3), rollout(4)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert any(not np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_observations_are_fresh_and_in_space(device):
+    """Each observation is a new array inside the declared space; mutating it does not touch the env."""
+    env = _make(device)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    obs["depth"][:] = 0.9
+    obs2, *_ = env.step(np.zeros(3, dtype=np.float32))
+    assert env.observation_space.contains(obs2) and obs2["depth"].max() < 0.9
+    assert obs2["target"].max() == pytest.approx(1.0, abs=0.05) and obs2["target"].dtype == np.float32
+
+
+@pytest.mark.parametrize("action, match", [
+    (np.array([0.0, np.nan, 0.0]), "NaN"),
+    (np.zeros(4), "shape"),
+    (np.array([0.0, 0.0, 1.5]), r"\[-1, 1\]"),
+    ("left", "numeric"),
+])
+def test_bad_actions_raise(device, action, match):
+    """NaN, wrongly shaped, out-of-space and non-numeric actions raise ValueError naming the problem."""
+    env = _make(device)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+def test_bad_keywords_raise(device):
+    """Unknown presets, targets and keywords raise ValueError listing the valid ones."""
+    with pytest.raises(ValueError, match="surface_flux"):
+        gym.make("IceCarve-v0", preset="ultra", device=device)
+    with pytest.raises(ValueError, match="circle"):
+        gym.make("IceCarve-v0", target="hexagram", device=device)
+    with pytest.raises(ValueError, match="block_size"):
+        gym.make("IceCarve-v0", blok_size=(0.1, 0.1, 0.02), device=device)
+    with pytest.raises(ValueError, match="map_resolution"):
+        gym.make("IceCarve-v0", map_resolution=500, device=device)
+    with pytest.raises(ValueError, match="render_mode"):
+        IceCarveEnv(render_mode="human", device=device)
+    env = _make(device)
+    with pytest.raises(ValueError, match="target"):
+        env.reset(seed=0, options={"taget": "A"})
+
+
+def test_reward_terms_add_up_and_info_keys(device):
+    """The reward equals the sum of its named terms; info carries every documented quantity."""
+    env = _make(device)
+    env.reset(seed=1)
+    for k in range(5):
+        _, r, _, _, info = env.step(np.array([0.3, -0.2, 1.0 if k % 2 else -1.0], dtype=np.float32))
+        assert isinstance(r, float)
+        assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+        assert set(info["reward_terms"]) == {"score_progress", "energy", "off_target"}
+        for key in ("score", "iou", "depth_error", "melted_mass", "heat_injected", "sim_time", "unstable"):
+            assert np.isfinite(info[key])
+        assert 0.0 <= info["score"] <= 1.0 and 0.0 <= info["iou"] <= 1.0
+    assert info["heat_injected"] > 0 and info["sim_time"] == pytest.approx(5 * env.unwrapped.cfg.step_duration)
+
+
+def _hold(env, xy, steps, power=1.0):
+    """Drive emitter 0 to xy (block coordinates in [0, 1]) at power 0, then hold it there at `power`.
+
+    Returns the info of the last held step (None if steps == 0)."""
+    u = env.unwrapped
+    lo, hi = np.array(u._block_lo[:2]), np.array(u._block_hi[:2])
+    goal = lo + np.asarray(xy) * (hi - lo)
+    for _ in range(60):
+        delta = goal - u._emitter_xy[0]
+        if np.linalg.norm(delta) < 1e-4:
+            break
+        a = np.clip(delta / (u.cfg.max_emitter_speed * u.cfg.step_duration), -1, 1)
+        env.step(np.array([a[0], a[1], -1.0], dtype=np.float32))
+    info = None
+    for _ in range(steps):
+        _, _, _, _, info = env.step(np.array([0.0, 0.0, 2 * power - 1], dtype=np.float32))
+    return info
+
+
+def test_heater_on_target_raises_score_and_off_target_lowers_it(device):
+    """A heater held over the target's stroke raises the score; one held off the target lowers it."""
+    from scipy.ndimage import distance_transform_edt
+
+    env = _make(device, target="ring")
+    env.reset(seed=0)
+    mask = env.unwrapped._target_mask
+    iy, ix = np.unravel_index(np.argmax(distance_transform_edt(mask > 0.5)), mask.shape)  # middle of the stroke
+    on = ((ix + 0.5) / mask.shape[1], (iy + 0.5) / mask.shape[0])
+    _hold(env, on, 0)
+    score_before = env.unwrapped._score
+    info_on = _hold(env, on, 6)
+    assert info_on["score"] > score_before + 0.005, info_on["score"]
+    assert info_on["reward_terms"]["score_progress"] > 0
+    # Carve on target, then heat the ring's empty centre: the score falls and the off-target term bites.
+    info_off = _hold(env, (0.5, 0.5), 6)
+    assert info_off["score"] < info_on["score"] - 0.005, (info_on["score"], info_off["score"])
+    assert info_off["reward_terms"]["off_target"] < 0
+
+
+def test_unstable_episode_is_truncated_with_last_finite_observation(device):
+    """A NaN planted in the simulator ends the episode: truncated, info['unstable'], no NaN in obs or reward."""
+    env = _make(device)
+    obs0, _ = env.reset(seed=0)
+    obs1, *_ = env.step(np.zeros(3, dtype=np.float32))
+    s = env.unwrapped.sim
+    e = s.state.particle_enthalpy.numpy()
+    e[10] = np.nan
+    s.state.particle_enthalpy.assign(e)
+    obs2, r, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+    assert trunc and not term and info["unstable"] and r == 0.0
+    for k in obs1:
+        np.testing.assert_array_equal(obs2[k], obs1[k])
+    assert all(np.isfinite(v) for v in (info["score"], info["iou"], info["depth_error"]))
+
+
+def test_multi_input_policy_trains_on_the_dict_observation(device):
+    """SB3's PPO with MultiInputPolicy takes the dict observation as is (a few updates run end to end)."""
+    from stable_baselines3 import PPO
+
+    env = _make(device, target="random", max_episode_steps=16)
+    model = PPO("MultiInputPolicy", env, n_steps=16, batch_size=8, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=32)
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+
+
+def test_rgb_render_and_record_video(device, tmp_path):
+    """render() gives an RGB frame; RecordVideo writes a video file of a short episode."""
+    from gymnasium.wrappers import RecordVideo
+
+    env = _make(device, render_mode="rgb_array", max_episode_steps=5)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 5
+    venv = RecordVideo(env, video_folder=str(tmp_path), episode_trigger=lambda ep: True, disable_logger=True)
+    venv.reset(seed=0)
+    done = False
+    while not done:
+        _, _, term, trunc, _ = venv.step(np.array([0.5, 0.5, 1.0], dtype=np.float32))
+        done = term or trunc
+    venv.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
