@@ -8,7 +8,7 @@ from gymnasium.envs.registration import register
 from .config import EnvConfig, RewardWeights
 
 #: Default episode length (env steps) at registration; override with gym.make(..., max_episode_steps=N).
-DEFAULT_MAX_EPISODE_STEPS = 200
+DEFAULT_MAX_EPISODE_STEPS = 400
 
 register(id="IceCarve-v0", entry_point="icecarve_env.env:IceCarveEnv", max_episode_steps=DEFAULT_MAX_EPISODE_STEPS)
 

@@ -60,7 +60,7 @@ class IceCarveEnv(gym.Env):
 
     ## Episode End
     ``terminated`` when the score reaches ``score_threshold`` or the ice is gone; truncation by
-    ``max_episode_steps`` (TimeLimit, 200 by default at registration). If the simulation becomes unstable the
+    ``max_episode_steps`` (TimeLimit, 400 by default at registration). If the simulation becomes unstable the
     episode ends with ``truncated=True``, the last finite observation and ``info["unstable"] = True``.
 
     ## Info

@@ -208,3 +208,33 @@ def test_rgb_render_and_record_video(device, tmp_path):
     venv.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+def test_emitters_cannot_leave_the_work_area(device):
+    """Full-speed actions toward a corner stop every emitter at the block's edge."""
+    env = _make(device, n_emitters=2)
+    env.reset(seed=0)
+    u = env.unwrapped
+    for _ in range(30):
+        obs, *_ = env.step(np.array([1, 1, -1, -1, -1, -1], dtype=np.float32))
+    np.testing.assert_allclose(u._emitter_xy[0], u._block_hi[:2])
+    np.testing.assert_allclose(u._emitter_xy[1], u._block_lo[:2])
+    np.testing.assert_allclose(obs["emitters"], [1, 1, -1, -1, -1, -1])
+
+
+def test_default_footprint_is_narrower_than_the_glyph_strokes(device):
+    """The default task's heated footprint (carved width after a dwell) is narrower than every letter's stroke."""
+    from icecarve_env.targets import LETTERS, make_target, stroke_width_cells
+
+    env = _make(device, target="O")
+    env.reset(seed=0)
+    _hold(env, (0.5, 0.5), 0)
+    _hold(env, (0.5, 0.5), 8)
+    carved = env.unwrapped._carved
+    half = carved >= 0.5 * carved.max()
+    footprint = 2.0 * np.sqrt(half.sum() / np.pi)  # diameter [cells] of the half-depth area
+    u = env.unwrapped
+    strokes = [stroke_width_cells(make_target(c, u.cfg.resolution, min_stroke=u._min_stroke_cells)[0])
+               for c in LETTERS if c.isupper()]
+    assert carved.max() > 0.5 * u.cfg.target_depth
+    assert footprint < min(strokes), (footprint, min(strokes))
