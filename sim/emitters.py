@@ -134,11 +134,17 @@ def surface_flux_heat(
     medium: wp.array[wp.int32],
     active: wp.array[wp.int32],
     volume: wp.array[float],
+    ice_fraction: wp.array[float],
     # State in/out (own slot):
     enthalpy: wp.array[float],
     ledger: wp.array2d[wp.float64],
 ):
-    """Surface-flux model: jet and ambient heat flux into exposed ice (and resting water) particles."""
+    """Surface-flux model: jet and ambient heat flux into exposed ice (and resting water) particles.
+
+    A draining particle (ice fraction r < 1) keeps the exposed area of its full cell: its surface recedes inside
+    the cell rather than shrinking, so the last of it melts in finite time. Its neighbours' exposure grows as
+    its volume (which weights the colour gradient) shrinks.
+    """
     i = wp.tid()
     mi = medium[i]
     if active[i] == 0 or (mi != ICE and mi != WATER):
@@ -150,7 +156,7 @@ def surface_flux_heat(
         if medium[j] != AIR and active[j] != 0:
             g += cubic_grad(min_image(xi - x[j], length, periodic), h) * volume[j]
     gl = wp.length(g)
-    area = volume[i] * gl / kappa
+    area = volume[i] / wp.max(ice_fraction[i], 0.05) * gl / kappa
     if area <= 1.0e-6 * volume[i] / h:
         return
     normal = -g / gl

@@ -76,8 +76,8 @@ def measure_top(block: DepthBlock, spacing: float, body, x, medium, active, liqu
     return block.top.numpy().astype(np.float64)
 
 
-# Ledger sums: 0 total enthalpy (active + drained) [J], 1 drained enthalpy [J], 2 liquid mass of the water
-# substance sum m f [kg], 3 drained mass [kg]
+# Ledger sums: 0 total enthalpy (present + drained) [J], 1 drained enthalpy [J], 2 melted mass of the water
+# substance sum m f [kg], 3 drained mass: melt water m (1 - r) plus slivers that broke off [kg]
 N_SUMS = 4
 
 
@@ -90,6 +90,8 @@ def ledger_sums(
     world: wp.array[wp.int32],
     # State in:
     enthalpy: wp.array[float],
+    drained_enthalpy: wp.array[float],
+    ice_fraction: wp.array[float],
     liquid_fraction: wp.array[float],
     active: wp.array[wp.int32],
     # Out:
@@ -99,10 +101,12 @@ def ledger_sums(
     if body[i] == WALL_BODY:
         return
     w = world[i]
-    e = wp.float64(enthalpy[i])
-    wp.atomic_add(sums, w, 0, e)
+    ed = wp.float64(drained_enthalpy[i])
+    wp.atomic_add(sums, w, 0, wp.float64(enthalpy[i]) + ed)
+    wp.atomic_add(sums, w, 1, ed)
     if latent[i] > 0.0:
         wp.atomic_add(sums, w, 2, wp.float64(mass[i] * liquid_fraction[i]))
-    if active[i] == 0:
-        wp.atomic_add(sums, w, 1, e)
-        wp.atomic_add(sums, w, 3, wp.float64(mass[i]))
+        if active[i] == 0:
+            wp.atomic_add(sums, w, 3, wp.float64(mass[i]))
+        else:
+            wp.atomic_add(sums, w, 3, wp.float64(mass[i] * (1.0 - ice_fraction[i])))

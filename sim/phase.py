@@ -10,7 +10,8 @@ band and latent heat L (all per particle, already divided by the thermal factor 
 
 Media without latent heat (air, solids) have L = 0 and C_lo = C_hi, so T = E / C everywhere.
 The medium flips ICE -> WATER only when f reaches 1 and WATER -> ICE only when f returns to 0: the
-whole latent band lies between the two switches, so a particle cannot chatter between phases.
+whole latent band lies between the two switches, so a particle cannot chatter between phases. With melt
+water drained, the liquid leaves as it forms instead (:func:`drain_melt`).
 """
 
 from __future__ import annotations
@@ -53,6 +54,26 @@ def temperature_to_enthalpy(t: float, c_lo: float, c_hi: float, latent: float, l
     return 0.0
 
 
+#: Below this fraction of its mass a draining particle is gone: the last sliver (at 0 C, e = 0) breaks off
+#: with the melt water. Its heat exchange shrinks with its mass (for a stable explicit step), so without
+#: this cut-off the final melt would only approach completion exponentially.
+MIN_ICE_FRACTION = wp.constant(0.05)
+
+
+@wp.func
+def drain_melt(e: float, latent_eff: float, r: float):
+    """Drained mode (Sec 5): the liquid part of a melting particle leaves at once.
+
+    A particle holding the fraction r of its original mass, with enthalpy e > 0 (inside or above the
+    latent band of its remaining mass, latent_eff = r L), loses its liquid mass fraction min(e / latent_eff, 1)
+    together with that liquid's enthalpy e; the remaining ice sits at 0 C (e = 0). Returns (new r, drained
+    enthalpy [J]). Melt water that has left can no longer refreeze, so a carved surface stays carved.
+    """
+    if e >= latent_eff:
+        return wp.vec2(0.0, e)
+    return wp.vec2(r * (1.0 - e / latent_eff), e)
+
+
 @wp.kernel
 def update_phase(
     # Model:
@@ -62,9 +83,10 @@ def update_phase(
     mass: wp.array[float],
     mat_rest_density: wp.array[float],
     drain: int,
-    # State in:
-    enthalpy: wp.array[float],
     # State in/out (own slot only):
+    enthalpy: wp.array[float],
+    ice_fraction: wp.array[float],
+    drained_enthalpy: wp.array[float],
     medium: wp.array[wp.int32],
     active: wp.array[wp.int32],
     volume: wp.array[float],
@@ -72,22 +94,43 @@ def update_phase(
     temperature: wp.array[float],
     liquid_fraction: wp.array[float],
 ):
-    """Temperature and liquid fraction from enthalpy; ICE -> WATER (or drained) at f = 1, WATER -> ICE at f = 0."""
+    """Temperature and liquid fraction from enthalpy, and the phase switches.
+
+    With melt water kept as particles: ICE -> WATER at f = 1, WATER -> ICE at f = 0. With melt water drained:
+    liquid leaves as it forms (:func:`drain_melt`); the particle's capacities, latent heat and heat-exchange
+    volume shrink with its remaining mass fraction r (so its explicit heat step stays stable), and its reported
+    liquid fraction is the melted fraction 1 - r of its original mass.
+    """
     i = wp.tid()
     e = enthalpy[i]
     lat = latent[i]
-    temperature[i] = enthalpy_to_temperature(e, c_lo[i], c_hi[i], lat)
-    f = enthalpy_to_liquid_fraction(e, lat)
-    liquid_fraction[i] = f
-    if active[i] == 0 or lat <= 0.0:
+    r = ice_fraction[i]
+    if drain != 0 and active[i] != 0 and lat > 0.0 and medium[i] == ICE and e > 0.0:
+        out = drain_melt(e, lat * r, r)
+        r_new = out[0]
+        drained_enthalpy[i] = drained_enthalpy[i] + out[1]
+        e = 0.0
+        enthalpy[i] = e
+        volume[i] = volume[i] * r_new / r
+        ice_fraction[i] = r_new
+        r = r_new
+        if r < MIN_ICE_FRACTION:
+            active[i] = 0
+    if r <= 0.0 or (drain != 0 and active[i] == 0):
+        temperature[i] = 0.0
+        liquid_fraction[i] = 1.0 - r
+        return
+    temperature[i] = enthalpy_to_temperature(e, c_lo[i] * r, c_hi[i] * r, lat * r)
+    if drain != 0 and lat > 0.0:
+        liquid_fraction[i] = 1.0 - r
+    else:
+        liquid_fraction[i] = enthalpy_to_liquid_fraction(e, lat)
+    if active[i] == 0 or lat <= 0.0 or drain != 0:
         return
     m = medium[i]
     if m == ICE and e >= lat:
-        if drain != 0:
-            active[i] = 0
-        else:
-            medium[i] = WATER
-            volume[i] = mass[i] / mat_rest_density[WATER]
+        medium[i] = WATER
+        volume[i] = mass[i] / mat_rest_density[WATER]
     elif m == WATER and e <= 0.0:
         medium[i] = ICE
         volume[i] = mass[i] / mat_rest_density[ICE]

@@ -130,6 +130,8 @@ class Simulation:
         state.particle_liquid_fraction = f32(np.zeros(n))
         state.particle_medium = i32(medium)
         state.particle_active = i32(np.ones(n))
+        state.particle_ice_fraction = f32(np.ones(n))
+        state.particle_drained_enthalpy = f32(np.zeros(n))
         # Dynamics arrays exist only for scenes that move fluid (heat-only levels allocate none of them).
         nd = n if cfg.fluid_dynamics else 0
         state.particle_density = f32(np.array([mats[Material(m)].rest_density for m in medium])[:nd])
@@ -210,7 +212,8 @@ class Simulation:
         # Host copies of the initial state, so that reset() restores it without rebuilding the solver.
         self._initial_state = {name: getattr(state, name).numpy().copy() for name in (
             "particle_x", "particle_v", "particle_enthalpy", "particle_temperature", "particle_liquid_fraction",
-            "particle_medium", "particle_active", "particle_volume")}
+            "particle_medium", "particle_active", "particle_volume", "particle_ice_fraction",
+            "particle_drained_enthalpy")}
         self._initial_control = (self._emit_pos.copy(), self._emit_dir.copy(), self._emit_pow.copy())
         self.time = 0.0
         self.n_substeps = 0
@@ -385,7 +388,7 @@ class Simulation:
                               h, dt, m.particle_world, self._length, self._periodic, g.count, g.index,
                               self.control.emitter_position, self.control.emitter_direction,
                               self.control.emitter_power, s.particle_x, s.particle_temperature, s.particle_medium,
-                              s.particle_active, s.particle_volume],
+                              s.particle_active, s.particle_volume, s.particle_ice_fraction],
                       outputs=[s.particle_enthalpy, s.ledger], device=dev)
         # 5. Phase change (Sec 5): temperature and liquid fraction from enthalpy, melting, draining.
         self._update_phase()
@@ -414,7 +417,7 @@ class Simulation:
         wp.launch(phase.update_phase, m.n_particles,
                   inputs=[m.particle_heat_capacity_lo, m.particle_heat_capacity_hi, m.particle_latent,
                           m.particle_mass, m.mat_rest_density, int(self.config.melt_water == "drained"),
-                          s.particle_enthalpy],
+                          s.particle_enthalpy, s.particle_ice_fraction, s.particle_drained_enthalpy],
                   outputs=[s.particle_medium, s.particle_active, s.particle_volume, s.particle_temperature,
                            s.particle_liquid_fraction], device=self.device)
 
@@ -424,7 +427,8 @@ class Simulation:
         sums = wp.zeros((1, metrics.N_SUMS), dtype=wp.float64, device=self.device)
         wp.launch(metrics.ledger_sums, m.n_particles,
                   inputs=[m.particle_mass, m.particle_latent, m.particle_body, m.particle_world,
-                          s.particle_enthalpy, s.particle_liquid_fraction, s.particle_active],
+                          s.particle_enthalpy, s.particle_drained_enthalpy, s.particle_ice_fraction,
+                          s.particle_liquid_fraction, s.particle_active],
                   outputs=[sums], device=self.device)
         return sums.numpy()
 

@@ -105,6 +105,10 @@ class State:
     particle_medium: wp.array = None
     #: 1 = simulated, 0 = drained (melt water left the scene; mass and enthalpy still counted)
     particle_active: wp.array = None
+    #: drained mode: fraction of the particle's original mass still present as ice (1 otherwise)
+    particle_ice_fraction: wp.array = None
+    #: drained mode: enthalpy [J] that left with the particle's melt water (counted in the ledger)
+    particle_drained_enthalpy: wp.array = None
     #: SPH density [kg/m^3]
     particle_density: wp.array = None
     #: pressure [Pa] (Eq 3 / Eq 6)

@@ -62,8 +62,12 @@ def test_emitter_melts_and_drained_mass_and_energy_are_counted(device):
     led = s.energy_ledger()
     assert led["drained_mass"] > 0, "nothing melted"
     assert (~s.active()).sum() > 0
-    # Melted mass counts partly melted particles too, so it is at least the drained (fully melted) mass.
-    assert led["melted_mass"] >= led["drained_mass"] - 1e-9
+    # Drained melt water carries all the melted mass; on top of it, each vanished particle's last sliver
+    # (< 5% of its mass, unmelted) breaks off with it.
+    gone = (~s.active()).sum()
+    m_particle = 917.0 * s.config.spacing**3
+    assert led["melted_mass"] <= led["drained_mass"] + 1e-9
+    assert led["drained_mass"] - led["melted_mass"] <= 0.05 * m_particle * gone + 1e-9
     assert abs(led["balance_error"]) < 1e-3 * abs(led["heat_emitter"])
     d = s.depth_map()
     assert d.max() > 0.004 and d[2:4, 2:4].mean() > d[0, 0]  # deepest under the emitter, not at the corner

@@ -250,7 +250,7 @@ class _PhaseParticle:
             return wp.array(np.array([v], dtype=np.float32), dtype=float, device=device)
         self.arrays = {"c_lo": f32(self.c_lo), "c_hi": f32(self.c_hi), "latent": f32(self.lat), "mass": f32(self.mass),
                        "enthalpy": f32(0.0), "volume": f32(self.mass / ICE.rest_density), "temperature": f32(0.0),
-                       "liquid_fraction": f32(0.0)}
+                       "liquid_fraction": f32(0.0), "ice_fraction": f32(1.0), "drained": f32(0.0)}
         self.rest = wp.array(np.array([DEFAULT_MATERIALS[m].rest_density for m in Material], dtype=np.float32),
                              dtype=float, device=device)
         self.medium = wp.array(np.array([int(medium)], dtype=np.int32), dtype=wp.int32, device=device)
@@ -262,12 +262,14 @@ class _PhaseParticle:
         a = self.arrays
         a["enthalpy"].assign(np.array([e], dtype=np.float32))
         wp.launch(phase.update_phase, 1,
-                  inputs=[a["c_lo"], a["c_hi"], a["latent"], a["mass"], self.rest, self.drain, a["enthalpy"]],
+                  inputs=[a["c_lo"], a["c_hi"], a["latent"], a["mass"], self.rest, self.drain, a["enthalpy"],
+                          a["ice_fraction"], a["drained"]],
                   outputs=[self.medium, self.active, a["volume"], a["temperature"], a["liquid_fraction"]],
                   device=self.device)
         return {"e": float(a["enthalpy"].numpy()[0]), "T": float(a["temperature"].numpy()[0]),
                 "f": float(a["liquid_fraction"].numpy()[0]), "medium": int(self.medium.numpy()[0]),
-                "active": int(self.active.numpy()[0]), "volume": float(a["volume"].numpy()[0])}
+                "active": int(self.active.numpy()[0]), "volume": float(a["volume"].numpy()[0]),
+                "r": float(a["ice_fraction"].numpy()[0]), "drained": float(a["drained"].numpy()[0])}
 
     def enthalpy_from_state(self, st: dict) -> float:
         """Enthalpy [J] rebuilt from the observables (T, f): sensible heat of ice + latent + sensible of water."""
@@ -324,11 +326,22 @@ def test_phase_does_not_chatter(device):
 
 
 def test_phase_drain_keeps_mass_and_energy(device):
-    """In drained mode a particle leaves only when fully melted, keeping its enthalpy for the ledger."""
+    """In drained mode melt water leaves as it forms: the mass and enthalpy that leave are counted, none refreezes."""
     p = _PhaseParticle(device, Material.ICE, drain=True)
-    assert p.set(0.999 * p.lat)["active"] == 1
-    st = p.set(1.0001 * p.lat)
-    assert st["active"] == 0 and st["e"] == pytest.approx(1.0001 * p.lat, rel=1e-6) and st["f"] == 1.0
+    st = p.set(0.25 * p.lat)  # a quarter melts and drains; the rest is ice at 0 C
+    assert st["active"] == 1 and st["e"] == 0.0 and st["T"] == 0.0
+    assert st["r"] == pytest.approx(0.75, rel=1e-6) and st["f"] == pytest.approx(0.25, rel=1e-6)
+    assert st["drained"] == pytest.approx(0.25 * p.lat, rel=1e-6)
+    v_full = p.mass / ICE.rest_density
+    assert st["volume"] == pytest.approx(0.75 * v_full, rel=1e-5)  # exchanges heat as the ice that is left
+    st = p.set(-0.1 * p.c_lo)  # cooling afterwards: the remaining 3/4 cools, the drained part cannot refreeze
+    assert st["f"] == pytest.approx(0.25, rel=1e-6) and st["T"] == pytest.approx(-0.1 / 0.75, rel=1e-5)
+    st = p.set(2.0 * p.lat)  # more than the remaining latent heat: the rest leaves, with all its enthalpy
+    assert st["active"] == 0 and st["r"] == 0.0 and st["f"] == 1.0 and st["e"] == 0.0
+    assert st["drained"] == pytest.approx(0.25 * p.lat + 2.0 * p.lat, rel=1e-6)
+    q = _PhaseParticle(device, Material.ICE, drain=True)
+    st = q.set(0.97 * q.lat)  # below 5% of its mass left, the sliver breaks off (at 0 C, e = 0)
+    assert st["active"] == 0 and st["r"] == pytest.approx(0.03, rel=1e-4) and st["f"] == pytest.approx(0.97, rel=1e-5)
 
 
 PHASE_F = 100.0
