@@ -6,10 +6,22 @@ from pathlib import Path
 import numpy as np
 
 
-def test_readme_example_runs():
-    """Executes the README's Python block and checks what it claims to return."""
+def _blocks() -> list[str]:
     text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    return re.findall(r"```python\n(.*?)```", text, re.S)
+
+
+def test_readme_env_example_runs(device):
+    """Executes the README's IceCarve-v0 block: make, reset, step and render work as shown."""
+    code = next(b for b in _blocks() if "IceCarve-v0" in b)
+    ns: dict = {}
+    exec(compile(code, "README.md", "exec"), ns)  # noqa: S102 - our own documentation
+    assert ns["frame"].shape == (384, 384, 3) and ns["env"].observation_space.contains(ns["obs"])
+
+
+def test_readme_example_runs():
+    """Executes the README's simulator block and checks what it claims to return."""
+    code = next(b for b in _blocks() if b.startswith("import sim"))
     ns: dict = {}
     exec(compile(code, "README.md", "exec"), ns)  # noqa: S102 - our own documentation
     s = ns["s"]
