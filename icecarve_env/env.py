@@ -201,7 +201,8 @@ class IceCarveEnv(gym.Env):
                              self._target_sum)
         self._score, self._off = score, off
         reward = float(sum(terms.values()))
-        ice_gone = ledger["melted_mass"] >= 0.999 * self._ice_mass
+        # Drained mass also counts the last unmelted slivers that break off with the melt water.
+        ice_gone = max(ledger["melted_mass"], ledger["drained_mass"]) >= 0.999 * self._ice_mass
         terminated = bool(score >= self.cfg.score_threshold or ice_gone)
         obs = self._observation()
         self._last_obs = obs

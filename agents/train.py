@@ -1,0 +1,402 @@
+"""Train a PPO (or SAC) agent on IceCarve-v0 with Stable-Baselines3: one script, read top to bottom.
+
+    python -m agents.train --algo ppo --targets square --timesteps 20000 --n-envs 2 --log-dir runs/ppo_square
+
+The steps below follow each other in ``main``: arguments -> hyperparameters (``agents/hyperparams/{algo}.yml``,
+rl-baselines3-zoo's format, the ``IceCarve-v0`` entry; CLI flags override it) -> environments (``--n-envs`` > 1:
+``SubprocVecEnv`` with the ``spawn`` start method) -> model (new, or ``--resume`` from a checkpoint) -> callbacks
+(TensorBoard score/IoU, checkpoints, evaluation) -> learn (with a progress bar) -> save -> final seeded evaluation
+(optionally against the random policy, ``--compare-random``) -> learning-curve plot.
+
+Everything goes into ``--log-dir``:
+
+- ``tb/``: TensorBoard logs (``tensorboard --logdir <log-dir>/tb``), with ``rollout/ep_score_mean``,
+  ``rollout/ep_iou_mean`` and ``eval/score`` / ``eval/iou`` next to SB3's own curves;
+- ``monitor/``: SB3 ``Monitor`` files of the training and evaluation envs (return, length, score, IoU, target);
+- ``episodes.csv``: every finished training episode with the timestep it ended at (appended to on resume);
+- ``checkpoints/{algo}_{steps}_steps.zip``: every ``--checkpoint-freq`` timesteps;
+- ``eval/``: EvalCallback's ``evaluations.npz`` and ``best_model.zip``; ``eval.csv``: timesteps, return, score, IoU;
+- ``final_model.zip``, ``final_eval.csv`` (policy, target, episodes, score_mean, ...), ``learning_curve.png``,
+  ``config.yml`` (the resolved arguments and hyperparameters).
+
+``--timesteps`` is the run's total budget: a resumed run trains what the checkpoint has left of it.
+Only the environment's public interface is used: ``gym.make``, its spaces, ``reset`` / ``step`` and ``info``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as dt
+import os
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+ENV_ID = "icecarve_env:IceCarve-v0"  # "module:id" imports icecarve_env (and registers the env) in every process
+HP_KEY = "IceCarve-v0"  # the entry read from the hyperparameter files
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+ALGOS = {"ppo": PPO, "sac": SAC}
+INFO_KEYWORDS = ("score", "iou", "target")  # episode-end info written by Monitor next to return and length
+#: Keys of the zoo format that configure the run rather than the algorithm (handled here, not passed to it).
+RUN_KEYS = ("n_envs", "n_timesteps", "policy", "env_kwargs", "monitor_kwargs")
+#: Zoo keys this script does not implement (use rl_zoo3.train for them).
+ZOO_ONLY_KEYS = ("normalize", "frame_stack", "env_wrapper", "vec_env_wrapper", "callback")
+CSV_FIELDS = ["policy", "target", "episodes", "score_mean", "score_std", "iou_mean", "return_mean", "timesteps",
+              "wall_s", "machine", "date"]
+
+
+# 1. Arguments ----------------------------------------------------------------------------------------------------
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """Command-line flags; those left at None take their value from the hyperparameter file."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--algo", choices=sorted(ALGOS), default="ppo")
+    p.add_argument("--hyperparams", type=Path, default=None,
+                   help="zoo-format yaml; default agents/hyperparams/{algo}.yml (its IceCarve-v0 entry)")
+    p.add_argument("--params", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="override algorithm hyperparameters, e.g. n_steps=64 gamma=0.98 (values parsed as yaml)")
+    p.add_argument("--preset", default=None, help="simulator preset (default: the yaml's, else surface_flux)")
+    p.add_argument("--targets", nargs="+", default=None,
+                   help="target specs; each reset draws one, e.g. 'square circle' or 'random_shape' "
+                        "(default: the yaml's env_kwargs.target)")
+    p.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: the yaml's, else 100)")
+    p.add_argument("--obs-mode", choices=["dict", "flat"], default=None,
+                   help="dict -> MultiInputPolicy, flat -> MlpPolicy (default: the yaml's, else dict)")
+    p.add_argument("--timesteps", type=int, default=None, help="total budget (default: the yaml's n_timesteps)")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs; > 1 runs them in spawned subprocesses")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="torch device of the policy (SB3)")
+    p.add_argument("--sim-device", default=None, help="Warp device of the simulator (default: Warp's)")
+    p.add_argument("--log-dir", type=Path, default=Path("runs/icecarve"))
+    p.add_argument("--checkpoint-freq", type=int, default=5000, help="timesteps between checkpoints (0: none)")
+    p.add_argument("--eval-freq", type=int, default=2000, help="timesteps between evaluations (0: none)")
+    p.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation and in the final one")
+    p.add_argument("--compare-random", action="store_true",
+                   help="also evaluate the random policy on the final evaluation's seeded episodes")
+    p.add_argument("--resume", type=Path, default=None, help="model .zip to continue training from")
+    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True)
+    return p.parse_args(argv)
+
+
+# 2. Hyperparameters -----------------------------------------------------------------------------------------------
+def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Reads the zoo-format entry and applies the CLI overrides.
+
+    Returns:
+        ``(run, algo_kwargs)``: ``run`` holds n_envs, n_timesteps, policy and env_kwargs (with ``targets``, the list
+        of target specs, in place of ``target``); ``algo_kwargs`` go to the SB3 algorithm's constructor.
+    """
+    path = args.hyperparams or HYPERPARAMS_DIR / f"{args.algo}.yml"
+    with open(path) as f:
+        entry = dict(yaml.safe_load(f)[HP_KEY])
+    unsupported = [k for k in ZOO_ONLY_KEYS if k in entry]
+    if unsupported:
+        raise ValueError(f"{path}: {unsupported} are not implemented by agents/train.py (use rl_zoo3.train)")
+    for item in args.params:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--params takes KEY=VALUE, got {item!r}")
+        entry[key] = yaml.safe_load(value)
+
+    env_kwargs = dict(entry.get("env_kwargs") or {})
+    env_kwargs["preset"] = args.preset or env_kwargs.get("preset", "surface_flux")
+    env_kwargs["max_episode_steps"] = args.max_episode_steps or env_kwargs.get("max_episode_steps", 100)
+    env_kwargs["obs_mode"] = args.obs_mode or env_kwargs.get("obs_mode", "dict")
+    target = env_kwargs.pop("target", "square")
+    targets = args.targets or (list(target) if isinstance(target, list) else [target])
+    run = {
+        "n_envs": args.n_envs or int(entry.get("n_envs", 1)),
+        "n_timesteps": args.timesteps or int(float(entry["n_timesteps"])),
+        # The observation mode decides the policy: a Dict space needs MultiInputPolicy.
+        "policy": "MultiInputPolicy" if env_kwargs["obs_mode"] == "dict" else "MlpPolicy",
+        "env_kwargs": env_kwargs,
+        "targets": targets,
+    }
+    algo_kwargs = {k: _schedule(k, v) for k, v in entry.items() if k not in RUN_KEYS}
+    if isinstance(algo_kwargs.get("train_freq"), list):
+        algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
+    return run, algo_kwargs
+
+
+def _schedule(key: str, value: Any) -> Any:
+    """Zoo's ``lin_<v>`` schedule strings (learning_rate, clip_range) as SB3 schedules: linear from v to 0."""
+    if key in ("learning_rate", "clip_range") and isinstance(value, str) and value.startswith("lin_"):
+        start = float(value[len("lin_"):])
+        return lambda progress_remaining: progress_remaining * start
+    return value
+
+
+# 3. Environments --------------------------------------------------------------------------------------------------
+class TargetSet(gym.Wrapper):
+    """Draws each episode's target from a list of specs at reset (``reset(options={"target": spec})``).
+
+    The draw uses a generator seeded by ``reset(seed=...)`` (the env's own ``np_random`` is only seeded inside
+    its reset, after the target has to be chosen); an explicit ``options["target"]`` wins.
+    """
+
+    def __init__(self, env: gym.Env, targets: list[Any]):
+        super().__init__(env)
+        self.targets = list(targets)
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Resets the env with a target drawn from the list."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        options.setdefault("target", self.targets[int(self._rng.integers(len(self.targets)))])
+        return self.env.reset(seed=seed, options=options)
+
+
+def make_env(env_kwargs: dict[str, Any], targets: list[Any], sim_device: str | None, monitor_file: str | None):
+    """A picklable thunk that builds one monitored IceCarve-v0 env (for DummyVecEnv and spawned subprocesses)."""
+
+    def thunk() -> gym.Env:
+        env = gym.make(ENV_ID, target=targets[0], device=sim_device, **env_kwargs)
+        if len(targets) > 1:
+            env = TargetSet(env, targets)
+        return Monitor(env, monitor_file, info_keywords=INFO_KEYWORDS)
+
+    return thunk
+
+
+def make_vec_env(n_envs: int, env_kwargs: dict, targets: list, sim_device: str | None, monitor_dir: Path,
+                 prefix: str, seed: int) -> VecEnv:
+    """``n_envs`` envs: in this process for 1, else each in a subprocess started with ``spawn``."""
+    fns = [make_env(env_kwargs, targets, sim_device, str(monitor_dir / f"{prefix}_{i}")) for i in range(n_envs)]
+    venv = DummyVecEnv(fns) if n_envs == 1 else SubprocVecEnv(fns, start_method="spawn")
+    venv.seed(seed)  # env i is reset with seed + i at the first reset
+    return venv
+
+
+# 4. Callbacks -----------------------------------------------------------------------------------------------------
+class EpisodeInfoCallback(BaseCallback):
+    """Logs each finished episode's final score and IoU to TensorBoard and appends it to ``episodes.csv``."""
+
+    FIELDS = ("timesteps", "return", "length", "score", "iou", "target")
+
+    def __init__(self, csv_path: Path):
+        super().__init__()
+        self.csv_path = csv_path
+
+    def _on_step(self) -> bool:
+        rows = []
+        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+            ep = info.get("episode")  # Monitor's record of the episode that just ended
+            if done and ep is not None:
+                self.logger.record_mean("rollout/ep_score_mean", ep["score"])
+                self.logger.record_mean("rollout/ep_iou_mean", ep["iou"])
+                rows.append([self.num_timesteps, ep["r"], ep["l"], ep["score"], ep["iou"], ep["target"]])
+        if rows:
+            _append_csv(self.csv_path, self.FIELDS, rows)
+        return True
+
+
+class ScoreEvalCallback(EvalCallback):
+    """SB3's EvalCallback that also records the evaluation episodes' final score and IoU (TensorBoard, eval.csv)."""
+
+    def __init__(self, *args, csv_path: Path, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.csv_path = csv_path
+        self._finals: list[tuple[float, float]] = []
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        super()._log_success_callback(locals_, globals_)
+        if locals_["done"]:
+            self._finals.append((locals_["info"]["score"], locals_["info"]["iou"]))
+
+    def _on_step(self) -> bool:
+        self._finals = []
+        keep_going = super()._on_step()
+        if self._finals:  # an evaluation ran in this step
+            score, iou = np.array(self._finals).T
+            self.logger.record("eval/score", float(score.mean()))
+            self.logger.record("eval/iou", float(iou.mean()))
+            _append_csv(self.csv_path, ("timesteps", "return_mean", "return_std", "score_mean", "score_std", "iou_mean"),
+                        [[self.num_timesteps, self.last_mean_reward, float(np.std(self.evaluations_results[-1])),
+                          score.mean(), score.std(), iou.mean()]])
+        return keep_going
+
+
+def _append_csv(path: Path, fields, rows) -> None:
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(fields)
+        w.writerows(rows)
+
+
+# 5. Final evaluation ----------------------------------------------------------------------------------------------
+def evaluate(policy, env: gym.Env, seeds: list[int]) -> dict[str, float]:
+    """Runs one episode per seed with ``policy(obs) -> action``; the means of the episodes' final info.
+
+    Returns:
+        episodes, score_mean, score_std, iou_mean, return_mean.
+    """
+    scores, ious, returns = [], [], []
+    for s in seeds:
+        obs, info = env.reset(seed=s)
+        env.action_space.seed(s)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            total += float(reward)
+            done = terminated or truncated
+        scores.append(info["score"])
+        ious.append(info["iou"])
+        returns.append(total)
+    return {"episodes": len(seeds), "score_mean": float(np.mean(scores)), "score_std": float(np.std(scores)),
+            "iou_mean": float(np.mean(ious)), "return_mean": float(np.mean(returns))}
+
+
+def machine_name(device: str, sim_device: str | None) -> str:
+    """A short name of where this ran, e.g. ``cpu-2core`` or the GPU's name."""
+    if "cuda" in device or (sim_device or "").startswith("cuda"):
+        return torch.cuda.get_device_name(0).replace(" ", "-") if torch.cuda.is_available() else "cuda"
+    return f"cpu-{os.cpu_count()}core"
+
+
+# 6. Learning curve ------------------------------------------------------------------------------------------------
+def plot_learning_curve(log_dir: Path, out: Path, title: str) -> Path:
+    """Episode return and final score vs timesteps: training episodes, evaluations and the random baseline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes, evals, finals = (_read_csv(log_dir / n) for n in ("episodes.csv", "eval.csv", "final_eval.csv"))
+    random_rows = [r for r in finals.get("_rows", []) if r["policy"] == "random"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, key, label in ((axes[0], "return", "episode return"), (axes[1], "score", "final score")):
+        if episodes:
+            t, y = episodes["timesteps"], episodes[key]
+            ax.plot(t, y, ".", alpha=0.25, color="tab:blue", label="training episodes")
+            k = max(1, min(20, len(y) // 5))
+            ax.plot(t[k - 1:], np.convolve(y, np.ones(k) / k, mode="valid"), color="tab:blue",
+                    label=f"training (mean of {k})")
+        if evals:
+            ax.errorbar(evals["timesteps"], evals[f"{key}_mean"], yerr=evals[f"{key}_std"], fmt="o-",
+                        color="tab:orange", capsize=3, label="evaluation (deterministic)")
+        if random_rows:
+            ax.axhline(float(random_rows[0][f"{key}_mean"]), ls="--", color="grey", label="random policy")
+        ax.set_xlabel("timesteps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=8, loc="best")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
+def _read_csv(path: Path) -> dict[str, Any]:
+    """Numeric columns of a csv as arrays (and the raw rows under ``_rows``); {} if missing or empty."""
+    if not path.exists():
+        return {}
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    cols: dict[str, Any] = {"_rows": rows}
+    for key in rows[0]:
+        try:
+            cols[key] = np.array([float(r[key]) for r in rows])
+        except ValueError:
+            pass
+    if "return_std" not in cols and "return_mean" in cols:
+        cols["return_std"] = np.zeros_like(cols["return_mean"])
+    return cols
+
+
+# 7. Main: make envs -> model -> callbacks -> learn -> save -> evaluate -> plot ------------------------------------
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Trains, saves and evaluates one agent; returns the final evaluation rows (see ``final_eval.csv``)."""
+    args = parse_args(argv)
+    run, algo_kwargs = load_hyperparams(args)
+    log_dir: Path = args.log_dir
+    log_dir.mkdir(parents=True, exist_ok=True)
+    (log_dir / "monitor").mkdir(exist_ok=True)
+    with open(log_dir / "config.yml", "a") as f:  # one document per (re)start
+        yaml.safe_dump({"args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+                        "run": run, "algo_kwargs": {k: repr(v) if callable(v) else v for k, v in algo_kwargs.items()}},
+                       f, explicit_start=True, sort_keys=False)
+    env_kwargs, targets, n_envs = run["env_kwargs"], run["targets"], run["n_envs"]
+    print(f"{args.algo.upper()} on IceCarve-v0 {env_kwargs}, targets {targets}, {n_envs} env(s), "
+          f"{run['n_timesteps']} timesteps -> {log_dir}")
+
+    # Environments: training envs (seeds seed..seed+n-1) and one evaluation env (seed + 1000).
+    train_env = make_vec_env(n_envs, env_kwargs, targets, args.sim_device, log_dir / "monitor", "train", args.seed)
+    eval_env = make_vec_env(1, env_kwargs, targets, args.sim_device, log_dir / "monitor", "eval", args.seed + 1000)
+
+    # Model: new, or continued from a checkpoint (keeps its hyperparameters and timestep count).
+    algo = ALGOS[args.algo]
+    if args.resume is not None:
+        model = algo.load(args.resume, env=train_env, device=args.device, tensorboard_log=str(log_dir / "tb"))
+        print(f"resumed {args.resume} at {model.num_timesteps} timesteps")
+    else:
+        model = algo(run["policy"], train_env, seed=args.seed, device=args.device, verbose=1,
+                     tensorboard_log=str(log_dir / "tb"), **algo_kwargs)
+
+    # Callbacks: score/IoU logging, checkpoints, evaluation. Their frequencies count vec-env steps.
+    callbacks: list[BaseCallback] = [EpisodeInfoCallback(log_dir / "episodes.csv")]
+    if args.checkpoint_freq > 0:
+        callbacks.append(CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(log_dir / "checkpoints"),
+                                            name_prefix=args.algo))
+    if args.eval_freq > 0:
+        warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+        callbacks.append(ScoreEvalCallback(eval_env, csv_path=log_dir / "eval.csv", n_eval_episodes=args.eval_episodes,
+                                           eval_freq=max(args.eval_freq // n_envs, 1), deterministic=True,
+                                           log_path=str(log_dir / "eval"), best_model_save_path=str(log_dir / "eval")))
+
+    # Learn: --timesteps is the total budget, so a resumed run trains what is left of it.
+    remaining = max(run["n_timesteps"] - model.num_timesteps, 0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), tb_log_name=args.algo,
+                reset_num_timesteps=args.resume is None, progress_bar=args.progress_bar)
+    wall = time.perf_counter() - t0
+    model.save(log_dir / "final_model")
+    train_env.close()
+    eval_env.close()
+    print(f"trained {remaining} timesteps in {wall:.0f} s; model at {log_dir / 'final_model.zip'}")
+
+    # Final evaluation on seeded episodes (the same seeds for the random policy).
+    env = make_env(env_kwargs, targets, args.sim_device, None)()
+    seeds = [args.seed + 10_000 + i for i in range(args.eval_episodes)]
+    common = {"target": " ".join(map(str, targets)), "machine": machine_name(args.device, args.sim_device),
+              "date": dt.date.today().isoformat()}
+    rows = [{"policy": args.algo, **evaluate(lambda obs: model.predict(obs, deterministic=True)[0], env, seeds),
+             "timesteps": model.num_timesteps, "wall_s": round(wall, 1), **common}]
+    if args.compare_random:
+        rows.append({"policy": "random", **evaluate(lambda obs: env.action_space.sample(), env, seeds),
+                     "timesteps": 0, "wall_s": 0.0, **common})
+    env.close()
+    with open(log_dir / "final_eval.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, CSV_FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    for r in rows:
+        print(f"final {r['policy']:>6}: score {r['score_mean']:.3f} +- {r['score_std']:.3f}, IoU {r['iou_mean']:.3f}, "
+              f"return {r['return_mean']:.3f} over {r['episodes']} episodes")
+
+    title = (f"{args.algo.upper()} on IceCarve-v0 ({env_kwargs['preset']}, {common['target']}, "
+             f"{env_kwargs['max_episode_steps']}-step episodes): {model.num_timesteps} timesteps, {n_envs} env(s)")
+    print(f"learning curve: {plot_learning_curve(log_dir, log_dir / 'learning_curve.png', title)}")
+    return {"rows": rows, "wall_s": wall}
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,103 @@
+"""Stability at the edges of what configs and actions allow (small CI versions; see issue 5 for the long runs)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import icecarve_env  # noqa: F401
+import sim
+from sim.config import CFL_MAX, SPACING_RANGE
+
+
+def _assert_sane(env_or_sim):
+    s = env_or_sim.unwrapped.sim if hasattr(env_or_sim, "unwrapped") else env_or_sim
+    x, t = s.positions(), s.temperatures()
+    assert np.isfinite(x).all() and np.isfinite(t).all()
+    lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
+    moving = np.isin(s.media(), [sim.Material.WATER, sim.Material.AIR])
+    assert ((x[moving] >= lo) & (x[moving] <= hi)).all()
+    led = s.energy_ledger()
+    scale = max(abs(led["heat_emitter"]) + abs(led["heat_wall"]) + abs(led["heat_ambient"]), 1e-6)
+    assert abs(led["balance_error"]) <= 1e-3 * scale + 1e-6
+
+
+def test_full_power_whole_episode_with_emitters_touching_the_ice(device):
+    """Full power on two emitters 2 mm above the ice for a whole 120-step episode stays finite and balanced."""
+    env = gym.make("IceCarve-v0", target="O", n_emitters=2, emitter_height=0.002, max_episode_steps=120,
+                   device=device)
+    env.reset(seed=0)
+    done, steps = False, 0
+    while not done:
+        obs, r, term, trunc, info = env.step(np.array([0.3, 0.1, 1.0, -0.2, 0.4, 1.0], dtype=np.float32))
+        assert np.isfinite(r) and not info["unstable"]
+        assert all(np.isfinite(v).all() for v in obs.values())
+        done, steps = term or trunc, steps + 1
+    assert steps == 120
+    _assert_sane(env)
+
+
+def test_all_ice_melted_terminates_cleanly(device):
+    """A thin block in a warm room under a wide full-power jet melts away: the episode terminates, nothing NaN."""
+    env = gym.make("IceCarve-v0", target="square", block_size=(0.03, 0.03, 0.01), thermal_factor=5000.0,
+                   emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, max_episode_steps=400,
+                   ambient_temperature=20.0, max_temperature_rise=380.0,
+                   target_min_stroke=0.005, device=device)
+    env.reset(seed=0)
+    for _ in range(400):
+        obs, r, term, trunc, info = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
+        assert np.isfinite(r)
+        if term or trunc:
+            break
+    assert term and not info["unstable"], info
+    assert info["melted_mass"] > 0.9 * 917.0 * 0.03 * 0.03 * 0.01  # slivers < 5% of a particle break off unmelted
+    _assert_sane(env)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(actions=st.lists(st.lists(st.floats(-1.0, 1.0, allow_nan=False, width=32), min_size=3, max_size=3),
+                        min_size=1, max_size=25))
+def test_random_actions_never_produce_nan(device, actions):
+    """Any sequence of in-space actions (hypothesis) keeps observations, rewards and the ledger finite."""
+    env = _ENV.setdefault(device, gym.make("IceCarve-v0", target="A", max_episode_steps=1000, device=device))
+    env.reset(seed=1)
+    for a in actions:
+        obs, r, term, trunc, info = env.step(np.asarray(a, dtype=np.float32))
+        assert np.isfinite(r) and all(np.isfinite(v).all() for v in obs.values())
+        assert env.observation_space.contains(obs) and 0.0 <= info["score"] <= 1.0
+    _assert_sane(env)
+
+
+_ENV: dict = {}
+
+
+@pytest.mark.parametrize("spacing", SPACING_RANGE)
+@pytest.mark.parametrize("cfl", [1e-3, CFL_MAX])
+def test_spacing_and_cfl_extremes_heat_only(device, spacing, cfl):
+    """The smallest and largest accepted spacing, at the smallest and largest cfl, stay finite and bounded."""
+    cfg = sim.SimConfig.preset("surface_flux", spacing=spacing, cfl=cfl, thermal_factor=1000.0)
+    L = 4 * spacing
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (L, L, 3 * spacing)))
+    b.add_box("ice", (0, 0, 0), (L, L, 2 * spacing), temperature=-5.0)
+    b.add_emitter((L / 2, L / 2, 2.5 * spacing), power=1.0)
+    s = b.build(device)
+    s.step(min(50, int(1 / cfl)) * s.dt)
+    t = s.temperatures()
+    assert t.max() <= cfg.ambient_temperature + cfg.emitter.max_temperature_rise + 1e-3 and t.min() >= -5.0 - 1e-3
+    _assert_sane(s)
+
+
+def test_five_fold_air_viscosity_and_hot_air_near_tmax(device):
+    """Air at 5x viscosity (the paper's Fig 9) with an emitter outlet just under Eq 8's T_max stays finite."""
+    cfg = sim.SimConfig.preset("sph_air_convection", buoyancy_t_max=110.0,
+                               emitter=sim.EmitterConfig(max_temperature_rise=88.0))  # outlet 108 C
+    mu = 5 * sim.DEFAULT_MATERIALS[sim.Material.AIR].viscosity
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)), materials={"air": {"viscosity": mu}})
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.02, 0.02, 0.01), temperature=-1.0)
+    b.add_air()
+    b.add_emitter((0.015, 0.015, 0.025), power=1.0)
+    s = b.build(device)
+    s.step(400 * s.dt)
+    assert s.temperatures().max() < 110.0
+    _assert_sane(s)
