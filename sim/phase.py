@@ -83,6 +83,7 @@ def update_phase(
     mass: wp.array[float],
     mat_rest_density: wp.array[float],
     drain: int,
+    resize: int,
     # State in/out (own slot only):
     enthalpy: wp.array[float],
     ice_fraction: wp.array[float],
@@ -128,9 +129,13 @@ def update_phase(
     if active[i] == 0 or lat <= 0.0 or drain != 0:
         return
     m = medium[i]
+    # The volume follows the new phase's rest density only when particles move (resize = fluid dynamics on):
+    # a static particle keeps filling its lattice cell, as the melt water of a heat-only scene does.
     if m == ICE and e >= lat:
         medium[i] = WATER
-        volume[i] = mass[i] / mat_rest_density[WATER]
+        if resize != 0:
+            volume[i] = mass[i] / mat_rest_density[WATER]
     elif m == WATER and e <= 0.0:
         medium[i] = ICE
-        volume[i] = mass[i] / mat_rest_density[ICE]
+        if resize != 0:
+            volume[i] = mass[i] / mat_rest_density[ICE]

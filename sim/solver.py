@@ -417,6 +417,7 @@ class Simulation:
         wp.launch(phase.update_phase, m.n_particles,
                   inputs=[m.particle_heat_capacity_lo, m.particle_heat_capacity_hi, m.particle_latent,
                           m.particle_mass, m.mat_rest_density, int(self.config.melt_water == "drained"),
+                          int(self.config.fluid_dynamics),
                           s.particle_enthalpy, s.particle_ice_fraction, s.particle_drained_enthalpy],
                   outputs=[s.particle_medium, s.particle_active, s.particle_volume, s.particle_temperature,
                            s.particle_liquid_fraction], device=self.device)

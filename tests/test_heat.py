@@ -262,7 +262,7 @@ class _PhaseParticle:
         a = self.arrays
         a["enthalpy"].assign(np.array([e], dtype=np.float32))
         wp.launch(phase.update_phase, 1,
-                  inputs=[a["c_lo"], a["c_hi"], a["latent"], a["mass"], self.rest, self.drain, a["enthalpy"],
+                  inputs=[a["c_lo"], a["c_hi"], a["latent"], a["mass"], self.rest, self.drain, 1, a["enthalpy"],
                           a["ice_fraction"], a["drained"]],
                   outputs=[self.medium, self.active, a["volume"], a["temperature"], a["liquid_fraction"]],
                   device=self.device)
