@@ -25,8 +25,8 @@ Policies (``make_policy(name, env)``):
 Several emitters (``n_emitters > 1``): ``trace`` splits its ordered path into contiguous pieces, one per emitter;
 ``greedy`` runs its rule per emitter independently; ``random`` and ``idle`` act on all of them.
 
-Stateful policies (``trace``) notice a new episode by themselves (a new target or a shallower depth map than the
-last one seen) and also offer ``reset()``; calling it at every ``env.reset`` is cheap and always safe.
+Stateful policies (``trace``) notice a new episode by themselves (a new target, or an uncarved block after carving)
+and also offer ``reset()``; calling it at every ``env.reset`` is cheap and always safe.
 """
 
 from __future__ import annotations
@@ -357,8 +357,10 @@ class TracePolicy:
     Args:
         geom: task geometry (:meth:`TaskGeometry.from_env`).
         depth_goal: advance once every cell a stop is responsible for shows at least this observed depth
-            (observation units: 0.5 is the target depth); a little below 0.5, since later stops next to it
-            still spill some heat onto it.
+            (observation units: 0.5 is the target depth). Well below 0.5 (0.34 is about 2 mm of the 3 mm
+            default), since a cell keeps deepening after the heater leaves: the next stops spill heat onto it
+            and the ice it warmed goes on melting. Tuned on letters at the default task: 0.30 under-carves,
+            0.42 over-carves (final in-target depth ~3.5 mm); both lower the score, not the IoU.
         max_dwell: at most this many steps at one stop.
         max_passes: plan at most this many passes (the first plus touch-ups over cells still short of
             ``depth_goal``).
@@ -366,7 +368,7 @@ class TracePolicy:
         redo_weight: planning cost of heating a target cell already carved.
     """
 
-    def __init__(self, geom: TaskGeometry, depth_goal: float = 0.42, max_dwell: int = 10, max_passes: int = 3,
+    def __init__(self, geom: TaskGeometry, depth_goal: float = 0.34, max_dwell: int = 10, max_passes: int = 3,
                  off_weight: float = 1.0, redo_weight: float = 0.5):
         self.geom = geom
         self.depth_goal = depth_goal
@@ -408,7 +410,8 @@ class TracePolicy:
         target = np.asarray(o["target"][0]) >= 0.5
         pos = emitter_cells(o, g.nx, g.ny)
         depth_sum = float(depth.sum())
-        if self._target is None or not np.array_equal(target, self._target) or depth_sum < self._last_depth_sum - 1e-6:
+        fresh_ice = depth_sum <= 1e-9 < self._last_depth_sum  # every episode starts with nothing carved
+        if self._target is None or not np.array_equal(target, self._target) or fresh_ice:
             self.reset()
             self._target = target
             self._plan(target, depth, pos)
