@@ -1,12 +1,13 @@
 """Train a PPO (or SAC) agent on IceCarve-v0 with Stable-Baselines3: one script, read top to bottom.
 
-    python -m agents.train --algo ppo --targets square --timesteps 20000 --n-envs 2 --log-dir runs/ppo_square
+    python -m agents.train --algo ppo --targets square --timesteps 20000 --n-envs 2 --log-dir out/runs/ppo_square
 
 The steps below follow each other in ``main``: arguments -> hyperparameters (``agents/hyperparams/{algo}.yml``,
 rl-baselines3-zoo's format, the ``IceCarve-v0`` entry; CLI flags override it) -> environments (``--n-envs`` > 1:
 ``SubprocVecEnv`` with the ``spawn`` start method) -> model (new, or ``--resume`` from a checkpoint) -> callbacks
 (TensorBoard score/IoU, checkpoints, evaluation) -> learn (with a progress bar) -> save -> final seeded evaluation
-(optionally against the random policy, ``--compare-random``) -> learning-curve plot.
+of the policy's mean action and of its samples (optionally against the random policy, ``--compare-random``)
+-> learning-curve plot.
 
 Everything goes into ``--log-dir``:
 
@@ -59,33 +60,39 @@ CSV_FIELDS = ["policy", "target", "episodes", "score_mean", "score_std", "iou_me
 # 1. Arguments ----------------------------------------------------------------------------------------------------
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line flags; those left at None take their value from the hyperparameter file."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--algo", choices=sorted(ALGOS), default="ppo")
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--algo", choices=sorted(ALGOS), default="ppo", help="default: %(default)s")
     p.add_argument("--hyperparams", type=Path, default=None,
                    help="zoo-format yaml; default agents/hyperparams/{algo}.yml (its IceCarve-v0 entry)")
     p.add_argument("--params", nargs="*", default=[], metavar="KEY=VALUE",
                    help="override algorithm hyperparameters, e.g. n_steps=64 gamma=0.98 (values parsed as yaml)")
     p.add_argument("--preset", default=None, help="simulator preset (default: the yaml's, else surface_flux)")
     p.add_argument("--targets", nargs="+", default=None,
-                   help="target specs; each reset draws one, e.g. 'square circle' or 'random_shape' "
+                   help="target specs (separate words or one quoted string); each reset draws one, e.g. "
+                        "--targets square circle, --targets random_shape "
                         "(default: the yaml's env_kwargs.target)")
     p.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: the yaml's, else 100)")
     p.add_argument("--obs-mode", choices=["dict", "flat"], default=None,
                    help="dict -> MultiInputPolicy, flat -> MlpPolicy (default: the yaml's, else dict)")
     p.add_argument("--timesteps", type=int, default=None, help="total budget (default: the yaml's n_timesteps)")
-    p.add_argument("--n-envs", type=int, default=None, help="parallel envs; > 1 runs them in spawned subprocesses")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", help="torch device of the policy (SB3)")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="parallel envs; > 1 runs them in spawned subprocesses (default: the yaml's n_envs)")
+    p.add_argument("--seed", type=int, default=0, help="default: %(default)s")
+    p.add_argument("--device", default="cpu", help="torch device of the policy (SB3; default: %(default)s)")
     p.add_argument("--sim-device", default=None, help="Warp device of the simulator (default: Warp's)")
-    p.add_argument("--log-dir", type=Path, default=Path("runs/icecarve"))
-    p.add_argument("--checkpoint-freq", type=int, default=5000, help="timesteps between checkpoints (0: none)")
-    p.add_argument("--eval-freq", type=int, default=2000, help="timesteps between evaluations (0: none)")
-    p.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation and in the final one")
+    p.add_argument("--log-dir", type=Path, default=None, help="default: out/runs/{algo} (out/ is git-ignored)")
+    p.add_argument("--checkpoint-freq", type=int, default=5000,
+                   help="timesteps between checkpoints (0: none; default: %(default)s)")
+    p.add_argument("--eval-freq", type=int, default=2000,
+                   help="timesteps between evaluations (0: none; default: %(default)s)")
+    p.add_argument("--eval-episodes", type=int, default=3,
+                   help="episodes per evaluation and in the final one (default: %(default)s)")
+    p.add_argument("--deterministic-eval", action=argparse.BooleanOptionalAction, default=True,
+                   help="periodic evaluations act with the policy's mean action (else they sample from it)")
     p.add_argument("--compare-random", action="store_true",
                    help="also evaluate the random policy on the final evaluation's seeded episodes")
     p.add_argument("--resume", type=Path, default=None, help="model .zip to continue training from")
-    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True, help="SB3's (tqdm + rich)")
     return p.parse_args(argv)
 
 
@@ -114,7 +121,7 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
     env_kwargs["max_episode_steps"] = args.max_episode_steps or env_kwargs.get("max_episode_steps", 100)
     env_kwargs["obs_mode"] = args.obs_mode or env_kwargs.get("obs_mode", "dict")
     target = env_kwargs.pop("target", "square")
-    targets = args.targets or (list(target) if isinstance(target, list) else [target])
+    targets = [t for item in args.targets for t in item.split()] if args.targets else [target]
     run = {
         "n_envs": args.n_envs or int(entry.get("n_envs", 1)),
         "n_timesteps": args.timesteps or int(float(entry["n_timesteps"])),
@@ -206,6 +213,8 @@ class EpisodeInfoCallback(BaseCallback):
 class ScoreEvalCallback(EvalCallback):
     """SB3's EvalCallback that also records the evaluation episodes' final score and IoU (TensorBoard, eval.csv)."""
 
+    FIELDS = ("timesteps", "return_mean", "return_std", "score_mean", "score_std", "iou_mean")
+
     def __init__(self, *args, csv_path: Path, **kwargs):
         super().__init__(*args, **kwargs)
         self.csv_path = csv_path
@@ -223,9 +232,9 @@ class ScoreEvalCallback(EvalCallback):
             score, iou = np.array(self._finals).T
             self.logger.record("eval/score", float(score.mean()))
             self.logger.record("eval/iou", float(iou.mean()))
-            _append_csv(self.csv_path, ("timesteps", "return_mean", "return_std", "score_mean", "score_std", "iou_mean"),
-                        [[self.num_timesteps, self.last_mean_reward, float(np.std(self.evaluations_results[-1])),
-                          score.mean(), score.std(), iou.mean()]])
+            returns = self.evaluations_results[-1]
+            _append_csv(self.csv_path, self.FIELDS, [[self.num_timesteps, np.mean(returns), np.std(returns),
+                                                      score.mean(), score.std(), iou.mean()]])
         return keep_going
 
 
@@ -236,6 +245,15 @@ def _append_csv(path: Path, fields, rows) -> None:
         if new:
             w.writerow(fields)
         w.writerows(rows)
+
+
+def _truncate_csv(path: Path, max_timesteps: int) -> None:
+    """Drops the rows of a log csv past ``max_timesteps`` (a new or resumed run in the same log dir rewrites them)."""
+    if path.exists():
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        with open(path, "w", newline="") as f:
+            csv.writer(f).writerows(rows[:1] + [r for r in rows[1:] if float(r[0]) <= max_timesteps])
 
 
 # 5. Final evaluation ----------------------------------------------------------------------------------------------
@@ -269,7 +287,7 @@ def machine_name(device: str, sim_device: str | None) -> str:
 
 
 # 6. Learning curve ------------------------------------------------------------------------------------------------
-def plot_learning_curve(log_dir: Path, out: Path, title: str) -> Path:
+def plot_learning_curve(log_dir: Path, out: Path, title: str, eval_label: str = "evaluation") -> Path:
     """Episode return and final score vs timesteps: training episodes, evaluations and the random baseline."""
     import matplotlib
 
@@ -288,7 +306,7 @@ def plot_learning_curve(log_dir: Path, out: Path, title: str) -> Path:
                     label=f"training (mean of {k})")
         if evals:
             ax.errorbar(evals["timesteps"], evals[f"{key}_mean"], yerr=evals[f"{key}_std"], fmt="o-",
-                        color="tab:orange", capsize=3, label="evaluation (deterministic)")
+                        color="tab:orange", capsize=3, label=eval_label)
         if random_rows:
             ax.axhline(float(random_rows[0][f"{key}_mean"]), ls="--", color="grey", label="random policy")
         ax.set_xlabel("timesteps")
@@ -327,7 +345,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Trains, saves and evaluates one agent; returns the final evaluation rows (see ``final_eval.csv``)."""
     args = parse_args(argv)
     run, algo_kwargs = load_hyperparams(args)
-    log_dir: Path = args.log_dir
+    log_dir: Path = args.log_dir or Path("out") / "runs" / args.algo
     log_dir.mkdir(parents=True, exist_ok=True)
     (log_dir / "monitor").mkdir(exist_ok=True)
     with open(log_dir / "config.yml", "a") as f:  # one document per (re)start
@@ -350,6 +368,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     else:
         model = algo(run["policy"], train_env, seed=args.seed, device=args.device, verbose=1,
                      tensorboard_log=str(log_dir / "tb"), **algo_kwargs)
+    for name in ("episodes.csv", "eval.csv"):  # forget what an earlier run in this log dir logged past this point
+        _truncate_csv(log_dir / name, model.num_timesteps)
 
     # Callbacks: score/IoU logging, checkpoints, evaluation. Their frequencies count vec-env steps.
     callbacks: list[BaseCallback] = [EpisodeInfoCallback(log_dir / "episodes.csv")]
@@ -359,8 +379,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.eval_freq > 0:
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
         callbacks.append(ScoreEvalCallback(eval_env, csv_path=log_dir / "eval.csv", n_eval_episodes=args.eval_episodes,
-                                           eval_freq=max(args.eval_freq // n_envs, 1), deterministic=True,
-                                           log_path=str(log_dir / "eval"), best_model_save_path=str(log_dir / "eval")))
+                                           eval_freq=max(args.eval_freq // n_envs, 1),
+                                           deterministic=args.deterministic_eval, log_path=str(log_dir / "eval"),
+                                           best_model_save_path=str(log_dir / "eval")))
 
     # Learn: --timesteps is the total budget, so a resumed run trains what is left of it.
     remaining = max(run["n_timesteps"] - model.num_timesteps, 0)
@@ -378,23 +399,27 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     seeds = [args.seed + 10_000 + i for i in range(args.eval_episodes)]
     common = {"target": " ".join(map(str, targets)), "machine": machine_name(args.device, args.sim_device),
               "date": dt.date.today().isoformat()}
-    rows = [{"policy": args.algo, **evaluate(lambda obs: model.predict(obs, deterministic=True)[0], env, seeds),
-             "timesteps": model.num_timesteps, "wall_s": round(wall, 1), **common}]
+    policies = {f"{args.algo}_deterministic": lambda obs: model.predict(obs, deterministic=True)[0],  # mean action
+                f"{args.algo}_stochastic": lambda obs: model.predict(obs, deterministic=False)[0]}  # sampled
     if args.compare_random:
-        rows.append({"policy": "random", **evaluate(lambda obs: env.action_space.sample(), env, seeds),
-                     "timesteps": 0, "wall_s": 0.0, **common})
+        policies["random"] = lambda obs: env.action_space.sample()
+    torch.manual_seed(args.seed)  # the stochastic policy's samples
+    rows = [{"policy": name, **evaluate(policy, env, seeds), **common,
+             "timesteps": 0 if name == "random" else model.num_timesteps,
+             "wall_s": 0.0 if name == "random" else round(wall, 1)} for name, policy in policies.items()]
     env.close()
     with open(log_dir / "final_eval.csv", "w", newline="") as f:
         w = csv.DictWriter(f, CSV_FIELDS)
         w.writeheader()
         w.writerows(rows)
     for r in rows:
-        print(f"final {r['policy']:>6}: score {r['score_mean']:.3f} +- {r['score_std']:.3f}, IoU {r['iou_mean']:.3f}, "
+        print(f"final {r['policy']:>17}: score {r['score_mean']:.3f} +- {r['score_std']:.3f}, IoU {r['iou_mean']:.3f}, "
               f"return {r['return_mean']:.3f} over {r['episodes']} episodes")
 
     title = (f"{args.algo.upper()} on IceCarve-v0 ({env_kwargs['preset']}, {common['target']}, "
              f"{env_kwargs['max_episode_steps']}-step episodes): {model.num_timesteps} timesteps, {n_envs} env(s)")
-    print(f"learning curve: {plot_learning_curve(log_dir, log_dir / 'learning_curve.png', title)}")
+    eval_label = f"evaluation ({'mean action' if args.deterministic_eval else 'sampled actions'})"
+    print(f"learning curve: {plot_learning_curve(log_dir, log_dir / 'learning_curve.png', title, eval_label)}")
     return {"rows": rows, "wall_s": wall}
 
 

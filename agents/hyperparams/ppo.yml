@@ -12,8 +12,7 @@ IceCarve-v0:
     preset: "surface_flux"
     target: "square"
     max_episode_steps: 100
-  monitor_kwargs:
-    info_keywords: ["score", "iou"]
+  monitor_kwargs: "dict(info_keywords=('score', 'iou'))"
   n_steps: 256
   batch_size: 64
   n_epochs: 10

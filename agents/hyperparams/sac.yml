@@ -12,8 +12,7 @@ IceCarve-v0:
     preset: "surface_flux"
     target: "square"
     max_episode_steps: 100
-  monitor_kwargs:
-    info_keywords: ["score", "iou"]
+  monitor_kwargs: "dict(info_keywords=('score', 'iou'))"
   learning_rate: !!float 3e-4
   buffer_size: 20000
   learning_starts: 1000

@@ -1,0 +1,118 @@
+"""agents/train.py end to end in subprocesses with tiny budgets: outputs, resume, spawned envs, zoo-format configs."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import icecarve_env  # noqa: F401
+
+REPO = Path(__file__).resolve().parents[1]
+#: A tiny PPO run: 16-step episodes, 32-step rollouts, a checkpoint and an evaluation every 32 timesteps.
+TINY = ["--max-episode-steps", "16", "--params", "n_steps=32", "batch_size=32", "n_epochs=1",
+        "--checkpoint-freq", "32", "--eval-freq", "32", "--eval-episodes", "1"]
+
+
+def _train(log_dir: Path, device: str, *extra: str) -> str:
+    cmd = [sys.executable, "-m", "agents.train", "--log-dir", str(log_dir), "--sim-device", device, *TINY, *extra]
+    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, f"{' '.join(cmd)}\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
+    return out.stdout
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory, device) -> Path:
+    """A 64-timestep PPO run on one in-process env, with the random-policy comparison."""
+    log_dir = tmp_path_factory.mktemp("ppo_tiny")
+    _train(log_dir, device, "--timesteps", "64", "--n-envs", "1", "--compare-random")
+    return log_dir
+
+
+def test_train_end_to_end_writes_model_checkpoints_logs_and_plot(tiny_run):
+    """A tiny run saves the final model, checkpoints, TensorBoard/eval/episode logs, final evaluation and plot."""
+    from stable_baselines3 import PPO
+
+    assert (tiny_run / "final_model.zip").is_file()
+    assert {p.name for p in (tiny_run / "checkpoints").iterdir()} >= {"ppo_32_steps.zip", "ppo_64_steps.zip"}
+    assert any((tiny_run / "tb").rglob("events.out.tfevents.*"))
+    assert (tiny_run / "learning_curve.png").stat().st_size > 10_000
+    assert (tiny_run / "eval" / "evaluations.npz").is_file()
+    assert [int(r["timesteps"]) for r in _rows(tiny_run / "eval.csv")] == [32, 64]
+    episodes = _rows(tiny_run / "episodes.csv")
+    assert len(episodes) == 4 and all(r["target"] == "shape:square" and 0 <= float(r["score"]) <= 1 for r in episodes)
+    final = {r["policy"]: r for r in _rows(tiny_run / "final_eval.csv")}
+    assert set(final) == {"ppo_deterministic", "ppo_stochastic", "random"}
+    assert final["ppo_deterministic"]["timesteps"] == final["ppo_stochastic"]["timesteps"] == "64"
+    model = PPO.load(tiny_run / "final_model.zip", device="cpu")
+    assert model.num_timesteps == 64
+
+
+def test_resume_continues_from_checkpoint(tiny_run, tmp_path, device):
+    """--resume loads a checkpoint, keeps its timestep count and trains only what is left of --timesteps."""
+    from stable_baselines3 import PPO
+
+    stdout = _train(tmp_path, device, "--timesteps", "96", "--n-envs", "1", "--no-progress-bar",
+                    "--resume", str(tiny_run / "checkpoints" / "ppo_64_steps.zip"))
+    assert "at 64 timesteps" in stdout and "trained 32 timesteps" in stdout
+    assert PPO.load(tmp_path / "final_model.zip", device="cpu").num_timesteps == 96
+    assert (tmp_path / "checkpoints" / "ppo_96_steps.zip").is_file()
+    assert [int(r["timesteps"]) for r in _rows(tmp_path / "eval.csv")] == [96]
+
+
+def test_two_spawned_envs(tmp_path, device):
+    """--n-envs 2 runs the envs in spawned subprocesses, each with its own Monitor log."""
+    _train(tmp_path, device, "--timesteps", "64", "--n-envs", "2", "--no-progress-bar", "--params", "n_steps=16")
+    assert {p.name for p in (tmp_path / "monitor").iterdir()} == {
+        "train_0.monitor.csv", "train_1.monitor.csv", "eval_0.monitor.csv"}
+    assert (tmp_path / "final_model.zip").is_file() and (tmp_path / "checkpoints" / "ppo_64_steps.zip").is_file()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_hyperparams_are_zoo_format_and_cli_overrides_them(algo):
+    """Each yml has a zoo-style IceCarve-v0 entry; CLI flags and --params override it."""
+    from agents.train import ALGOS, load_hyperparams, parse_args
+
+    entry = yaml.safe_load((REPO / "agents" / "hyperparams" / f"{algo}.yml").read_text())["IceCarve-v0"]
+    assert {"n_envs", "n_timesteps", "policy", "env_kwargs"} <= set(entry)
+    gym.make("IceCarve-v0", **entry["env_kwargs"]).close()  # zoo passes env_kwargs to gym.make as they are
+    run, kwargs = load_hyperparams(parse_args(["--algo", algo, "--targets", "circle", "ring", "--obs-mode", "flat",
+                                               "--timesteps", "123", "--params", "gamma=0.9"]))
+    assert run["targets"] == ["circle", "ring"] and run["n_timesteps"] == 123 and run["policy"] == "MlpPolicy"
+    assert run["env_kwargs"]["obs_mode"] == "flat" and kwargs["gamma"] == 0.9
+    assert set(kwargs) <= set(ALGOS[algo].__init__.__code__.co_varnames)
+
+
+def test_target_set_draws_from_the_list_reproducibly():
+    """TargetSet picks each episode's target from the list, reproducibly from the reset seed."""
+    from agents.train import TargetSet
+
+    env = TargetSet(gym.make("IceCarve-v0", target="square", max_episode_steps=4), ["square", "circle", "line"])
+    draws = []
+    for _ in range(2):
+        env.reset(seed=3)
+        draws.append([env.reset()[1]["target"] for _ in range(12)])
+    assert draws[0] == draws[1] and set(draws[0]) == {"shape:square", "shape:circle", "shape:line"}
+    assert env.reset(options={"target": "ring"})[1]["target"] == "shape:ring"
+    assert np.isfinite(env.step(env.action_space.sample())[1])
+    env.close()
+
+
+def test_rl_zoo3_trains_with_the_ppo_config(tmp_path):
+    """The documented rl_zoo3 command trains on IceCarve-v0 with agents/hyperparams/ppo.yml (shrunk by -params)."""
+    pytest.importorskip("rl_zoo3")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "IceCarve-v0", "--gym-packages",
+           "icecarve_env", "--conf-file", "agents/hyperparams/ppo.yml", "-n", "16", "-f", str(tmp_path),
+           "-params", "n_envs:1", "n_steps:16", "batch_size:16", "n_epochs:1"]
+    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert (tmp_path / "ppo" / "IceCarve-v0_1" / "IceCarve-v0.zip").is_file()
