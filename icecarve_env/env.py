@@ -179,7 +179,6 @@ class IceCarveEnv(gym.Env):
         self._power = (a[:, 2] + 1.0) / 2.0
         for k in range(ne):
             self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=float(self._power[k]))
-        heat_before = self.sim.energy_ledger()["heat_emitter"]
         try:
             self.sim.step(self.cfg.step_duration)
             carved = self.sim.depth_map()
@@ -194,7 +193,7 @@ class IceCarveEnv(gym.Env):
         self._carved = carved
         score = match_score(carved, self._target_depth_map)
         off = off_target_volume(carved, self._target_mask)
-        heat = ledger["heat_emitter"] - heat_before
+        heat = ledger["heat_emitter"] - self._heat  # the ledger is cumulative: no extra read before the step
         self._heat = ledger["heat_emitter"]
         self._melted = ledger["melted_mass"]
         terms = reward_terms(self.cfg.reward, score, self._score, heat, self._heat_ref, off, self._off,
