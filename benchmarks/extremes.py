@@ -1,0 +1,146 @@
+"""Stability at the extremes, long versions (run on demand; the CI-sized versions are tests/test_extremes.py).
+
+Each case drives IceCarve-v0 (or the simulator) at a limit of what the presets and actions allow and records
+whether it stayed finite with particles in the tank and the energy ledger closed, or was refused up front
+with a clear error. Writes benchmarks/results/extremes.csv and .md.
+
+    python benchmarks/extremes.py [--steps 1000] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as dt
+import os
+import time
+import traceback
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import icecarve_env  # noqa: F401
+import sim
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def check(s: sim.Simulation) -> tuple[bool, float]:
+    """(finite and inside the tank, |energy balance error| / heat moved)."""
+    x, t = s.positions(), s.temperatures()
+    lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
+    moving = np.isin(s.media(), [sim.Material.WATER, sim.Material.AIR])
+    ok = bool(np.isfinite(x).all() and np.isfinite(t).all() and ((x[moving] >= lo) & (x[moving] <= hi)).all())
+    led = s.energy_ledger()
+    moved = abs(led["heat_emitter"]) + abs(led["heat_wall"]) + abs(led["heat_ambient"]) + abs(led["heat_fixed"])
+    return ok, abs(led["balance_error"]) / max(moved, 1e-12)
+
+
+def episode(steps: int, device, action_fn, **kw) -> dict:
+    env = gym.make("IceCarve-v0", device=device, max_episode_steps=steps, **kw)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    n = 0
+    unstable = False
+    while n < steps:
+        obs, r, term, trunc, info = env.step(action_fn(rng, env.action_space.shape[0]))
+        n += 1
+        if not (np.isfinite(r) and all(np.isfinite(v).all() for v in obs.values())):
+            raise AssertionError("NaN in observation or reward")
+        unstable |= info["unstable"]
+        if term or trunc:
+            break
+    ok, bal = check(env.unwrapped.sim)
+    return dict(steps=n, finite_in_tank=ok and not unstable, balance=bal, score=info["score"],
+                melted_g=1000 * info["melted_mass"])
+
+
+def full_power(rng, n):
+    a = np.zeros(n, dtype=np.float32)
+    a[2::3] = 1.0
+    a[0::3] = 0.2
+    return a
+
+
+def random_actions(rng, n):
+    return rng.uniform(-1, 1, n).astype(np.float32)
+
+
+def sim_case(device, preset, steps, **cfg):
+    mats = cfg.pop("materials", None)
+    c = sim.SimConfig.preset(preset, **cfg)
+    dx = c.spacing
+    L = 6 * dx
+    b = sim.SceneBuilder(c, ((0, 0, 0), (L, L, 5 * dx)), materials=mats)
+    b.add_box("ice", (dx, dx, 0), (L - dx, L - dx, 2 * dx), temperature=-1.0)
+    if c.air_model == "sph":
+        b.add_air()
+    b.add_emitter((L / 2, L / 2, 4 * dx), power=1.0)
+    s = b.build(device)
+    s.step(steps * s.dt)
+    ok, bal = check(s)
+    return dict(steps=steps, finite_in_tank=ok, balance=bal, score=float("nan"),
+                melted_g=1000 * s.energy_ledger()["melted_mass"])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
+    args = ap.parse_args()
+    n = args.steps
+    cases = {
+        f"full power, 2 emitters, {n} steps": lambda: episode(n, args.device, full_power, n_emitters=2, target="A"),
+        f"emitters touching the ice (2 mm), {n} steps": lambda: episode(n, args.device, full_power,
+                                                                        emitter_height=0.002, target="O"),
+        f"random actions, {n} steps": lambda: episode(n, args.device, random_actions, target="random"),
+        "all ice melted (warm room, F=5000)": lambda: episode(
+            n, args.device, full_power, target="square", block_size=(0.03, 0.03, 0.01), thermal_factor=5000.0,
+            emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, ambient_temperature=20.0,
+            max_temperature_rise=380.0, target_min_stroke=0.005),
+        "thermal_factor 1e4, 200 steps": lambda: episode(200, args.device, full_power, thermal_factor=1.0e4,
+                                                         target="A"),
+        "smallest spacing 0.5 mm, cfl 0.5": lambda: sim_case(args.device, "surface_flux", 300, spacing=5e-4, cfl=0.5,
+                                                             thermal_factor=1000.0),
+        "largest spacing 5 cm, cfl 0.5": lambda: sim_case(args.device, "surface_flux", 300, spacing=0.05, cfl=0.5,
+                                                          thermal_factor=1000.0),
+        "SPH air, 5x air viscosity, outlet 2 K under T_max": lambda: sim_case(
+            args.device, "sph_air_convection", 2000, buoyancy_t_max=110.0,
+            emitter=sim.EmitterConfig(max_temperature_rise=88.0),
+            materials={"air": {"viscosity": 5 * sim.DEFAULT_MATERIALS[sim.Material.AIR].viscosity}}),
+        "paper preset at cfl 0.5, 2000 substeps": lambda: sim_case(args.device, "paper", 2000, cfl=0.5,
+                                                                   thermal_factor=100.0),
+        "cfl 0.9 (refused)": lambda: sim.SimConfig(cfl=0.9),
+        "outlet at T_max (refused)": lambda: sim_case(args.device, "sph_air_convection", 1, buoyancy_t_max=90.0,
+                                                      emitter=sim.EmitterConfig(max_temperature_rise=80.0)),
+    }
+    rows = []
+    for name, fn in cases.items():
+        t0 = time.perf_counter()
+        try:
+            r = fn()
+            outcome = "stable" if r["finite_in_tank"] and r["balance"] < 1e-3 else "FAILED"
+            detail = (f"{r['steps']} steps, energy closed to {r['balance']:.1e}, melted {r['melted_g']:.2f} g"
+                      + (f", score {r['score']:.2f}" if np.isfinite(r["score"]) else ""))
+        except ValueError as exc:
+            outcome, detail = "refused", str(exc).split(";")[0][:110]
+        except Exception as exc:  # noqa: BLE001 - the table records any failure
+            outcome, detail = "FAILED", f"{type(exc).__name__}: {exc}"[:110]
+            traceback.print_exc()
+        rows.append(dict(case=name, outcome=outcome, detail=detail, wall_s=f"{time.perf_counter() - t0:.1f}",
+                         machine=args.machine, date=dt.date.today().isoformat()))
+        print(f"{outcome:8s} {name}: {detail}")
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with (RESULTS / "extremes.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    md = ["| case | outcome | detail | wall [s] |", "|---|---|---|---|"]
+    md += [f"| {r['case']} | {r['outcome']} | {r['detail']} | {r['wall_s']} |" for r in rows]
+    (RESULTS / "extremes.md").write_text("\n".join(md) + f"\n\nMachine: {args.machine}, {rows[0]['date']}.\n")
+
+
+if __name__ == "__main__":
+    main()
