@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 
 import sim
+from sim.config import check_range
 
 OBS_MODES = ("dict", "flat")
 
@@ -93,17 +94,17 @@ class EnvConfig:
                                  f"column at this preset), got {self.map_resolution!r}")
         if not isinstance(self.n_emitters, int) or not (1 <= self.n_emitters <= 8):
             raise ValueError(f"n_emitters must be an int in [1, 8], got {self.n_emitters!r}")
-        _check("emitter_height", self.emitter_height, 0.002, 0.2)
-        _check("max_emitter_speed", self.max_emitter_speed, 1e-4, 1.0)
-        _check("step_duration", self.step_duration, 1e-3, 10.0)
-        _check("thermal_factor", self.thermal_factor, 1.0, 1e4)
-        _check("ambient_temperature", self.ambient_temperature, -50.0, 50.0)
-        _check("ice_temperature", self.ice_temperature, -50.0, 0.0)
-        _check("max_temperature_rise", self.max_temperature_rise, 1.0, 400.0)
-        _check("target_depth", self.target_depth, 1e-4, self.block_size[2])
-        _check("iou_depth_fraction", self.iou_depth_fraction, 0.01, 1.0)
-        _check("score_threshold", self.score_threshold, 0.0, 1.0)
-        _check("target_min_stroke", self.target_min_stroke, 0.0, min(self.block_size[:2]) / 2)
+        check_range("emitter_height", self.emitter_height, 0.002, 0.2)
+        check_range("max_emitter_speed", self.max_emitter_speed, 1e-4, 1.0)
+        check_range("step_duration", self.step_duration, 1e-3, 10.0)
+        check_range("thermal_factor", self.thermal_factor, 1.0, 1e4)
+        check_range("ambient_temperature", self.ambient_temperature, -50.0, 50.0)
+        check_range("ice_temperature", self.ice_temperature, -50.0, 0.0)
+        check_range("max_temperature_rise", self.max_temperature_rise, 1.0, 400.0)
+        check_range("target_depth", self.target_depth, 1e-4, self.block_size[2])
+        check_range("iou_depth_fraction", self.iou_depth_fraction, 0.01, 1.0)
+        check_range("score_threshold", self.score_threshold, 0.0, 1.0)
+        check_range("target_min_stroke", self.target_min_stroke, 0.0, min(self.block_size[:2]) / 2)
         if self.obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {list(OBS_MODES)}, got {self.obs_mode!r}")
 
@@ -135,8 +136,3 @@ class EnvConfig:
 
 def _finite(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _check(name: str, v, lo: float, hi: float) -> None:
-    if not _finite(v) or not (lo <= v <= hi):
-        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {v!r}")

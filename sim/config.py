@@ -41,12 +41,12 @@ class EmitterConfig:
     nozzle_radius: float = 0.006
 
     def __post_init__(self) -> None:
-        _check_range("EmitterConfig.cone_angle", self.cone_angle, 0.5, 60.0)
-        _check_range("EmitterConfig.reach", self.reach, 1.0e-3, 1.0)
-        _check_range("EmitterConfig.outlet_speed", self.outlet_speed, 0.0, 50.0)
-        _check_range("EmitterConfig.max_temperature_rise", self.max_temperature_rise, 0.0, 500.0)
-        _check_range("EmitterConfig.relaxation_time", self.relaxation_time, 1.0e-5, 10.0)
-        _check_range("EmitterConfig.nozzle_radius", self.nozzle_radius, 0.0, 0.5)
+        check_range("EmitterConfig.cone_angle", self.cone_angle, 0.5, 60.0)
+        check_range("EmitterConfig.reach", self.reach, 1.0e-3, 1.0)
+        check_range("EmitterConfig.outlet_speed", self.outlet_speed, 0.0, 50.0)
+        check_range("EmitterConfig.max_temperature_rise", self.max_temperature_rise, 0.0, 500.0)
+        check_range("EmitterConfig.relaxation_time", self.relaxation_time, 1.0e-5, 10.0)
+        check_range("EmitterConfig.nozzle_radius", self.nozzle_radius, 0.0, 0.5)
 
 
 @dataclass(frozen=True)
@@ -105,25 +105,25 @@ class SimConfig:
     emitter: EmitterConfig = field(default_factory=EmitterConfig)
 
     def __post_init__(self) -> None:
-        _check_range("spacing", self.spacing, *SPACING_RANGE)
-        _check_range("support_factor", self.support_factor, 1.5, 3.0)
-        _check_range("heat_support_factor", self.heat_support_factor, 1.2, self.support_factor)
+        check_range("spacing", self.spacing, *SPACING_RANGE)
+        check_range("support_factor", self.support_factor, 1.5, 3.0)
+        check_range("heat_support_factor", self.heat_support_factor, 1.2, self.support_factor)
         if not (0.0 < self.cfl <= CFL_MAX):
             raise ValueError(f"cfl must be in (0, {CFL_MAX}] for a stable explicit step, got {self.cfl!r}")
-        _check_range("thermal_factor", self.thermal_factor, 1.0, 1.0e4)
+        check_range("thermal_factor", self.thermal_factor, 1.0, 1.0e4)
         if len(self.gravity) != 3 or not all(math.isfinite(g) for g in self.gravity):
             raise ValueError(f"gravity must be 3 finite numbers [m/s^2], got {self.gravity!r}")
-        _check_range("ambient_temperature", self.ambient_temperature, -100.0, self.buoyancy_t_max - 1.0)
+        check_range("ambient_temperature", self.ambient_temperature, -100.0, self.buoyancy_t_max - 1.0)
         _check_choice("air_model", self.air_model, AIR_MODELS)
         _check_choice("melt_water", self.melt_water, MELT_WATER_MODES)
         _check_choice("heat_form", self.heat_form, HEAT_FORMS)
-        _check_range("convection_theta", self.convection_theta, 0.0, 0.1)
-        _check_range("buoyancy_sigma", self.buoyancy_sigma, 0.0, 1.0e5)
-        _check_range("wall_heat_transfer", self.wall_heat_transfer, 0.0, 1.0e5)
-        _check_range("artificial_viscosity", self.artificial_viscosity, 0.0, 1.0)
-        _check_range("surface_tension", self.surface_tension, 0.0, 100.0)
-        _check_range("jet_heat_transfer", self.jet_heat_transfer, 0.0, 1.0e6)
-        _check_range("ambient_heat_transfer", self.ambient_heat_transfer, 0.0, 1.0e5)
+        check_range("convection_theta", self.convection_theta, 0.0, 0.1)
+        check_range("buoyancy_sigma", self.buoyancy_sigma, 0.0, 1.0e5)
+        check_range("wall_heat_transfer", self.wall_heat_transfer, 0.0, 1.0e5)
+        check_range("artificial_viscosity", self.artificial_viscosity, 0.0, 1.0)
+        check_range("surface_tension", self.surface_tension, 0.0, 100.0)
+        check_range("jet_heat_transfer", self.jet_heat_transfer, 0.0, 1.0e6)
+        check_range("ambient_heat_transfer", self.ambient_heat_transfer, 0.0, 1.0e5)
         if len(self.periodic) != 3:
             raise ValueError(f"periodic must be 3 booleans (x, y, z), got {self.periodic!r}")
         if not (8 <= int(self.max_neighbors) <= 512):
@@ -189,7 +189,8 @@ PRESETS: dict[str, dict] = {
 }
 
 
-def _check_range(name: str, value, lo: float, hi: float) -> None:
+def check_range(name: str, value, lo: float, hi: float) -> None:
+    """Raise ValueError naming ``name`` unless ``value`` is a finite number in [lo, hi]."""
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number in [{lo}, {hi}], got {value!r}")
     if not (lo <= value <= hi):
