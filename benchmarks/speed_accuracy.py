@@ -94,10 +94,13 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     ref_file = out / "speed_accuracy_reference.npz"
 
-    runs = [run_level(lv, args.steps, args.device) for lv in args.levels]
-    for r in runs:
+    runs = []
+    for lv in args.levels:
+        r = run_level(lv, args.steps, args.device)
+        runs.append(r)
+        # printed as each level finishes, so a run cut short still reports what it measured
         print(f"{r['level']:20s} {r['particles']:8d} particles  {r['s_per_env_step']:.4f} s/step  "
-              f"score {r['score']:.3f}  IoU {r['iou']:.3f}")
+              f"score {r['score']:.3f}  IoU {r['iou']:.3f}", flush=True)
     ref = next((r for r in runs if r["level"] == args.reference_level), None)
     if ref is not None and args.reference_level == "reference":
         np.savez(ref_file, depth=ref["depth"], steps=ref["steps"], task=json.dumps({**TASK, "steps": ref["steps"]}))
