@@ -24,6 +24,48 @@ AIR_MARGIN = 0.02
 HEADROOM = 0.01
 
 
+def build_scene(cfg: EnvConfig, device: str | None, n_worlds: int = 1) -> tuple[sim.Simulation, dict]:
+    """The task's scene (block, air for SPH presets, emitters) in ``n_worlds`` copies, and its geometry:
+    ``_block_lo``, ``_block_hi`` [m], ``_nozzle_z`` [m], ``_ice_mass`` [kg], ``_heat_per_volume`` [J/m^3]."""
+    scfg = cfg.sim_config()
+    lx, ly, lz = cfg.block_size
+    margin = AIR_MARGIN if scfg.air_model == "sph" else 0.0
+    dx = scfg.spacing
+    # Snap the tank to the lattice so the block starts exactly at its margin.
+    margin = round(margin / dx) * dx
+    block_lo = (margin, margin, 0.0)
+    block_hi = (margin + lx, margin + ly, lz)
+    nozzle_z = lz + cfg.emitter_height
+    tank_hi = (lx + 2 * margin, ly + 2 * margin, nozzle_z + HEADROOM)
+    b = sim.SceneBuilder(scfg, tank=((0.0, 0.0, 0.0), tank_hi))
+    b.add_box("ice", block_lo, block_hi, temperature=cfg.ice_temperature, depth_map=cfg.resolution)
+    if scfg.air_model == "sph":
+        b.add_air()
+    centre = (margin + lx / 2, margin + ly / 2, nozzle_z)
+    for _ in range(cfg.n_emitters):
+        b.add_emitter(centre, direction=(0.0, 0.0, -1.0), power=0.0)
+    s = b.build(device, n_worlds=n_worlds)
+    ice = sim.DEFAULT_MATERIALS[sim.Material.ICE]
+    geom = dict(_block_lo=block_lo, _block_hi=block_hi, _nozzle_z=nozzle_z,
+                _ice_mass=float(ice.rest_density * np.prod([round(v / dx) for v in cfg.block_size]) * dx**3),
+                _heat_per_volume=ice.rest_density * (ice.latent_heat - ice.heat_capacity * cfg.ice_temperature))
+    return s, geom
+
+
+def make_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Space]:
+    """(action space, observation space) of one IceCarve-v0 env (see :class:`IceCarveEnv`)."""
+    ne = cfg.n_emitters
+    nx, ny = cfg.resolution
+    action = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
+    # float32 maps in [0, 1]: SB3's MultiInputPolicy flattens them into its MLP as they are (a uint8 image
+    # would be sent to NatureCNN, which needs at least 36x36 pixels; our maps are one cell per particle column).
+    img = spaces.Box(0.0, 1.0, (1, ny, nx), dtype=np.float32)
+    emit = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
+    if cfg.obs_mode == "dict":
+        return action, spaces.Dict({"depth": img, "target": img, "emitters": emit})
+    return action, spaces.Box(-1.0, 1.0, (2 * nx * ny + 3 * ne,), dtype=np.float32)
+
+
 class IceCarveEnv(gym.Env):
     """Carve a target symbol into the top of an anchored block of ice with hair-dryer-like heat emitters.
 
@@ -90,16 +132,7 @@ class IceCarveEnv(gym.Env):
         make_target(target, (self._nx, self._ny), np.random.default_rng(0), min_stroke=self._min_stroke_cells)
 
         self.sim = self._build_scene(device)
-        ne = self.cfg.n_emitters
-        self.action_space = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
-        # float32 maps in [0, 1]: SB3's MultiInputPolicy flattens them into its MLP as they are (a uint8 image
-        # would be sent to NatureCNN, which needs at least 36x36 pixels; our maps are one cell per particle column).
-        img = spaces.Box(0.0, 1.0, (1, self._ny, self._nx), dtype=np.float32)
-        emit = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
-        if self.cfg.obs_mode == "dict":
-            self.observation_space = spaces.Dict({"depth": img, "target": img, "emitters": emit})
-        else:
-            self.observation_space = spaces.Box(-1.0, 1.0, (2 * self._nx * self._ny + 3 * ne,), dtype=np.float32)
+        self.action_space, self.observation_space = make_spaces(self.cfg)
         self._renderer = None
         self._target_mask = None
         self._last_obs = None
@@ -110,29 +143,8 @@ class IceCarveEnv(gym.Env):
         return self.cfg.target_min_stroke / min(self._cell)
 
     def _build_scene(self, device: str | None) -> sim.Simulation:
-        cfg = self.cfg
-        scfg = cfg.sim_config()
-        lx, ly, lz = cfg.block_size
-        margin = AIR_MARGIN if scfg.air_model == "sph" else 0.0
-        dx = scfg.spacing
-        # Snap the tank to the lattice so the block starts exactly at its margin.
-        margin = round(margin / dx) * dx
-        self._block_lo = (margin, margin, 0.0)
-        self._block_hi = (margin + lx, margin + ly, lz)
-        self._nozzle_z = lz + cfg.emitter_height
-        tank_hi = (lx + 2 * margin, ly + 2 * margin, self._nozzle_z + HEADROOM)
-        b = sim.SceneBuilder(scfg, tank=((0.0, 0.0, 0.0), tank_hi))
-        b.add_box("ice", self._block_lo, self._block_hi, temperature=cfg.ice_temperature,
-                  depth_map=(self._nx, self._ny))
-        if scfg.air_model == "sph":
-            b.add_air()
-        centre = (margin + lx / 2, margin + ly / 2, self._nozzle_z)
-        for _ in range(cfg.n_emitters):
-            b.add_emitter(centre, direction=(0.0, 0.0, -1.0), power=0.0)
-        s = b.build(device)
-        ice = sim.DEFAULT_MATERIALS[sim.Material.ICE]
-        self._ice_mass = float(ice.rest_density * np.prod([round(v / dx) for v in cfg.block_size]) * dx**3)
-        self._heat_per_volume = ice.rest_density * (ice.latent_heat - ice.heat_capacity * cfg.ice_temperature)
+        s, geom = build_scene(self.cfg, device)
+        self.__dict__.update(geom)
         return s
 
     # Gymnasium API -----------------------------------------------------------------------------------

@@ -213,15 +213,18 @@ class SceneBuilder:
             inside &= (idx[:, k] >= 0) & (idx[:, k] < self.cells[k])
         return idx[~inside]
 
-    def build(self, device: str | None = None):
+    def build(self, device: str | None = None, n_worlds: int = 1, use_graph: bool | None = None):
         """Allocate the Model, State and Control on a Warp device and return a ready :class:`Simulation`.
 
         Args:
             device: Warp device name ("cpu", "cuda:0"); default: Warp's default device.
+            n_worlds: independent copies of the scene simulated in the same launches (batched envs); each
+                has its own emitters, ledger, depth maps and error flags, and can be reset on its own.
+            use_graph: replay the substep loop as CUDA graphs (default: on for CUDA devices).
 
         Raises:
             ValueError: if the configuration cannot be stable or the scene is invalid (names the parameter).
         """
         from .solver import Simulation
 
-        return Simulation(self, device)
+        return Simulation(self, device, n_worlds=n_worlds, use_graph=use_graph)

@@ -57,7 +57,6 @@ def jet_footprint(s: float, rho: float, reach: float, nozzle_radius: float, tan_
 @wp.kernel
 def emit_into_air(
     # Model:
-    emitter_world: wp.array[wp.int32],
     n_emitters: int,
     reach: float,
     nozzle_radius: float,
@@ -88,9 +87,8 @@ def emit_into_air(
     if active[i] == 0 or medium[i] != AIR:
         return
     w = world[i]
-    for e in range(n_emitters):
-        if emitter_world[e] != w:
-            continue
+    for k in range(n_emitters):  # emitters are stored world-major: world w owns [w n_emitters, (w+1) n_emitters)
+        e = w * n_emitters + k
         d = emitter_direction[e]
         sc = cone_coordinates(x[i], emitter_position[e], d)
         s = sc[0]
@@ -107,7 +105,6 @@ def emit_into_air(
 @wp.kernel
 def surface_flux_heat(
     # Model:
-    emitter_world: wp.array[wp.int32],
     n_emitters: int,
     reach: float,
     nozzle_radius: float,
@@ -164,9 +161,8 @@ def surface_flux_heat(
     q_amb = h_amb * area * (t_amb - ti)
     q_jet = float(0.0)
     w = world[i]
-    for e in range(n_emitters):
-        if emitter_world[e] != w:
-            continue
+    for k in range(n_emitters):
+        e = w * n_emitters + k
         p = emitter_position[e]
         sc = cone_coordinates(xi, p, emitter_direction[e])
         fp = jet_footprint(sc[0], sc[1], reach, nozzle_radius, tan_angle)

@@ -104,7 +104,7 @@ def conduct_heat(
     # State out (own slot):
     enthalpy: wp.array[float],
     ledger: wp.array2d[wp.float64],
-    error_flags: wp.array[wp.int32],
+    error_flags: wp.array2d[wp.int32],
 ):
     """E_i += dt * (Eq 1 over neighbours + wall cooling); held particles reset to their fixed enthalpy.
 
@@ -141,5 +141,5 @@ def conduct_heat(
         wp.atomic_add(ledger, w, L_FIXED, wp.float64(fixed_enthalpy[i] - e))
         e = fixed_enthalpy[i]
     if not wp.isfinite(e):
-        error_flags[F_NONFINITE] = 1
+        error_flags[w, F_NONFINITE] = 1
     enthalpy[i] = e

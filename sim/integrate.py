@@ -28,6 +28,7 @@ def integrate_leapfrog(
     margin: float,
     max_speed: float,
     dt: float,
+    world: wp.array[wp.int32],
     # State in:
     accel: wp.array[wp.vec3],
     medium: wp.array[wp.int32],
@@ -35,7 +36,7 @@ def integrate_leapfrog(
     # State in/out (own slot):
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
-    error_flags: wp.array[wp.int32],
+    error_flags: wp.array2d[wp.int32],
 ):
     i = wp.tid()
     m = medium[i]
@@ -57,21 +58,22 @@ def integrate_leapfrog(
                 xn[k] = hi
                 vn[k] = wp.min(vn[k], 0.0)
     if not (wp.isfinite(xn) and wp.isfinite(vn)):
-        error_flags[F_NONFINITE] = 1
+        error_flags[world[i], F_NONFINITE] = 1
     elif wp.length(vn) > max_speed:
-        error_flags[F_RUNAWAY] = 1
+        error_flags[world[i], F_RUNAWAY] = 1
     x[i] = xn
     v[i] = vn
 
 
 @wp.kernel
 def check_finite(
+    world: wp.array[wp.int32],
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
     enthalpy: wp.array[float],
-    error_flags: wp.array[wp.int32],
+    error_flags: wp.array2d[wp.int32],
 ):
     """Sets the non-finite flag if any particle's position, velocity or enthalpy is not finite."""
     i = wp.tid()
     if not (wp.isfinite(x[i]) and wp.isfinite(v[i]) and wp.isfinite(enthalpy[i])):
-        error_flags[F_NONFINITE] = 1
+        error_flags[world[i], F_NONFINITE] = 1

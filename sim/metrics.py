@@ -21,13 +21,13 @@ class DepthBlock:
     """A box of ice whose top (x, y) face carries a carved-depth map."""
 
     body: int
-    world: int
     lo: tuple  #: (x, y) of the map's lower corner [m]
     hi: tuple  #: (x, y) upper corner [m]
     z_bottom: float  #: bottom of the block [m]
     resolution: tuple  #: (nx, ny) cells
-    initial_top: np.ndarray = None  #: (ny, nx) top height at build [m]
-    top: wp.array = None  #: scratch (ny, nx) float32 on the device
+    initial_top: np.ndarray = None  #: (n_worlds, ny, nx) top height at build [m]
+    top: wp.array = None  #: scratch (n_worlds, ny, nx) float32 on the device
+    col0: int = 0  #: first column of this map in the solver's packed read-out
 
 
 @wp.kernel
@@ -40,15 +40,16 @@ def column_top_heights(
     spacing: float,
     # Model:
     body: wp.array[wp.int32],
+    world: wp.array[wp.int32],
     # State in:
     x: wp.array[wp.vec3],
     medium: wp.array[wp.int32],
     active: wp.array[wp.int32],
     liquid_fraction: wp.array[float],
     # Out:
-    top: wp.array2d[float],
+    top: wp.array3d[float],
 ):
-    """Top of the ice column per map cell: max over the block's ice particles of z + dx (1/2 - f) [m].
+    """Top of the ice column per map cell and world: max over the block's ice particles of z + dx (1/2 - f) [m].
 
     A particle is a cube of side dx whose top sinks as it melts (liquid fraction f), so the map moves
     continuously rather than in whole-particle jumps.
@@ -59,21 +60,20 @@ def column_top_heights(
     p = x[i]
     u = (p[0] - lo[0]) / (hi[0] - lo[0])
     w = (p[1] - lo[1]) / (hi[1] - lo[1])
-    if u < 0.0 or u >= 1.0 or w < 0.0 or w >= 1.0:
+    if not (u >= 0.0 and u < 1.0 and w >= 0.0 and w < 1.0):  # written so that NaN positions are skipped too
         return
     cx = int(u * float(nx))
     cy = int(w * float(ny))
-    wp.atomic_max(top, cy, cx, p[2] + spacing * (0.5 - liquid_fraction[i]))
+    wp.atomic_max(top, world[i], cy, cx, p[2] + spacing * (0.5 - liquid_fraction[i]))
 
 
-def measure_top(block: DepthBlock, spacing: float, body, x, medium, active, liquid_fraction, device) -> np.ndarray:
-    """Top heights (ny, nx) [m] of a block's ice columns (one device->host copy)."""
+def launch_top(block: DepthBlock, spacing: float, body, world, x, medium, active, liquid_fraction, device) -> None:
+    """Fill ``block.top`` (n_worlds, ny, nx) with the top heights [m] of the block's ice columns (no host copy)."""
     nx, ny = block.resolution
     block.top.fill_(block.z_bottom)
     wp.launch(column_top_heights, x.shape[0],
-              inputs=[block.body, wp.vec2(*block.lo), wp.vec2(*block.hi), nx, ny, spacing, body, x, medium,
+              inputs=[block.body, wp.vec2(*block.lo), wp.vec2(*block.hi), nx, ny, spacing, body, world, x, medium,
                       active, liquid_fraction], outputs=[block.top], device=device)
-    return block.top.numpy().astype(np.float64)
 
 
 # Ledger sums: 0 total enthalpy (present + drained) [J], 1 drained enthalpy [J], 2 melted mass of the water

@@ -93,7 +93,7 @@ def build_neighbor_list(
     # Out:
     nbr_count: wp.array[wp.int32],
     nbr_index: wp.array2d[wp.int32],
-    error_flags: wp.array[wp.int32],
+    error_flags: wp.array2d[wp.int32],
     overflow_flag: int,
 ):
     i = wp.tid()
@@ -129,7 +129,7 @@ def build_neighbor_list(
                                     nbr_index[i, count] = j
                                 count += 1
     if count > max_neighbors:
-        error_flags[overflow_flag] = 1
+        error_flags[world[i], overflow_flag] = 1
         count = max_neighbors
     nbr_count[i] = count
 

@@ -15,6 +15,7 @@ import warp as wp
 
 from . import emitters as em
 from . import fluid, heat, integrate, metrics, phase
+from . import worlds as worlds_mod
 from .builder import SceneBuilder
 from .materials import Material
 from .metrics import DepthBlock
@@ -26,14 +27,18 @@ from .types import FLAG_NEIGHBOR_OVERFLOW, FLAG_NONFINITE, FLAG_RUNAWAY, N_FLAGS
 class Simulation:
     """A built scene on one Warp device. Create it with :meth:`SceneBuilder.build`."""
 
-    def __init__(self, builder: SceneBuilder, device: str | None = None):
+    def __init__(self, builder: SceneBuilder, device: str | None = None, n_worlds: int = 1,
+                 use_graph: bool | None = None):
         wp.init()
+        if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or not 1 <= n_worlds <= 65536:
+            raise ValueError(f"n_worlds must be an integer in [1, 65536], got {n_worlds!r}")
+        n_worlds = int(n_worlds)
         cfg = builder.config
         self.config = cfg
         self.device = str(wp.get_device(device))
         mats = builder.materials
         host = builder.particles()
-        n = len(host["x"])
+        n = len(host["x"])  # per world until the arrays are tiled below
         medium = host["medium"].astype(np.int32)
         temp = host["temperature"].astype(np.float64)
         dx, F = cfg.spacing, cfg.thermal_factor
@@ -94,13 +99,18 @@ class Simulation:
                                                if {Material.ICE, Material.WATER} & set(present) else set()))
         self.limits = step_limits(cfg, mats, thermal_media, moving, speed_bound, accel_bound)
 
-        # Device arrays ------------------------------------------------------------------------
+        # Device arrays: the scene tiled n_worlds times, world-major ---------------------------------------
+        W = n_worlds
+        self.n_worlds = W
+        self.particles_per_world = n
         dev = self.device
-        f32 = lambda a: wp.array(np.asarray(a, dtype=np.float32), dtype=wp.float32, device=dev)  # noqa: E731
-        i32 = lambda a: wp.array(np.asarray(a, dtype=np.int32), dtype=wp.int32, device=dev)  # noqa: E731
-        v3 = lambda a: wp.array(np.asarray(a, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=dev)  # noqa: E731
-        tab = lambda attr: f32([getattr(mats[m], attr) for m in Material])  # noqa: E731
-        model = Model(config=cfg, materials=mats, device=dev, n_particles=n, n_worlds=1)
+        tile = lambda a: np.tile(np.asarray(a), (W,) + (1,) * (np.asarray(a).ndim - 1))  # noqa: E731
+        f32 = lambda a: wp.array(np.asarray(tile(a), dtype=np.float32), dtype=wp.float32, device=dev)  # noqa: E731
+        i32 = lambda a: wp.array(np.asarray(tile(a), dtype=np.int32), dtype=wp.int32, device=dev)  # noqa: E731
+        v3 = lambda a: wp.array(np.asarray(tile(a), dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=dev)  # noqa: E731
+        tab = lambda attr: wp.array(np.array([getattr(mats[m], attr) for m in Material], dtype=np.float32),  # noqa: E731
+                                    dtype=wp.float32, device=dev)
+        model = Model(config=cfg, materials=mats, device=dev, n_particles=n * W, n_worlds=W)
         model.particle_mass = f32(mass)
         model.particle_heat_capacity_lo = f32(c_lo)
         model.particle_heat_capacity_hi = f32(c_hi)
@@ -110,7 +120,7 @@ class Simulation:
         is_solid = medium == Material.SOLID
         model.particle_wall_velocity = v3(np.where(is_solid[:, None], host["velocity"], 0.0))
         model.particle_body = i32(host["body"])
-        model.particle_world = i32(np.zeros(n))
+        model.particle_world = wp.array(np.repeat(np.arange(W, dtype=np.int32), n), dtype=wp.int32, device=dev)
         model.mat_rest_density = tab("rest_density")
         model.mat_viscosity = tab("viscosity")
         model.mat_stiffness = tab("stiffness")
@@ -138,23 +148,23 @@ class Simulation:
         state.particle_pressure = f32(np.zeros(nd))
         state.particle_volume = f32(volume)
         state.particle_interface = i32(np.zeros(nd))
-        state.error_flags = wp.zeros(N_FLAGS, dtype=wp.int32, device=dev)
-        state.ledger = wp.zeros((1, N_LEDGER), dtype=wp.float64, device=dev)
+        state.error_flags = wp.zeros((W, N_FLAGS), dtype=wp.int32, device=dev)
+        state.ledger = wp.zeros((W, N_LEDGER), dtype=wp.float64, device=dev)
         self.state = state
-        self._accel = wp.zeros(nd, dtype=wp.vec3, device=dev)
+        self._accel = wp.zeros(nd * W, dtype=wp.vec3, device=dev)
 
-        # Emitters (Control) ---------------------------------------------------------------------
+        # Emitters (Control), world-major: world w owns emitters [w ne, (w + 1) ne) -------------------------
         ne = len(builder.emitters)
         model.n_emitters = ne
-        self._emit_pos = np.array([e.position for e in builder.emitters], dtype=np.float32).reshape(-1, 3)
-        self._emit_dir = np.array([e.direction for e in builder.emitters], dtype=np.float32).reshape(-1, 3)
-        self._emit_pow = np.array([e.power for e in builder.emitters], dtype=np.float32)
+        one = lambda attr: np.array([getattr(e, attr) for e in builder.emitters], dtype=np.float32)  # noqa: E731
+        self._emit_pos = np.tile(one("position").reshape(1, -1, 3), (W, 1, 1))
+        self._emit_dir = np.tile(one("direction").reshape(1, -1, 3), (W, 1, 1))
+        self._emit_pow = np.tile(one("power").reshape(1, -1), (W, 1))
         for i in range(ne):
-            self._check_emitter_position(i, self._emit_pos[i])
-        model.emitter_world = i32(np.zeros(max(ne, 1)))
-        self.control = Control(emitter_position=wp.zeros(max(ne, 1), dtype=wp.vec3, device=dev),
-                               emitter_direction=wp.zeros(max(ne, 1), dtype=wp.vec3, device=dev),
-                               emitter_power=wp.zeros(max(ne, 1), dtype=wp.float32, device=dev))
+            self._check_emitter_position(i, self._emit_pos[0, i])
+        self.control = Control(emitter_position=wp.zeros(max(W * ne, 1), dtype=wp.vec3, device=dev),
+                               emitter_direction=wp.zeros(max(W * ne, 1), dtype=wp.vec3, device=dev),
+                               emitter_power=wp.zeros(max(W * ne, 1), dtype=wp.float32, device=dev))
         self._control_dirty = True
 
         # Neighbour grid over the tank plus its walls ---------------------------------------------
@@ -180,62 +190,120 @@ class Simulation:
         model.grid_origin, model.grid_cell, model.grid_dims = tuple(origin), tuple(cell), tuple(dims)
         self._length = wp.vec3(*length)
         self._periodic = wp.vec3(*[1.0 if p else 0.0 for p in cfg.periodic])
-        self.grid = NeighborGrid(n, 1, origin, cell, dims, length, cfg.periodic, h, cfg.max_neighbors, dev)
+        self.grid = NeighborGrid(n * W, W, origin, cell, dims, length, cfg.periodic, h, cfg.max_neighbors, dev)
         self._tank_lo, self._tank_hi = wp.vec3(*builder.tank_lo), wp.vec3(*builder.tank_hi)
         self._gravity = wp.vec3(*cfg.gravity)
 
         self.grid.build(model.particle_world, state.particle_x, state.particle_active, state.error_flags,
                         FLAG_NEIGHBOR_OVERFLOW)
         # Akinci boundary volumes of the static solids, for the fluid kernels only: heat uses the lattice volume.
-        model.particle_boundary_volume = f32(np.zeros(nd))
+        model.particle_boundary_volume = wp.zeros(nd * W, dtype=wp.float32, device=dev)
         if model.has_solid and cfg.fluid_dynamics:
-            wp.launch(fluid.compute_boundary_volume, n,
+            wp.launch(fluid.compute_boundary_volume, n * W,
                       inputs=[self.grid.count, self.grid.index, self._length, self._periodic, h, dx**3,
                               state.particle_x, state.particle_medium],
                       outputs=[model.particle_boundary_volume], device=dev)
         self._update_phase()
         self._kappa = em.surface_area_calibration(dx, h) if cfg.air_model == "surface_flux" else 1.0
 
-        # Carved-depth maps -----------------------------------------------------------------------
+        # Packed per-step read-out: flags, ledger, ledger sums, then every depth map, one row per world ----
+        self._col_ledger = N_FLAGS
+        self._col_sums = N_FLAGS + N_LEDGER
+        col = N_FLAGS + N_LEDGER + metrics.N_SUMS
         self.depth_blocks: list[DepthBlock] = []
         for box in builder.boxes:
             if box.medium != Material.ICE:
                 continue
             res = box.depth_map or (max(1, round((box.hi[0] - box.lo[0]) / dx)),
                                     max(1, round((box.hi[1] - box.lo[1]) / dx)))
-            blk = DepthBlock(body=box.body, world=0, lo=box.lo[:2], hi=box.hi[:2], z_bottom=box.lo[2], resolution=res)
-            blk.top = wp.zeros((res[1], res[0]), dtype=wp.float32, device=dev)
-            blk.initial_top = self._measure_top(blk)
+            blk = DepthBlock(body=box.body, lo=box.lo[:2], hi=box.hi[:2], z_bottom=box.lo[2], resolution=res,
+                             col0=col)
+            blk.top = wp.zeros((W, res[1], res[0]), dtype=wp.float32, device=dev)
+            col += res[0] * res[1]
             self.depth_blocks.append(blk)
+        self._sums = wp.zeros((W, metrics.N_SUMS), dtype=wp.float64, device=dev)
+        self._readout = wp.zeros((W, col), dtype=wp.float64, device=dev)
+        self._mask = wp.zeros(W, dtype=wp.int32, device=dev)
+        self._finish_step()
+        out = self._read()
+        for blk in self.depth_blocks:
+            blk.initial_top = self._map_from(out, blk)
+        self._initial_sums = out[:, self._col_sums:self._col_sums + metrics.N_SUMS].copy()
 
-        self._initial_sums = self._ledger_sums()
-        # Host copies of the initial state, so that reset() restores it without rebuilding the solver.
-        self._initial_state = {name: getattr(state, name).numpy().copy() for name in (
+        # Device copies of the build state, so that reset() restores it without rebuilding or a host upload.
+        self._initial_state = {name: wp.clone(getattr(state, name)) for name in (
             "particle_x", "particle_v", "particle_enthalpy", "particle_temperature", "particle_liquid_fraction",
             "particle_medium", "particle_active", "particle_volume", "particle_ice_fraction",
             "particle_drained_enthalpy")}
         self._initial_control = (self._emit_pos.copy(), self._emit_dir.copy(), self._emit_pow.copy())
         self.time = 0.0
+        self.world_time = np.zeros(W)
         self.n_substeps = 0
-        self._last_emitter_heat = 0.0
-        self.emitter_power_w = 0.0
-        self._check_flags()
+        self._last_emitter_heat = np.zeros(W)
+        self._emitter_power = np.zeros(W)
+        # CUDA graphs of the substep loop (one per substep length): captured on the second step of a given dt,
+        # after the first has loaded every module, then replayed with no Python launches and no host sync.
+        self.use_graph = bool(self.device.startswith("cuda") if use_graph is None else use_graph)
+        if self.use_graph and not self.device.startswith("cuda"):
+            raise ValueError(f"use_graph=True needs a CUDA device, got {self.device!r}")
+        self._graphs: dict[float, tuple] = {}
+        self._graph_seen: set[float] = set()
+        self.graph_error: str | None = None
+        self._check_flags(out)
 
-    def reset(self) -> None:
-        """Restore the state and emitters as built (no reallocation, no recompilation)."""
-        for name, arr in self._initial_state.items():
-            getattr(self.state, name).assign(arr)
-        self.state.error_flags.zero_()
-        self.state.ledger.zero_()
-        self._emit_pos[:], self._emit_dir[:], self._emit_pow[:] = (a.copy() for a in self._initial_control)
+    # Worlds -------------------------------------------------------------------------------------------
+    def _world_mask(self, worlds) -> np.ndarray:
+        sel = np.zeros(self.n_worlds, dtype=bool)
+        idx = np.asarray(worlds)
+        if idx.dtype == bool:
+            if idx.shape != (self.n_worlds,):
+                raise ValueError(f"a boolean worlds mask must have shape ({self.n_worlds},), got {idx.shape}")
+            return idx.copy()
+        idx = idx.reshape(-1)
+        if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= self.n_worlds):
+            raise ValueError(f"worlds must be indices in [0, {self.n_worlds}), got {worlds!r}")
+        sel[idx] = True
+        return sel
+
+    def reset(self, worlds=None) -> None:
+        """Restore the state and emitters as built (no reallocation, no recompilation).
+
+        Args:
+            worlds: None for all worlds, else world indices or a boolean mask of shape (n_worlds,): only those
+                worlds are restored (the others continue undisturbed).
+        """
+        if worlds is None:
+            for name, arr in self._initial_state.items():
+                wp.copy(getattr(self.state, name), arr)
+            self.state.error_flags.zero_()
+            self.state.ledger.zero_()
+            sel = np.ones(self.n_worlds, dtype=bool)
+            self.time = 0.0
+            self.n_substeps = 0
+        else:
+            sel = self._world_mask(worlds)
+            if not sel.any():
+                return
+            self._mask.assign(sel.astype(np.int32))
+            s, i0 = self.state, self._initial_state
+            names = ("particle_x", "particle_v", "particle_enthalpy", "particle_temperature",
+                     "particle_liquid_fraction", "particle_medium", "particle_active", "particle_volume",
+                     "particle_ice_fraction", "particle_drained_enthalpy")
+            wp.launch(worlds_mod.restore_worlds, self.n_particles,
+                      inputs=[self._mask, self.model.particle_world] + [i0[k] for k in names],
+                      outputs=[getattr(s, k) for k in names], device=self.device)
+            wp.launch(worlds_mod.clear_world_rows, self.n_worlds, inputs=[self._mask],
+                      outputs=[s.error_flags, s.ledger], device=self.device)
+        for cur, init in zip((self._emit_pos, self._emit_dir, self._emit_pow), self._initial_control, strict=True):
+            cur[sel] = init[sel]
         self._control_dirty = True
         if self.config.fluid_dynamics:
             self.grid.build(self.model.particle_world, self.state.particle_x, self.state.particle_active,
                             self.state.error_flags, FLAG_NEIGHBOR_OVERFLOW)
-        self.time = 0.0
-        self.n_substeps = 0
-        self._last_emitter_heat = 0.0
-        self.emitter_power_w = 0.0
+        self.world_time[sel] = 0.0
+        self._last_emitter_heat[sel] = 0.0
+        self._emitter_power[sel] = 0.0
+        self._last_out = None
 
     # Validation helpers -------------------------------------------------------------------------
     def _max_temperature(self, builder: SceneBuilder, temp: np.ndarray) -> float:
@@ -267,31 +335,73 @@ class Simulation:
     # Control ----------------------------------------------------------------------------------------
     @property
     def n_emitters(self) -> int:
+        """Emitters per world."""
         return self.model.n_emitters
 
-    def set_emitter(self, index: int, position=None, direction=None, power: float | None = None) -> None:
+    def _check_world(self, world) -> int:
+        if isinstance(world, bool) or not isinstance(world, (int, np.integer)) or not 0 <= world < self.n_worlds:
+            raise ValueError(f"world must be an integer in [0, {self.n_worlds}), got {world!r}")
+        return int(world)
+
+    def set_emitter(self, index: int, position=None, direction=None, power: float | None = None,
+                    world: int = 0) -> None:
         """Change an emitter's pose or power between steps (uploaded once at the next step)."""
         if not (0 <= index < self.n_emitters):
             raise ValueError(f"emitter index must be in [0, {self.n_emitters}), got {index!r}")
+        w = self._check_world(world)
         if position is not None:
             p = np.asarray(position, dtype=np.float64).reshape(3)
             self._check_emitter_position(index, p)
-            self._emit_pos[index] = p
+            self._emit_pos[w, index] = p
         if direction is not None:
             d = np.asarray(direction, dtype=np.float64).reshape(3)
             nd = float(np.linalg.norm(d))
             if not math.isfinite(nd) or nd < 1e-9:
                 raise ValueError(f"emitter direction must be a finite non-zero vector, got {direction!r}")
-            self._emit_dir[index] = d / nd
+            self._emit_dir[w, index] = d / nd
         if power is not None:
             if not (isinstance(power, (int, float, np.floating)) and 0.0 <= float(power) <= 1.0):
                 raise ValueError(f"emitter power must be in [0, 1], got {power!r}")
-            self._emit_pow[index] = float(power)
+            self._emit_pow[w, index] = float(power)
         self._control_dirty = True
 
-    def emitter_state(self) -> dict[str, np.ndarray]:
-        """Host copies of emitter positions [m], directions and power levels."""
-        return dict(position=self._emit_pos.copy(), direction=self._emit_dir.copy(), power=self._emit_pow.copy())
+    def set_emitters(self, position=None, direction=None, power=None) -> None:
+        """Set every world's emitters at once: position (n_worlds, n_emitters, 3) [m], direction (same shape,
+        normalised here), power (n_worlds, n_emitters) in [0, 1]. Checked like :meth:`set_emitter`."""
+        shape = (self.n_worlds, self.n_emitters)
+        if position is not None:
+            p = np.asarray(position, dtype=np.float64)
+            if p.shape != shape + (3,):
+                raise ValueError(f"position must have shape {shape + (3,)}, got {p.shape}")
+            lo, hi = np.array(self.model.tank_lo), np.array(self.model.tank_hi)
+            bad = ~(np.isfinite(p).all(-1) & (p >= lo).all(-1) & (p <= hi).all(-1))
+            if bad.any():
+                w, e = map(int, np.argwhere(bad)[0])
+                raise ValueError(f"emitter {e} of world {w} position {tuple(p[w, e])} must be finite and inside "
+                                 f"the tank {self.model.tank_lo}..{self.model.tank_hi}")
+            self._emit_pos[:] = p
+        if direction is not None:
+            d = np.asarray(direction, dtype=np.float64)
+            if d.shape != shape + (3,):
+                raise ValueError(f"direction must have shape {shape + (3,)}, got {d.shape}")
+            nd = np.linalg.norm(d, axis=-1)
+            if not (np.isfinite(nd) & (nd >= 1e-9)).all():
+                raise ValueError("emitter directions must be finite non-zero vectors")
+            self._emit_dir[:] = d / nd[..., None]
+        if power is not None:
+            q = np.asarray(power, dtype=np.float64)
+            if q.shape != shape:
+                raise ValueError(f"power must have shape {shape}, got {q.shape}")
+            if not (np.isfinite(q) & (q >= 0.0) & (q <= 1.0)).all():
+                raise ValueError("emitter power must be in [0, 1]")
+            self._emit_pow[:] = q
+        self._control_dirty = True
+
+    def emitter_state(self, world: int = 0) -> dict[str, np.ndarray]:
+        """Host copies of one world's emitter positions [m], directions and power levels."""
+        w = self._check_world(world)
+        return dict(position=self._emit_pos[w].copy(), direction=self._emit_dir[w].copy(),
+                    power=self._emit_pow[w].copy())
 
     # Stepping ---------------------------------------------------------------------------------------
     @property
@@ -299,45 +409,131 @@ class Simulation:
         """Largest stable substep [s] (from the stability limits times cfl)."""
         return self.limits.dt
 
+    #: substeps per captured block graph (a step of n substeps replays it n // GRAPH_BLOCK times)
+    GRAPH_BLOCK = 64
+
     def step(self, duration: float) -> int:
-        """Advance by ``duration`` seconds in equal substeps no longer than :attr:`dt`. Returns the substep count.
+        """Advance every world by ``duration`` seconds in equal substeps no longer than :attr:`dt`.
+
+        The substeps make no host round trip; at the end one packed buffer (error flags, ledger, ledger sums
+        and every depth map, per world) is copied to the host. On CUDA devices the substeps replay captured
+        graphs from the second step of a given substep length on. Returns the substep count.
 
         Raises:
-            UnstableSimulationError: if non-finite values or runaway speeds appeared, or neighbours overflowed.
+            UnstableSimulationError: if non-finite values or runaway speeds appeared, or neighbours overflowed,
+                in any world; its ``worlds`` attribute lists them. The other worlds' steps are complete and valid.
         """
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
         n_sub = max(1, int(math.ceil(duration / self.limits.dt - 1e-9)))
         dt = duration / n_sub
         if self._control_dirty and self.n_emitters:
-            self.control.emitter_position.assign(self._emit_pos)
-            self.control.emitter_direction.assign(self._emit_dir)
-            self.control.emitter_power.assign(self._emit_pow)
+            self.control.emitter_position.assign(self._emit_pos.reshape(-1, 3))
+            self.control.emitter_direction.assign(self._emit_dir.reshape(-1, 3))
+            self.control.emitter_power.assign(self._emit_pow.reshape(-1))
             self._control_dirty = False
-        for _ in range(n_sub):
-            self._substep(dt)
-        wp.launch(integrate.check_finite, self.model.n_particles,
-                  inputs=[self.state.particle_x, self.state.particle_v, self.state.particle_enthalpy],
-                  outputs=[self.state.error_flags], device=self.device)
+        graphs = self._graphs_for(dt) if self.use_graph else None
+        if graphs is None:
+            for _ in range(n_sub):
+                self._substep(dt)
+            self._finish_step()
+        else:
+            one, block, finish = graphs
+            q, r = divmod(n_sub, self.GRAPH_BLOCK)
+            for _ in range(q):
+                wp.capture_launch(block)
+            for _ in range(r):
+                wp.capture_launch(one)
+            wp.capture_launch(finish)
+        out = self._read()
         self.time += duration
+        self.world_time += duration
         self.n_substeps += n_sub
-        self._check_flags()
-        heat_now = float(self.state.ledger.numpy()[0, 0])
-        self.emitter_power_w = (heat_now - self._last_emitter_heat) / duration
-        self._last_emitter_heat = heat_now
+        heat_now = out[:, self._col_ledger]
+        self._emitter_power = (heat_now - self._last_emitter_heat) / duration
+        self._last_emitter_heat = heat_now.copy()
+        self._check_flags(out)
         return n_sub
 
-    def _check_flags(self) -> None:
-        flags = self.state.error_flags.numpy()
-        if flags.any():
+    def _graphs_for(self, dt: float):
+        """The (one substep, GRAPH_BLOCK substeps, finish) graphs for this dt; None while not yet captured."""
+        g = self._graphs.get(dt)
+        if g is not None:
+            return g
+        if dt not in self._graph_seen:  # first step of this length runs eagerly: it loads every module
+            self._graph_seen.add(dt)
+            return None
+        try:
+            with wp.ScopedCapture(device=self.device) as c1:
+                self._substep(dt)
+            with wp.ScopedCapture(device=self.device) as cb:
+                for _ in range(self.GRAPH_BLOCK):
+                    self._substep(dt)
+            with wp.ScopedCapture(device=self.device) as cf:
+                self._finish_step()
+        except Exception as exc:  # e.g. a driver without graph support: run eagerly, and say why
+            self.graph_error = f"{type(exc).__name__}: {exc}"
+            self.use_graph = False
+            return None
+        self._graphs[dt] = g = (c1.graph, cb.graph, cf.graph)
+        return g
+
+    def _finish_step(self) -> None:
+        """End of a step on the device: finiteness check, ledger sums, depth maps, all packed into the read-out."""
+        m, s, dev = self.model, self.state, self.device
+        wp.launch(integrate.check_finite, m.n_particles,
+                  inputs=[m.particle_world, s.particle_x, s.particle_v, s.particle_enthalpy],
+                  outputs=[s.error_flags], device=dev)
+        self._sums.zero_()
+        wp.launch(metrics.ledger_sums, m.n_particles,
+                  inputs=[m.particle_mass, m.particle_latent, m.particle_body, m.particle_world,
+                          s.particle_enthalpy, s.particle_drained_enthalpy, s.particle_ice_fraction,
+                          s.particle_liquid_fraction, s.particle_active],
+                  outputs=[self._sums], device=dev)
+        wp.launch(worlds_mod.pack_flags_ledger, self.n_worlds, inputs=[s.error_flags, s.ledger],
+                  outputs=[self._readout], device=dev)
+        wp.launch(worlds_mod.pack_sums, self.n_worlds, inputs=[self._sums, self._col_sums],
+                  outputs=[self._readout], device=dev)
+        for blk in self.depth_blocks:
+            metrics.launch_top(blk, self.config.spacing, m.particle_body, m.particle_world, s.particle_x,
+                               s.particle_medium, s.particle_active, s.particle_liquid_fraction, dev)
+            wp.launch(worlds_mod.pack_map, blk.top.shape, inputs=[blk.top, blk.col0], outputs=[self._readout],
+                      device=dev)
+
+    def _read(self) -> np.ndarray:
+        """The one device->host copy of a step: the packed read-out (n_worlds, columns), float64."""
+        # .copy(): on the CPU device numpy() is a view of the live buffer, which the next step overwrites
+        self._last_out = self._readout.numpy().copy()
+        return self._last_out
+
+    def _current(self) -> np.ndarray:
+        """The read-out of the current state (re-measured after a reset, else the last step's)."""
+        if self._last_out is None:
+            self._finish_step()
+            self._read()
+        return self._last_out
+
+    def _map_from(self, out: np.ndarray, blk: DepthBlock) -> np.ndarray:
+        nx, ny = blk.resolution
+        return out[:, blk.col0:blk.col0 + nx * ny].reshape(self.n_worlds, ny, nx)
+
+    def _check_flags(self, out: np.ndarray) -> None:
+        flags = out[:, :N_FLAGS] != 0
+        bad = np.nonzero(flags.any(axis=1))[0]
+        if bad.size:
+            f = flags[bad].any(axis=0)
             what = []
-            if flags[FLAG_NONFINITE]:
+            if f[FLAG_NONFINITE]:
                 what.append("non-finite position, velocity or enthalpy")
-            if flags[FLAG_RUNAWAY]:
+            if f[FLAG_RUNAWAY]:
                 what.append(f"a particle faster than the speed of sound ({self.limits.max_speed:.3g} m/s)")
-            if flags[FLAG_NEIGHBOR_OVERFLOW]:
+            if f[FLAG_NEIGHBOR_OVERFLOW]:
                 what.append(f"more than max_neighbors={self.config.max_neighbors} neighbours")
-            raise UnstableSimulationError(f"simulation became unstable by t={self.time:.4g} s: " + "; ".join(what))
+            where = f" in world(s) {bad.tolist()}" if self.n_worlds > 1 else ""
+            err = UnstableSimulationError(f"simulation became unstable by t={self.time:.4g} s{where}: "
+                                          + "; ".join(what))
+            err.worlds = bad.tolist()
+            raise err
 
     def _substep(self, dt: float) -> None:
         cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
@@ -374,7 +570,7 @@ class Simulation:
         if cfg.air_model == "sph" and m.n_emitters and m.has_air:
             stages.append("emit_into_air")
             wp.launch(em.emit_into_air, n,
-                      inputs=[m.emitter_world, m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.outlet_speed,
+                      inputs=[m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.outlet_speed,
                               e.max_temperature_rise, cfg.ambient_temperature, 1.0 - math.exp(-dt / e.relaxation_time),
                               m.particle_world, m.particle_heat_capacity_lo, m.particle_heat_capacity_hi,
                               m.particle_latent, self.control.emitter_position, self.control.emitter_direction,
@@ -383,7 +579,7 @@ class Simulation:
         elif cfg.air_model == "surface_flux":
             stages.append("surface_flux_heat")
             wp.launch(em.surface_flux_heat, n,
-                      inputs=[m.emitter_world, m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.max_temperature_rise,
+                      inputs=[m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.max_temperature_rise,
                               cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
                               h, dt, m.particle_world, self._length, self._periodic, g.count, g.index,
                               self.control.emitter_position, self.control.emitter_direction,
@@ -407,7 +603,8 @@ class Simulation:
                       outputs=[self._accel], device=dev)
             wp.launch(integrate.integrate_leapfrog, n,
                       inputs=[self._tank_lo, self._tank_hi, self._periodic, 0.25 * cfg.spacing,
-                              self.limits.max_speed, dt, self._accel, s.particle_medium, s.particle_active],
+                              self.limits.max_speed, dt, m.particle_world, self._accel, s.particle_medium,
+                              s.particle_active],
                       outputs=[s.particle_x, s.particle_v, s.error_flags], device=dev)
         #: the stages the last substep launched (a scene launches only what it needs; tests check it)
         self.last_stages = tuple(stages)
@@ -423,23 +620,30 @@ class Simulation:
                            s.particle_liquid_fraction], device=self.device)
 
     # Read-back --------------------------------------------------------------------------------------
-    def _ledger_sums(self) -> np.ndarray:
-        m, s = self.model, self.state
-        sums = wp.zeros((1, metrics.N_SUMS), dtype=wp.float64, device=self.device)
-        wp.launch(metrics.ledger_sums, m.n_particles,
-                  inputs=[m.particle_mass, m.particle_latent, m.particle_body, m.particle_world,
-                          s.particle_enthalpy, s.particle_drained_enthalpy, s.particle_ice_fraction,
-                          s.particle_liquid_fraction, s.particle_active],
-                  outputs=[sums], device=self.device)
-        return sums.numpy()
+    @property
+    def emitter_power_w(self) -> float:
+        """Emitter heat rate [W] (simulated, / F) of world 0 over the last step."""
+        return float(self._emitter_power[0])
 
-    def _measure_top(self, blk: DepthBlock) -> np.ndarray:
-        s = self.state
-        return metrics.measure_top(blk, self.config.spacing, self.model.particle_body, s.particle_x,
-                                   s.particle_medium, s.particle_active, s.particle_liquid_fraction, self.device)
+    @property
+    def emitter_powers_w(self) -> np.ndarray:
+        """Emitter heat rate [W] (simulated, / F) of every world over the last step, (n_worlds,)."""
+        return self._emitter_power.copy()
 
-    def energy_ledger(self) -> dict[str, float]:
-        """Energy and mass balance of world 0 since build.
+    def ledger_arrays(self) -> dict[str, np.ndarray]:
+        """Per-world ledger of the current state, each (n_worlds,): the quantities of :meth:`energy_ledger`."""
+        out = self._current()
+        led = out[:, self._col_ledger:self._col_ledger + N_LEDGER]
+        sums = out[:, self._col_sums:self._col_sums + metrics.N_SUMS]
+        d = dict(total_enthalpy=sums[:, 0].copy(), initial_enthalpy=self._initial_sums[:, 0].copy(),
+                 heat_emitter=led[:, 0].copy(), heat_wall=led[:, 1].copy(), heat_ambient=led[:, 2].copy(),
+                 heat_fixed=led[:, 3].copy(), melted_mass=sums[:, 2] - self._initial_sums[:, 2],
+                 drained_mass=sums[:, 3].copy(), emitter_power_w=self._emitter_power.copy())
+        d["balance_error"] = d["total_enthalpy"] - d["initial_enthalpy"] - led.sum(axis=1)
+        return d
+
+    def energy_ledger(self, world: int = 0) -> dict[str, float]:
+        """Energy and mass balance of one world since build (or its last reset).
 
         Energies are as simulated, with heat capacities divided by the thermal factor F (multiply by F
         for physical joules). ``balance_error`` = enthalpy change - sum of the heat sources, ~0.
@@ -448,25 +652,24 @@ class Simulation:
             dict with total_enthalpy, initial_enthalpy, heat_emitter, heat_wall, heat_ambient, heat_fixed,
             balance_error [J]; melted_mass, drained_mass [kg]; emitter_power_w [W] over the last step.
         """
-        sums = self._ledger_sums()[0]
-        led = self.state.ledger.numpy()[0]
-        src = float(led.sum())
-        out = dict(total_enthalpy=float(sums[0]), initial_enthalpy=float(self._initial_sums[0, 0]),
-                   heat_emitter=float(led[0]), heat_wall=float(led[1]), heat_ambient=float(led[2]),
-                   heat_fixed=float(led[3]), melted_mass=float(sums[2] - self._initial_sums[0, 2]),
-                   drained_mass=float(sums[3]), emitter_power_w=self.emitter_power_w)
-        out["balance_error"] = out["total_enthalpy"] - out["initial_enthalpy"] - src
-        return out
+        w = self._check_world(world)
+        return {k: float(v[w]) for k, v in self.ledger_arrays().items()}
 
-    def depth_map(self, block: int = 0) -> np.ndarray:
-        """Carved depth [m] of an ice block's top face, shape (ny, nx): initial minus current column top."""
+    def depth_maps(self, block: int = 0) -> np.ndarray:
+        """Carved depth [m] of an ice block's top face in every world, (n_worlds, ny, nx)."""
         if not (0 <= block < len(self.depth_blocks)):
             raise ValueError(f"block must be in [0, {len(self.depth_blocks)}), got {block!r}")
         blk = self.depth_blocks[block]
-        return np.maximum(blk.initial_top - self._measure_top(blk), 0.0)
+        return np.maximum(blk.initial_top - self._map_from(self._current(), blk), 0.0)
+
+    def depth_map(self, block: int = 0, world: int = 0) -> np.ndarray:
+        """Carved depth [m] of an ice block's top face, shape (ny, nx): initial minus current column top."""
+        w = self._check_world(world)
+        return self.depth_maps(block)[w]
 
     @property
     def n_particles(self) -> int:
+        """Particles in all worlds (n_worlds x particles_per_world)."""
         return self.model.n_particles
 
     def positions(self) -> np.ndarray:

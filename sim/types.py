@@ -70,9 +70,8 @@ class Model:
     grid_origin: tuple = (0.0, 0.0, 0.0)
     grid_cell: tuple = (1.0, 1.0, 1.0)
     grid_dims: tuple = (1, 1, 1)
-    #: emitters (Sec 7): world index per emitter (shape (n_emitters,))
+    #: emitters (Sec 7) per world; Control arrays hold n_worlds x n_emitters of them, world-major
     n_emitters: int = 0
-    emitter_world: wp.array = None
     #: carved-depth map blocks (one per ice box with a map)
     depth_blocks: list = field(default_factory=list)
     #: which media exist in the scene (the solver launches only what they need)
@@ -119,7 +118,7 @@ class State:
     particle_interface: wp.array = None
     #: simulated time [s]
     time: float = 0.0
-    #: sticky error flags, int32 (N_FLAGS,)
+    #: sticky error flags per world, int32 (n_worlds, N_FLAGS)
     error_flags: wp.array = None
     #: per-world energy ledger, float64 (n_worlds, N_LEDGER) [J]
     ledger: wp.array = None
@@ -127,7 +126,7 @@ class State:
 
 @dataclass
 class Control:
-    """What is set between steps: emitter pose and power (Sec 7). Shapes (n_emitters,)."""
+    """What is set between steps: emitter pose and power (Sec 7). Shapes (n_worlds * n_emitters,), world-major."""
 
     #: nozzle position [m], vec3
     emitter_position: wp.array = None

@@ -1,0 +1,282 @@
+"""IceCarve-v0 batched: N carving tasks simulated as N worlds of one :class:`sim.Simulation`.
+
+Every Warp launch of a step covers all N scenes at once (the worlds share the arrays; the neighbour search
+never pairs particles of different worlds), and one packed buffer comes back to the host per step. The
+task bookkeeping (targets, scores, rewards) is vectorised over the world axis. World ``i`` behaves exactly
+like a single ``IceCarve-v0`` env reset with seed ``seed + i`` and given the same actions (tested).
+
+    envs = gym.make_vec("IceCarve-v0", num_envs=64, vectorization_mode="vector_entry_point", device="cuda:0")
+    envs = IceCarveVectorEnv(64, preset="surface_flux", device="cuda:0")  # the same
+
+Autoreset: ``AutoresetMode.SAME_STEP``. When world i terminates or truncates, it is reset within the same
+``step`` call: the returned observation is the new episode's first, and ``infos["final_obs"][i]`` /
+``infos["final_info"]`` (masks ``_final_obs`` / ``_final_info``) hold the last observation and info of the
+episode that ended. An unstable world is truncated (``info["unstable"]``) and reset alone; the others go on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+import sim
+
+from . import DEFAULT_MAX_EPISODE_STEPS
+from .config import EnvConfig
+from .env import build_scene, make_spaces
+from .rewards import carved_ious, match_scores, off_target_volumes, reward_terms_batch
+from .targets import make_target
+
+_INFO_KEYS = ("score", "iou", "depth_error", "melted_mass", "heat_injected", "sim_time", "unstable", "target")
+_TERMS = ("score_progress", "energy", "off_target")
+
+
+class IceCarveVectorEnv(VectorEnv):
+    """``num_envs`` IceCarve-v0 tasks in one batched simulation (see the module docstring).
+
+    Spaces: ``single_action_space`` / ``single_observation_space`` are those of one ``IceCarve-v0`` env;
+    ``action_space`` / ``observation_space`` batch them over a leading axis of length ``num_envs``. Arguments
+    are those of ``IceCarveEnv`` plus ``num_envs`` and ``max_episode_steps`` (the single env gets its time limit
+    from registration; here the vector env truncates itself).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, preset: str = "surface_flux", target: Any = "random_letter",
+                 n_emitters: int = 1, device: str | None = None,
+                 max_episode_steps: int | None = DEFAULT_MAX_EPISODE_STEPS, render_mode: str | None = None,
+                 **task: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}")
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; render one IceCarve-v0 env instead (render_mode=None)")
+        valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
+        bad = set(task) - valid
+        if bad:
+            raise ValueError(f"unknown IceCarve-v0 keyword(s) {sorted(bad)}; valid: "
+                             f"{sorted(valid | {'preset', 'target', 'n_emitters', 'device', 'num_envs'})}")
+        self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = None
+        self._target_spec = target
+        self._nx, self._ny = self.cfg.resolution
+        self._cell = (self.cfg.block_size[0] / self._nx, self.cfg.block_size[1] / self._ny)
+        self._min_stroke_cells = self.cfg.target_min_stroke / min(self._cell)
+        make_target(target, (self._nx, self._ny), np.random.default_rng(0), min_stroke=self._min_stroke_cells)
+
+        self.sim, geom = build_scene(self.cfg, device, n_worlds=self.num_envs)
+        self._block_lo, self._block_hi = geom["_block_lo"], geom["_block_hi"]
+        self._nozzle_z, self._ice_mass = geom["_nozzle_z"], geom["_ice_mass"]
+        self._heat_per_volume = geom["_heat_per_volume"]
+        self.single_action_space, self.single_observation_space = make_spaces(self.cfg)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+
+        W, ne = self.num_envs, self.cfg.n_emitters
+        self._rngs: list[np.random.Generator] | None = None
+        self._targets: list[Any] = [target] * W
+        self._target_mask = np.zeros((W, self._ny, self._nx), dtype=np.float32)
+        self._target_depth_map = np.zeros((W, self._ny, self._nx))
+        self._target_sum = np.zeros(W)
+        self._heat_ref = np.zeros(W)
+        self._target_name = np.empty(W, dtype=object)
+        self._emitter_xy = np.zeros((W, ne, 2))
+        self._power = np.zeros((W, ne))
+        self._carved = np.zeros((W, self._ny, self._nx))
+        self._score, self._off, self._heat, self._melted = (np.zeros(W) for _ in range(4))
+        self._elapsed = np.zeros(W, dtype=np.int64)
+        self._last_obs = None
+        self._ready = False
+
+    # Gymnasium VectorEnv API -----------------------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset every world. ``seed``: an int (world i gets seed + i), a list of per-world seeds, or None."""
+        W = self.num_envs
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != W:
+                raise ValueError(f"seed list must have num_envs={W} entries, got {len(seed)}")
+            seeds = list(seed)
+        elif seed is None or isinstance(seed, (int, np.integer)):
+            seeds = [None if seed is None else int(seed) + i for i in range(W)]
+        else:
+            raise ValueError(f"seed must be None, an int or a list of {W} ints, got {seed!r}")
+        if self._rngs is None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        else:
+            self._rngs = [seeding.np_random(s)[0] if s is not None else r for s, r in zip(seeds, self._rngs,
+                                                                                          strict=True)]
+        options = dict(options or {})
+        spec = options.pop("target", self._target_spec)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['target']")
+        self._targets = [spec] * W
+        self._reset_worlds(np.arange(W))
+        self._ready = True
+        obs = self._observation()
+        self._last_obs = obs
+        infos = self._infos(np.zeros(W, dtype=bool), {})
+        return self._copy(obs), infos
+
+    def step(self, actions):
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        W, ne = self.num_envs, self.cfg.n_emitters
+        a = self._check_actions(actions).reshape(W, ne, 3)
+        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
+        self._emitter_xy = np.clip(self._emitter_xy + a[..., :2] * self.cfg.max_emitter_speed * self.cfg.step_duration,
+                                   lo, hi)
+        self._power = (a[..., 2] + 1.0) / 2.0
+        self.sim.set_emitters(position=self._positions(), power=self._power)
+        unstable = np.zeros(W, dtype=bool)
+        try:
+            self.sim.step(self.cfg.step_duration)
+        except sim.UnstableSimulationError as exc:
+            unstable[exc.worlds] = True
+        carved = self.sim.depth_maps()
+        led = self.sim.ledger_arrays()
+        finite = np.isfinite(carved).all(axis=(1, 2))
+        for k in ("heat_emitter", "melted_mass", "drained_mass"):
+            finite &= np.isfinite(led[k])
+        unstable |= ~finite
+        ok = ~unstable
+        self._elapsed += 1
+
+        score = np.where(ok, match_scores(np.where(ok[:, None, None], carved, 0.0), self._target_depth_map),
+                         self._score)
+        carved = np.where(ok[:, None, None], carved, self._carved)
+        off = off_target_volumes(carved, self._target_mask)
+        heat_now = np.where(ok, led["heat_emitter"], self._heat)
+        terms = reward_terms_batch(self.cfg.reward, score, self._score, heat_now - self._heat, self._heat_ref, off,
+                                   self._off, self._target_sum)
+        terms = {k: np.where(ok, v, 0.0) for k, v in terms.items()}
+        reward = sum(terms.values())
+        self._carved, self._score, self._off, self._heat = carved, score, off, heat_now
+        self._melted = np.where(ok, led["melted_mass"], self._melted)
+        ice_gone = np.maximum(self._melted, np.where(ok, led["drained_mass"], 0.0)) >= 0.999 * self._ice_mass
+        terminated = ok & ((score >= self.cfg.score_threshold) | ice_gone)
+        truncated = unstable.copy()
+        if self.max_episode_steps is not None:  # as gymnasium's TimeLimit: may be set together with terminated
+            truncated |= self._elapsed >= self.max_episode_steps
+        obs = self._observation()
+        if unstable.any():  # the last finite observation, as the single env returns
+            obs = self._where(unstable, self._last_obs, obs)
+        infos = self._infos(unstable, terms)
+        done = terminated | truncated
+        if done.any():
+            idx = np.nonzero(done)[0]
+            final_obs = np.empty(W, dtype=object)
+            for i in idx:
+                final_obs[i] = self._index(obs, i)
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+            infos["final_info"], infos["_final_info"] = infos.copy(), done.copy()
+            self._reset_worlds(idx)
+            obs = self._where(done, self._observation(), obs)
+        self._last_obs = obs
+        return self._copy(obs), reward.astype(np.float64), terminated, truncated, infos
+
+    def close(self, **kwargs) -> None:
+        self.sim = None
+
+    # Internals ----------------------------------------------------------------------------------------------
+    def _reset_worlds(self, idx: np.ndarray) -> None:
+        """New episode in worlds ``idx``: target and emitter start from each world's own generator."""
+        cfg = self.cfg
+        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
+        cell_area = self._cell[0] * self._cell[1]
+        for i in idx:
+            mask, name = make_target(self._targets[i], (self._nx, self._ny), self._rngs[i],
+                                     min_stroke=self._min_stroke_cells)
+            self._target_mask[i] = mask.astype(np.float32)
+            self._target_name[i] = name
+            self._target_depth_map[i] = self._target_mask[i].astype(np.float64) * cfg.target_depth
+            self._target_sum[i] = float(self._target_depth_map[i].sum())
+            self._heat_ref[i] = self._heat_per_volume * self._target_sum[i] * cell_area / cfg.thermal_factor
+            self._emitter_xy[i] = self._rngs[i].uniform(lo, hi, size=(cfg.n_emitters, 2))
+        self.sim.reset(worlds=idx)
+        self._power[idx] = 0.0
+        self.sim.set_emitters(position=self._positions(), power=self._power)
+        self._carved[idx] = 0.0
+        self._score[idx] = match_scores(self._carved[idx], self._target_depth_map[idx])
+        self._off[idx] = self._heat[idx] = self._melted[idx] = 0.0
+        self._elapsed[idx] = 0
+
+    def _positions(self) -> np.ndarray:
+        z = np.full(self._emitter_xy.shape[:2] + (1,), self._nozzle_z)
+        return np.concatenate([self._emitter_xy, z], axis=-1)
+
+    def _check_actions(self, actions) -> np.ndarray:
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"actions must be a numeric array of shape {self.action_space.shape}") from exc
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape} (num_envs, 3 per emitter: dx, dy, "
+                             f"power), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions contain NaN or inf")
+        if (np.abs(a) > 1.0 + 1e-6).any():
+            raise ValueError("action values must lie in [-1, 1] (the action space)")
+        return np.clip(a, -1.0, 1.0)
+
+    def _emitter_vector(self) -> np.ndarray:
+        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
+        xy = 2.0 * (self._emitter_xy - lo) / (hi - lo) - 1.0
+        v = np.concatenate([xy, 2.0 * self._power[..., None] - 1.0], axis=-1)
+        return v.reshape(self.num_envs, -1).astype(np.float32)
+
+    def _observation(self):
+        depth = np.clip(self._carved / (2.0 * self.cfg.target_depth), 0.0, 1.0).astype(np.float32)
+        emit = np.clip(self._emitter_vector(), -1.0, 1.0)
+        target = np.clip(self._target_mask, 0.0, 1.0).astype(np.float32)
+        if self.cfg.obs_mode == "flat":
+            W = self.num_envs
+            return np.concatenate([depth.reshape(W, -1), self._target_mask.reshape(W, -1), emit],
+                                  axis=1).astype(np.float32)
+        return {"depth": depth[:, None], "target": target[:, None], "emitters": emit}
+
+    def _infos(self, unstable: np.ndarray, terms: dict) -> dict:
+        W = self.num_envs
+        thr = self.cfg.iou_depth_fraction * self.cfg.target_depth
+        info = {
+            "score": self._score.copy(),
+            "iou": carved_ious(self._carved, self._target_mask, thr),
+            "depth_error": np.abs(self._carved - self._target_depth_map).mean(axis=(1, 2)),
+            "melted_mass": self._melted.copy(),
+            "heat_injected": self._heat * self.cfg.thermal_factor,
+            "sim_time": self.sim.world_time.copy(),
+            "unstable": unstable.copy(),
+            "target": self._target_name.copy(),
+        }
+        out = {}
+        for k in _INFO_KEYS:
+            out[k], out["_" + k] = info[k], np.ones(W, dtype=bool)
+        if terms:
+            out["reward_terms"] = {k: terms[k].copy() for k in _TERMS}
+            for k in _TERMS:
+                out["reward_terms"]["_" + k] = np.ones(W, dtype=bool)
+            out["_reward_terms"] = np.ones(W, dtype=bool)
+        return out
+
+    @staticmethod
+    def _copy(obs):
+        return {k: v.copy() for k, v in obs.items()} if isinstance(obs, dict) else obs.copy()
+
+    @staticmethod
+    def _index(obs, i: int):
+        return {k: v[i].copy() for k, v in obs.items()} if isinstance(obs, dict) else obs[i].copy()
+
+    @staticmethod
+    def _where(sel: np.ndarray, a, b):
+        """a where sel (per world) else b, for dict or flat observations."""
+        if isinstance(a, dict):
+            return {k: np.where(sel.reshape((-1,) + (1,) * (b[k].ndim - 1)), a[k], b[k]) for k in b}
+        return np.where(sel[:, None], a, b)
