@@ -42,7 +42,8 @@ class IceCarveVectorEnv(VectorEnv):
     Spaces: ``single_action_space`` / ``single_observation_space`` are those of one ``IceCarve-v0`` env;
     ``action_space`` / ``observation_space`` batch them over a leading axis of length ``num_envs``. Arguments
     are those of ``IceCarveEnv`` plus ``num_envs`` and ``max_episode_steps`` (the single env gets its time limit
-    from registration; here the vector env truncates itself).
+    from registration; here the vector env truncates itself). ``target`` may also be a list of specs: each episode
+    then draws one of them.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -71,7 +72,8 @@ class IceCarveVectorEnv(VectorEnv):
         self._nx, self._ny = self.cfg.resolution
         self._cell = (self.cfg.block_size[0] / self._nx, self.cfg.block_size[1] / self._ny)
         self._min_stroke_cells = self.cfg.target_min_stroke / min(self._cell)
-        make_target(target, (self._nx, self._ny), np.random.default_rng(0), min_stroke=self._min_stroke_cells)
+        for spec in self._target_list(target):
+            make_target(spec, (self._nx, self._ny), np.random.default_rng(0), min_stroke=self._min_stroke_cells)
 
         self.sim, geom = build_scene(self.cfg, device, n_worlds=self.num_envs)
         self._block_lo, self._block_hi = geom["_block_lo"], geom["_block_hi"]
@@ -176,10 +178,13 @@ class IceCarveVectorEnv(VectorEnv):
             final_obs = np.empty(W, dtype=object)
             for i in idx:
                 final_obs[i] = self._index(obs, i)
-            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
-            infos["final_info"], infos["_final_info"] = infos.copy(), done.copy()
+            final_info = infos
             self._reset_worlds(idx)
             obs = self._where(done, self._observation(), obs)
+            # the finished worlds now report their new episode's reset info (no reward terms), as SyncVectorEnv does
+            infos = self._infos(unstable & ~done, terms, terms_mask=~done)
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+            infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._last_obs = obs
         return self._copy(obs), reward.astype(np.float64), terminated, truncated, infos
 
@@ -193,8 +198,9 @@ class IceCarveVectorEnv(VectorEnv):
         lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
         cell_area = self._cell[0] * self._cell[1]
         for i in idx:
-            mask, name = make_target(self._targets[i], (self._nx, self._ny), self._rngs[i],
-                                     min_stroke=self._min_stroke_cells)
+            specs = self._target_list(self._targets[i])
+            spec = specs[0] if len(specs) == 1 else specs[int(self._rngs[i].integers(len(specs)))]
+            mask, name = make_target(spec, (self._nx, self._ny), self._rngs[i], min_stroke=self._min_stroke_cells)
             self._target_mask[i] = mask.astype(np.float32)
             self._target_name[i] = name
             self._target_depth_map[i] = self._target_mask[i].astype(np.float64) * cfg.target_depth
@@ -208,6 +214,15 @@ class IceCarveVectorEnv(VectorEnv):
         self._score[idx] = match_scores(self._carved[idx], self._target_depth_map[idx])
         self._off[idx] = self._heat[idx] = self._melted[idx] = 0.0
         self._elapsed[idx] = 0
+
+    @staticmethod
+    def _target_list(target) -> list:
+        """A list or tuple of target specs means: each episode draws one of them (with the world's generator)."""
+        if isinstance(target, (list, tuple)):
+            if not target:
+                raise ValueError("target list must not be empty")
+            return list(target)
+        return [target]
 
     def _positions(self) -> np.ndarray:
         z = np.full(self._emitter_xy.shape[:2] + (1,), self._nozzle_z)
@@ -243,7 +258,7 @@ class IceCarveVectorEnv(VectorEnv):
                                   axis=1).astype(np.float32)
         return {"depth": depth[:, None], "target": target[:, None], "emitters": emit}
 
-    def _infos(self, unstable: np.ndarray, terms: dict) -> dict:
+    def _infos(self, unstable: np.ndarray, terms: dict, terms_mask: np.ndarray | None = None) -> dict:
         W = self.num_envs
         thr = self.cfg.iou_depth_fraction * self.cfg.target_depth
         info = {
@@ -260,10 +275,11 @@ class IceCarveVectorEnv(VectorEnv):
         for k in _INFO_KEYS:
             out[k], out["_" + k] = info[k], np.ones(W, dtype=bool)
         if terms:
+            mask = np.ones(W, dtype=bool) if terms_mask is None else terms_mask.copy()
             out["reward_terms"] = {k: terms[k].copy() for k in _TERMS}
             for k in _TERMS:
-                out["reward_terms"]["_" + k] = np.ones(W, dtype=bool)
-            out["_reward_terms"] = np.ones(W, dtype=bool)
+                out["reward_terms"]["_" + k] = mask.copy()
+            out["_reward_terms"] = mask
         return out
 
     @staticmethod

@@ -1,0 +1,228 @@
+"""Batched scenes: N worlds in one simulation behave like N separate simulations, world by world.
+
+Covers the simulator's worlds (per-substep states, per-world reset, instability confined to its world), the
+batched ``IceCarveVectorEnv`` against N single ``IceCarve-v0`` envs with the same seeds and actions (including
+autoreset), and the Stable-Baselines3 adapter.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import icecarve_env  # noqa: F401
+import sim
+from icecarve_env.vector import IceCarveVectorEnv
+
+N = 3
+
+
+def _scene(preset, device, n_worlds=1):
+    """Ice in a small tank with one emitter; SPH presets fill the rest with air (water forms as it melts)."""
+    cfg = sim.SimConfig.preset(preset)
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.04, 0.04, 0.04)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.03, 0.03, 0.015), temperature=-0.5)
+    if cfg.air_model == "sph":
+        b.add_air()
+    b.add_emitter((0.02, 0.02, 0.03), power=1.0)
+    return b.build(device, n_worlds=n_worlds)
+
+
+def _emitters(w):
+    """Different emitter settings per world, so that a mixed-up world index would show."""
+    return dict(position=(0.015 + 0.005 * w, 0.02, 0.03 - 0.002 * w), power=1.0 - 0.3 * w)
+
+
+FIELDS = ("particle_x", "particle_v", "particle_enthalpy", "particle_temperature", "particle_liquid_fraction")
+
+
+@pytest.mark.parametrize("preset", ["surface_flux", "paper"])
+def test_batched_worlds_match_single_simulations_per_substep(device, preset):
+    """Every substep of every world equals the same scene simulated alone (per-substep states, then ledgers)."""
+    batch = _scene(preset, device, N)
+    singles = [_scene(preset, device) for _ in range(N)]
+    n1 = batch.particles_per_world
+    assert batch.n_particles == N * n1 and batch.n_worlds == N
+    for w, s in enumerate(singles):
+        batch.set_emitter(0, world=w, **_emitters(w))
+        s.set_emitter(0, **_emitters(w))
+    dt = batch.dt
+    for _ in range(5 if preset == "paper" else 3):
+        batch.step(dt)
+        for w, s in enumerate(singles):
+            s.step(dt)
+            for f in FIELDS:
+                a = getattr(batch.state, f).numpy()[w * n1:(w + 1) * n1]
+                np.testing.assert_allclose(a, getattr(s.state, f).numpy(), rtol=1e-6, atol=1e-9, err_msg=f)
+    for s in singles:  # episode-level quantities after a longer run
+        for _ in range(3):
+            s.step(0.05)
+    for _ in range(3):
+        batch.step(0.05)
+    for w, s in enumerate(singles):
+        lb, ls = batch.energy_ledger(world=w), s.energy_ledger()
+        for k in ("melted_mass", "heat_emitter", "total_enthalpy"):
+            assert lb[k] == pytest.approx(ls[k], rel=1e-6, abs=1e-12), k
+        np.testing.assert_allclose(batch.depth_map(world=w), s.depth_map(), atol=1e-7)
+    assert batch.depth_maps().shape == (N,) + singles[0].depth_map().shape
+    heat = [batch.energy_ledger(world=w)["heat_emitter"] for w in range(N)]
+    assert heat[0] > heat[1] > heat[2] > 0  # the worlds really got their own powers
+
+
+def test_reset_of_one_world_leaves_the_others_running(device):
+    batch = _scene("surface_flux", device, N)
+    n1 = batch.particles_per_world
+    batch.step(0.5)
+    before = batch.state.particle_enthalpy.numpy().copy()
+    e0 = batch.energy_ledger(world=1)["heat_emitter"]
+    batch.reset(worlds=[1])
+    after = batch.state.particle_enthalpy.numpy()
+    np.testing.assert_array_equal(after[:n1], before[:n1])
+    np.testing.assert_array_equal(after[2 * n1:], before[2 * n1:])
+    fresh = _scene("surface_flux", device)
+    np.testing.assert_array_equal(after[n1:2 * n1], fresh.state.particle_enthalpy.numpy())
+    assert e0 > 0 and batch.energy_ledger(world=1)["heat_emitter"] == 0.0
+    assert batch.energy_ledger(world=0)["heat_emitter"] == pytest.approx(e0)
+    assert (batch.depth_map(world=1) == 0).all() and batch.depth_map(world=0).max() > 0
+    with pytest.raises(ValueError, match="worlds"):
+        batch.reset(worlds=[N])
+
+
+def test_instability_stays_in_its_world(device):
+    """A NaN planted in world 1 is reported for world 1 only; the others' steps are complete and valid."""
+    batch = _scene("paper", device, N)
+    ref = _scene("paper", device)
+    n1 = batch.particles_per_world
+    e = batch.state.particle_enthalpy.numpy().copy()
+    e[n1 + 7] = np.nan
+    batch.state.particle_enthalpy.assign(e)
+    with pytest.raises(sim.UnstableSimulationError, match=r"world\(s\) \[1\]") as err:
+        batch.step(batch.dt)
+    assert err.value.worlds == [1]
+    ref.step(ref.dt)
+    for w in (0, 2):
+        np.testing.assert_allclose(batch.state.particle_x.numpy()[w * n1:(w + 1) * n1], ref.state.particle_x.numpy(),
+                                   rtol=1e-6, atol=1e-9)
+    batch.reset(worlds=[1])
+    batch.step(batch.dt)  # world 1 restored: no error any more
+    assert np.isfinite(batch.state.particle_enthalpy.numpy()).all()
+
+
+def test_batch_arguments_are_checked(device):
+    with pytest.raises(ValueError, match="n_worlds"):
+        _scene("surface_flux", device, 0)
+    batch = _scene("surface_flux", device, 2)
+    with pytest.raises(ValueError, match="world"):
+        batch.set_emitter(0, power=0.5, world=2)
+    with pytest.raises(ValueError, match=r"position must have shape \(2, 1, 3\)"):
+        batch.set_emitters(position=np.zeros((1, 1, 3)))
+    with pytest.raises(ValueError, match="inside the tank"):
+        batch.set_emitters(position=np.full((2, 1, 3), 5.0))
+    with pytest.raises(ValueError, match="power"):
+        batch.set_emitters(power=np.full((2, 1), 1.5))
+    b = sim.SceneBuilder(sim.SimConfig.preset("surface_flux"), ((0, 0, 0), (0.02, 0.02, 0.02)))
+    b.add_box("ice", (0, 0, 0), (0.02, 0.02, 0.01), temperature=-1.0)
+    with pytest.raises(ValueError, match="use_graph"):
+        b.build("cpu", use_graph=True)
+
+
+# The batched env ------------------------------------------------------------------------------------------------
+TASK = dict(block_size=(0.04, 0.04, 0.01), target="random_letter", target_min_stroke=0.008)
+
+
+def _compare_obs(a, b, err=""):
+    for k in b:
+        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6, err_msg=f"{err} {k}")
+
+
+@pytest.mark.parametrize("preset", ["surface_flux", "sph_air"])
+def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset):
+    """World i of the batch == a single env reset with seed + i, step by step, through autoreset."""
+    steps = 7 if preset == "surface_flux" else 2
+    max_steps = 5 if preset == "surface_flux" else 1
+    venv = IceCarveVectorEnv(N, preset=preset, device=device, max_episode_steps=max_steps, **TASK)
+    singles = [gym.make("IceCarve-v0", preset=preset, device=device, max_episode_steps=max_steps, **TASK)
+               for _ in range(N)]
+    obs, info = venv.reset(seed=11)
+    for i, env in enumerate(singles):
+        o, inf = env.reset(seed=11 + i)
+        _compare_obs({k: v[i] for k, v in obs.items()}, o, "reset")
+        assert info["target"][i] == inf["target"]
+    rng = np.random.default_rng(3)
+    saw_done = False
+    for t in range(steps):
+        a = rng.uniform(-1, 1, venv.action_space.shape).astype(np.float32)
+        obs, rew, term, trunc, info = venv.step(a)
+        for i, env in enumerate(singles):
+            o, r, te, tr, inf = env.step(a[i])
+            assert (te, tr) == (term[i], trunc[i]), (t, i)
+            assert rew[i] == pytest.approx(r, rel=1e-6, abs=1e-9), (t, i)
+            if te or tr:
+                saw_done = True
+                _compare_obs(info["final_obs"][i], o, f"final t={t}")
+                assert info["final_info"]["score"][i] == pytest.approx(inf["score"], abs=1e-9)
+                o, inf = env.reset()
+            else:
+                assert info["score"][i] == pytest.approx(inf["score"], abs=1e-9)
+                assert info["melted_mass"][i] == pytest.approx(inf["melted_mass"], rel=1e-6, abs=1e-12)
+                assert info["reward_terms"]["energy"][i] == pytest.approx(inf["reward_terms"]["energy"], abs=1e-9)
+            _compare_obs({k: v[i] for k, v in obs.items()}, o, f"t={t}")
+    assert saw_done  # the comparison went through an autoreset
+    assert venv.observation_space.contains(obs)
+
+
+def test_vector_env_truncates_only_the_unstable_world(device):
+    venv = IceCarveVectorEnv(N, device=device, max_episode_steps=50, **TASK)
+    obs, _ = venv.reset(seed=0)
+    s = venv.sim
+    e = s.state.particle_enthalpy.numpy().copy()
+    e[s.particles_per_world + 3] = np.inf
+    s.state.particle_enthalpy.assign(e)
+    obs, rew, term, trunc, info = venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
+    assert trunc.tolist() == [False, True, False] and not term.any()
+    assert info["final_info"]["unstable"][1] and not info["unstable"].any()
+    assert rew[1] == 0.0 and np.isfinite(rew).all()
+    for v in obs.values():
+        assert np.isfinite(v).all()
+    obs, rew, term, trunc, info = venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
+    assert not trunc.any()  # the reset world runs again
+
+
+def test_make_vec_builds_the_batched_env_and_checks_arguments(device):
+    venv = gym.make_vec("IceCarve-v0", num_envs=2, device=device, **TASK)
+    assert isinstance(venv, IceCarveVectorEnv) and venv.max_episode_steps == icecarve_env.DEFAULT_MAX_EPISODE_STEPS
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((3, 3), dtype=np.float32))
+    with pytest.raises(ValueError, match="NaN"):
+        venv.step(np.full((2, 3), np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="num_envs"):
+        IceCarveVectorEnv(0, device=device)
+    with pytest.raises(ValueError, match="unknown"):
+        IceCarveVectorEnv(2, device=device, bogus=1)
+
+
+def test_sb3_adapter_trains_and_reports_terminal_observations(device):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from agents.vecenv import SB3VecEnv
+
+    venv = SB3VecEnv(IceCarveVectorEnv(2, device=device, max_episode_steps=3, obs_mode="flat", **TASK))
+    venv.seed(5)
+    obs = venv.reset()
+    assert obs.shape == (2,) + venv.observation_space.shape
+    dones_seen = 0
+    for _ in range(3):
+        venv.step_async(np.zeros((2, 3), dtype=np.float32))
+        obs, rew, dones, infos = venv.step_wait()
+        assert len(infos) == 2 and rew.shape == (2,)
+        for d, inf in zip(dones, infos, strict=True):
+            if d:
+                dones_seen += 1
+                assert inf["terminal_observation"].shape == venv.observation_space.shape
+                assert inf["TimeLimit.truncated"] is True
+    assert dones_seen == 2
+    model = PPO("MlpPolicy", VecMonitor(venv), n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu")
+    model.learn(16)
+    assert model.num_timesteps >= 16
