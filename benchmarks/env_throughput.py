@@ -1,9 +1,13 @@
-"""Env-steps per second of IceCarve-v0 per preset on the current device (not a timed test).
+"""Env-steps per second of IceCarve-v0 per preset and batch size on the current device (not a timed test).
+
+``n_envs = 1`` is one ``gym.make("IceCarve-v0")`` env; larger N is the batched ``IceCarveVectorEnv`` (N worlds
+in one simulation, one set of Warp launches per step), where one batched step counts as N env steps. Random
+actions, autoreset included; the first steps (kernel compilation, CUDA graph capture) are not timed.
 
 Writes benchmarks/results/env_throughput.csv (format in DESIGN.md: preset, n_envs, device, machine,
-env_steps_per_s, date), appending to rows of other machines and replacing rows of this one.
+env_steps_per_s, date), replacing rows of the same (preset, n_envs, machine, device).
 
-    python benchmarks/env_throughput.py [--presets surface_flux ...] [--steps 100] [--device cpu] [--machine cpu-2core]
+    python benchmarks/env_throughput.py --presets surface_flux paper --n-envs 1 16 64 256 --device cuda:0
 """
 
 from __future__ import annotations
@@ -16,58 +20,84 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 import icecarve_env  # noqa: F401
+from icecarve_env.vector import IceCarveVectorEnv
 
-RESULTS = Path(__file__).resolve().parent / "results" / "env_throughput.csv"
+RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["preset", "n_envs", "device", "machine", "env_steps_per_s", "date"]
 
 
-def measure(preset: str, steps: int, device: str | None, **task) -> tuple[float, str]:
-    """Env steps per second of one env driven by random actions (after a warm-up that compiles kernels)."""
-    env = gym.make("IceCarve-v0", preset=preset, target="random", device=device, **task)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for _ in range(3):
-        env.step(env.action_space.sample())
+def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: str | None,
+            **task) -> tuple[float, str, int]:
+    """(env steps per second, device, particles) driving ``n_envs`` envs with random actions."""
+    if n_envs == 1:
+        env = gym.make("IceCarve-v0", preset=preset, target="random", device=device, **task)
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        sim = env.unwrapped.sim
+
+        def step():
+            _, _, term, trunc, _ = env.step(env.action_space.sample())
+            if term or trunc:
+                env.reset()
+    else:
+        env = IceCarveVectorEnv(n_envs, preset=preset, target="random", device=device, **task)
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        sim = env.sim
+
+        def step():
+            env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))  # autoresets inside
+    for _ in range(2):  # compile (eager), then capture and replay the graphs (CUDA)
+        step()
     t0 = time.perf_counter()
     done = 0
-    while done < steps:
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
+    while done < steps and (done == 0 or time.perf_counter() - t0 < max_seconds):
+        step()
         done += 1
-        if term or trunc:
-            env.reset()
-    rate = done / (time.perf_counter() - t0)
-    dev = env.unwrapped.sim.device
+    rate = done * n_envs / (time.perf_counter() - t0)
+    out = (rate, sim.device, sim.n_particles)
     env.close()
-    return rate, dev
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--presets", nargs="+", default=["surface_flux"])
-    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--n-envs", nargs="+", type=int, default=[1])
+    ap.add_argument("--steps", type=int, default=100, help="timed (batched) steps per point")
+    ap.add_argument("--max-seconds", type=float, default=60.0, help="stop timing a point after this long")
     ap.add_argument("--device", default=None)
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
+    ap.add_argument("--out", default=str(RESULTS))
     args = ap.parse_args()
+    path = Path(args.out) / "env_throughput.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
 
-    rows = []
     for preset in args.presets:
-        rate, dev = measure(preset, args.steps, args.device)
-        print(f"{preset:22s} {rate:8.2f} env-steps/s on {dev} ({args.machine})")
-        rows.append(dict(preset=preset, n_envs=1, device=dev, machine=args.machine,
-                         env_steps_per_s=f"{rate:.2f}", date=dt.date.today().isoformat()))
-    old = []
-    if RESULTS.exists():
-        with RESULTS.open() as f:
-            keys = {(r["preset"], r["machine"], r["device"]) for r in rows}
-            old = [r for r in csv.DictReader(f) if (r["preset"], r["machine"], r["device"]) not in keys]
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    with RESULTS.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(old + rows)
-    print(f"wrote {RESULTS}")
+        for n in args.n_envs:
+            try:
+                rate, dev, particles = measure(preset, n, args.steps, args.max_seconds, args.device)
+            except Exception as exc:  # e.g. out of device memory at the largest batch: report, go on
+                print(f"{preset:20s} N={n:4d} failed: {type(exc).__name__}: {exc}", flush=True)
+                continue
+            print(f"{preset:20s} N={n:4d} {rate:10.1f} env-steps/s on {dev} ({args.machine}, {particles} particles)",
+                  flush=True)
+            row = dict(preset=preset, n_envs=n, device=dev, machine=args.machine, env_steps_per_s=f"{rate:.2f}",
+                       date=dt.date.today().isoformat())
+            old = []
+            if path.exists():  # merged and written after every point, so a run cut short keeps what it measured
+                with path.open() as f:
+                    old = [r for r in csv.DictReader(f)
+                           if (r["preset"], str(r["n_envs"]), r["machine"], r["device"]) != (preset, str(n),
+                                                                                             args.machine, dev)]
+            with path.open("w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=FIELDS)
+                w.writeheader()
+                w.writerows(old + [row])
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":
