@@ -4,7 +4,9 @@
 
 The steps below follow each other in ``main``: arguments -> hyperparameters (``agents/hyperparams/{algo}.yml``,
 rl-baselines3-zoo's format, the ``IceCarve-v0`` entry; CLI flags override it) -> environments (``--n-envs`` > 1:
-``SubprocVecEnv`` with the ``spawn`` start method) -> model (new, or ``--resume`` from a checkpoint) -> callbacks
+``SubprocVecEnv`` with the ``spawn`` start method; ``--batched``: all training envs as worlds of one simulation,
+``gym.make_vec``'s batched env through ``agents.vecenv.SB3VecEnv`` -- the fast path on a GPU) -> model (new,
+or ``--resume`` from a checkpoint) -> callbacks
 (TensorBoard score/IoU, checkpoints, evaluation) -> learn (with a progress bar) -> save -> final seeded evaluation
 of the policy's mean action and of its samples (optionally against the random policy, ``--compare-random``)
 -> learning-curve plot.
@@ -21,7 +23,7 @@ Everything goes into ``--log-dir``:
   ``config.yml`` (the resolved arguments and hyperparameters).
 
 ``--timesteps`` is the run's total budget: a resumed run trains what the checkpoint has left of it.
-Only the environment's public interface is used: ``gym.make``, its spaces, ``reset`` / ``step`` and ``info``.
+Only the environment's public interface is used: ``gym.make`` / ``gym.make_vec``, spaces, ``reset``, ``step``, info.
 """
 
 from __future__ import annotations
@@ -42,7 +44,9 @@ import yaml
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
+
+from agents.vecenv import SB3VecEnv
 
 ENV_ID = "icecarve_env:IceCarve-v0"  # "module:id" imports icecarve_env (and registers the env) in every process
 HP_KEY = "IceCarve-v0"  # the entry read from the hyperparameter files
@@ -77,6 +81,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--timesteps", type=int, default=None, help="total budget (default: the yaml's n_timesteps)")
     p.add_argument("--n-envs", type=int, default=None,
                    help="parallel envs; > 1 runs them in spawned subprocesses (default: the yaml's n_envs)")
+    p.add_argument("--batched", action="store_true",
+                   help="simulate the training envs as worlds of one batched simulation (gym.make_vec) instead of "
+                        "one process each; use it with --sim-device cuda:0")
     p.add_argument("--seed", type=int, default=0, help="default: %(default)s")
     p.add_argument("--device", default="cpu", help="torch device of the policy (SB3; default: %(default)s)")
     p.add_argument("--sim-device", default=None, help="Warp device of the simulator (default: Warp's)")
@@ -185,6 +192,16 @@ def make_vec_env(n_envs: int, env_kwargs: dict, targets: list, sim_device: str |
     venv = DummyVecEnv(fns) if n_envs == 1 else SubprocVecEnv(fns, start_method="spawn")
     venv.seed(seed)  # env i is reset with seed + i at the first reset
     return venv
+
+
+def make_batched_env(n_envs: int, env_kwargs: dict, targets: list, sim_device: str | None, monitor_dir: Path,
+                     seed: int) -> VecEnv:
+    """``n_envs`` envs as worlds of one simulation (``gym.make_vec``), each episode drawing one of ``targets``."""
+    venv = gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode="vector_entry_point", target=list(targets),
+                        device=sim_device, **env_kwargs)
+    sb3 = SB3VecEnv(venv)
+    sb3.seed(seed)  # world i is reset with seed + i at the first reset
+    return VecMonitor(sb3, str(monitor_dir / "train_batched"), info_keywords=INFO_KEYWORDS)
 
 
 # 4. Callbacks -----------------------------------------------------------------------------------------------------
@@ -357,7 +374,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"{run['n_timesteps']} timesteps -> {log_dir}")
 
     # Environments: training envs (seeds seed..seed+n-1) and one evaluation env (seed + 1000).
-    train_env = make_vec_env(n_envs, env_kwargs, targets, args.sim_device, log_dir / "monitor", "train", args.seed)
+    if args.batched:
+        train_env = make_batched_env(n_envs, env_kwargs, targets, args.sim_device, log_dir / "monitor", args.seed)
+    else:
+        train_env = make_vec_env(n_envs, env_kwargs, targets, args.sim_device, log_dir / "monitor", "train",
+                                 args.seed)
     eval_env = make_vec_env(1, env_kwargs, targets, args.sim_device, log_dir / "monitor", "eval", args.seed + 1000)
 
     # Model: new, or continued from a checkpoint (keeps its hyperparameters and timestep count).

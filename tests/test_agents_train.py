@@ -77,6 +77,16 @@ def test_two_spawned_envs(tmp_path, device):
     assert (tmp_path / "final_model.zip").is_file() and (tmp_path / "checkpoints" / "ppo_64_steps.zip").is_file()
 
 
+def test_batched_training_envs(tmp_path, device):
+    """--batched trains on gym.make_vec's batched env (one simulation of n worlds) through the SB3 adapter."""
+    stdout = _train(tmp_path, device, "--timesteps", "64", "--n-envs", "4", "--batched", "--no-progress-bar",
+                    "--max-episode-steps", "8", "--params", "n_steps=16", "batch_size=32")
+    assert (tmp_path / "monitor" / "train_batched.monitor.csv").is_file()
+    assert (tmp_path / "final_model.zip").is_file() and "4 env(s)" in stdout
+    rows = _rows(tmp_path / "episodes.csv")
+    assert len(rows) >= 4 and all(0.0 <= float(r["score"]) <= 1.0 for r in rows)  # episodes ended and were logged
+
+
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_hyperparams_are_zoo_format_and_cli_overrides_them(algo):
     """Each yml has a zoo-style IceCarve-v0 entry; CLI flags and --params override it."""
