@@ -31,7 +31,7 @@ import icecarve_env  # noqa: F401
 RESULTS = Path(__file__).resolve().parent / "results"
 LADDER = ["surface_flux", "sph_air", "sph_air_convection", "paper", "reference"]
 FIELDS = ["level", "particles", "device", "machine", "s_per_env_step", "s_per_sim_second",
-          "depth_error_vs_reference", "score", "iou", "steps", "date"]
+          "depth_error_vs_reference", "score", "iou", "steps", "date", "melted_g", "heat_kj"]
 #: The task: small enough that the finest level runs in minutes on one GPU.
 TASK = dict(target="line", block_size=(0.06, 0.06, 0.015), target_min_stroke=0.012, max_episode_steps=10_000)
 
@@ -64,7 +64,8 @@ def run_level(level: str, steps: int, device: str | None) -> dict:
     wall = time.perf_counter() - t0
     out = dict(level=level, particles=u.sim.n_particles, device=u.sim.device, wall=wall, steps=steps,
                s_per_env_step=wall / steps, s_per_sim_second=wall / (steps * cfg.step_duration),
-               score=info["score"], iou=info["iou"], depth=u._carved.copy(), resolution=cfg.resolution,
+               score=info["score"], iou=info["iou"], melted_g=1e3 * info["melted_mass"],
+               heat_kj=1e-3 * info["heat_injected"], depth=u._carved.copy(), resolution=cfg.resolution,
                target_depth=cfg.target_depth)
     env.close()
     return out
@@ -100,7 +101,8 @@ def main() -> None:
         runs.append(r)
         # printed as each level finishes, so a run cut short still reports what it measured
         print(f"{r['level']:20s} {r['particles']:8d} particles  {r['s_per_env_step']:.4f} s/step  "
-              f"score {r['score']:.3f}  IoU {r['iou']:.3f}", flush=True)
+              f"score {r['score']:.3f}  IoU {r['iou']:.3f}  melted {r['melted_g']:.3f} g  "
+              f"emitter heat {r['heat_kj']:.3f} kJ", flush=True)
     ref = next((r for r in runs if r["level"] == args.reference_level), None)
     if ref is not None and args.reference_level == "reference":
         np.savez(ref_file, depth=ref["depth"], steps=ref["steps"], task=json.dumps({**TASK, "steps": ref["steps"]}))
@@ -122,22 +124,26 @@ def main() -> None:
         rows.append(dict(level=r["level"], particles=r["particles"], device=r["device"], machine=args.machine,
                          s_per_env_step=f"{r['s_per_env_step']:.5f}", s_per_sim_second=f"{r['s_per_sim_second']:.5f}",
                          depth_error_vs_reference=f"{err:.4f}", score=f"{r['score']:.4f}", iou=f"{r['iou']:.4f}",
-                         steps=r["steps"], date=today))
+                         steps=r["steps"], date=today, melted_g=f"{r['melted_g']:.4f}",
+                         heat_kj=f"{r['heat_kj']:.4f}"))
     csv_path = out / "speed_accuracy.csv"
     old = []
     if csv_path.exists():
         with csv_path.open() as f:
             keys = {(r["level"], r["machine"], r["device"]) for r in rows}
-            old = [r for r in csv.DictReader(f) if (r["level"], r["machine"], r["device"]) not in keys]
+            old = [{k: r.get(k, "") for k in FIELDS} for r in csv.DictReader(f)
+                   if (r["level"], r["machine"], r["device"]) not in keys]
     with csv_path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(old + rows)
     all_rows = old + rows
-    md = ["| level | particles | device | machine | s / env step | s / sim s | depth error vs ref | score | IoU |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    md = ["| level | particles | device | machine | s / env step | s / sim s | depth error vs ref | score | IoU | "
+          "melted [g] | emitter heat [kJ] |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     md += [f"| {r['level']} | {r['particles']} | {r['device']} | {r['machine']} | {r['s_per_env_step']} | "
-           f"{r['s_per_sim_second']} | {r['depth_error_vs_reference']} | {r['score']} | {r['iou']} |" for r in all_rows]
+           f"{r['s_per_sim_second']} | {r['depth_error_vs_reference']} | {r['score']} | {r['iou']} | "
+           f"{r.get('melted_g') or ''} | {r.get('heat_kj') or ''} |" for r in all_rows]
     (out / "speed_accuracy.md").write_text("\n".join(md) + "\n")
     try:
         import matplotlib
