@@ -101,3 +101,34 @@ def test_five_fold_air_viscosity_and_hot_air_near_tmax(device):
     s.step(400 * s.dt)
     assert s.temperatures().max() < 110.0
     _assert_sane(s)
+
+
+_VENV: dict = {}
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(actions=st.lists(st.lists(st.lists(st.floats(-1.0, 1.0, allow_nan=False, width=32), min_size=3, max_size=3),
+                                 min_size=4, max_size=4), min_size=1, max_size=3))
+def test_random_actions_at_the_paper_level_stay_finite(device, actions):
+    """Hypothesis action sequences at the full model (SPH air + water + convection), four at once as the worlds of
+    one batched env (CI-sized: a 3 cm block and 20 ms steps): every world stays finite, inside the tank, balanced."""
+    from icecarve_env.vector import IceCarveVectorEnv
+
+    venv = _VENV.get(device)
+    if venv is None:
+        venv = _VENV[device] = IceCarveVectorEnv(4, preset="paper", target="O", block_size=(0.03, 0.03, 0.01),
+                                                 target_min_stroke=0.006, step_duration=0.02, emitter_height=0.004,
+                                                 max_episode_steps=None, device=device)
+    venv.reset(seed=2)
+    for a in actions:
+        obs, r, term, trunc, info = venv.step(np.asarray(a, dtype=np.float32))
+        assert np.isfinite(r).all() and not info["unstable"].any() and not trunc.any()
+        assert all(np.isfinite(v).all() for v in obs.values()) and venv.observation_space.contains(obs)
+    s = venv.sim
+    x = s.positions()
+    assert np.isfinite(x).all() and np.isfinite(s.temperatures()).all()
+    moving = np.isin(s.media(), [sim.Material.WATER, sim.Material.AIR])
+    assert ((x[moving] >= np.array(s.model.tank_lo)) & (x[moving] <= np.array(s.model.tank_hi))).all()
+    led = s.ledger_arrays()
+    scale = np.abs(led["heat_emitter"]) + np.abs(led["heat_wall"]) + 1e-6
+    assert (np.abs(led["balance_error"]) <= 1e-3 * scale + 1e-6).all(), led["balance_error"]
