@@ -88,6 +88,8 @@ def main() -> None:
     ap.add_argument("--device", default=None)
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
     ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument("--table-only", action="store_true",
+                    help="rebuild CSV, table and plot from the saved level runs (speed_accuracy_runs/) only")
     ap.add_argument("--reference-level", default="reference",
                     help="level the others are compared with (a smoke test may use a cheap one)")
     args = ap.parse_args()
@@ -95,17 +97,29 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     ref_file = out / "speed_accuracy_reference.npz"
 
+    runs_dir = out / "speed_accuracy_runs"
+    runs_dir.mkdir(exist_ok=True)
     runs = []
     for lv in args.levels:
+        if args.table_only:
+            break
         r = run_level(lv, args.steps, args.device)
         runs.append(r)
-        # printed as each level finishes, so a run cut short still reports what it measured
+        # saved and printed as each level finishes, so a run cut short keeps what it measured
+        np.savez(runs_dir / f"{lv}__{args.machine}__{r['device'].replace(':', '')}.npz",
+                 **{k: np.asarray(v) for k, v in r.items()})
+        if lv == "reference":
+            np.savez(ref_file, depth=r["depth"], steps=r["steps"], task=json.dumps({**TASK, "steps": r["steps"]}))
         print(f"{r['level']:20s} {r['particles']:8d} particles  {r['s_per_env_step']:.4f} s/step  "
               f"score {r['score']:.3f}  IoU {r['iou']:.3f}  melted {r['melted_g']:.3f} g  "
               f"emitter heat {r['heat_kj']:.3f} kJ", flush=True)
+    if args.table_only:  # rebuild the table from every saved level run (all machines)
+        for f in sorted(runs_dir.glob("*.npz")):
+            z = np.load(f)
+            r = {k: z[k].item() if z[k].ndim == 0 else z[k] for k in z.files}
+            r["machine"] = f.stem.split("__")[1]
+            runs.append(r)
     ref = next((r for r in runs if r["level"] == args.reference_level), None)
-    if ref is not None and args.reference_level == "reference":
-        np.savez(ref_file, depth=ref["depth"], steps=ref["steps"], task=json.dumps({**TASK, "steps": ref["steps"]}))
     if ref is not None:
         ref_depth = ref["depth"]
     elif ref_file.exists():
@@ -121,7 +135,8 @@ def main() -> None:
     for r in runs:
         d = resample(r["depth"], ref_depth.shape)
         err = float(np.abs(d - ref_depth).mean() / r["target_depth"])
-        rows.append(dict(level=r["level"], particles=r["particles"], device=r["device"], machine=args.machine,
+        rows.append(dict(level=r["level"], particles=r["particles"], device=r["device"],
+                         machine=r.get("machine", args.machine),
                          s_per_env_step=f"{r['s_per_env_step']:.5f}", s_per_sim_second=f"{r['s_per_sim_second']:.5f}",
                          depth_error_vs_reference=f"{err:.4f}", score=f"{r['score']:.4f}", iou=f"{r['iou']:.4f}",
                          steps=r["steps"], date=today, melted_g=f"{r['melted_g']:.4f}",
@@ -130,7 +145,7 @@ def main() -> None:
     old = []
     if csv_path.exists():
         with csv_path.open() as f:
-            keys = {(r["level"], r["machine"], r["device"]) for r in rows}
+            keys = {(r["level"], r["machine"], str(r["device"])) for r in rows}
             old = [{k: r.get(k, "") for k in FIELDS} for r in csv.DictReader(f)
                    if (r["level"], r["machine"], r["device"]) not in keys]
     with csv_path.open("w", newline="") as f:
