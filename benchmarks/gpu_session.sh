@@ -18,9 +18,12 @@ part1)
     > "$OUT/speed_accuracy.log" 2>&1
   ;;
 part2)
-  timeout 250 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 230 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     > "$OUT/gpu_throughput.log" 2>&1
-  timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  mkdir -p "$OUT/sorted"
+  timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT/sorted" \
+    --particles 1048576 --skip-example --sort-interval 16 > "$OUT/gpu_throughput_sorted.log" 2>&1
+  timeout 120 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --presets surface_flux paper --n-envs 1 16 64 256 --steps 50 --max-seconds 8 > "$OUT/env_throughput.log" 2>&1
   ;;
 esac

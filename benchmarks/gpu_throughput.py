@@ -205,6 +205,8 @@ def measure_icecarve(target: int, args, cuda: bool) -> tuple[dict, dict, list[st
     """Returns (row values, passes, notes)."""
     t0 = time.perf_counter()
     s, desc = build_icecarve(target, args.device, args.preset)
+    if args.sort_interval:
+        s.sort_interval = args.sort_interval  # reorder the arrays by cell every N substeps
     build_s = time.perf_counter() - t0
     notes = [desc, f"build {build_s:.1f} s"]
     chunk = min(args.chunk, args.substeps)
@@ -530,6 +532,8 @@ def main() -> None:
                     help="example dt: 0 to keep its lattice and ~30 neighbours (default) or its own 0.01 h")
     ap.add_argument("--out", default=str(RESULTS), help="output folder")
     ap.add_argument("--skip-example", action="store_true", help="do not run Warp's example")
+    ap.add_argument("--sort-interval", type=int, default=0,
+                    help="icecarve: reorder particles by cell every N substeps (Simulation.sort_interval; 0 = off)")
     ap.add_argument("--skip-icecarve", action="store_true", help="do not run the icecarve substep")
     args = ap.parse_args()
     device = wp.get_device(args.device)
@@ -570,7 +574,7 @@ def main() -> None:
             try:
                 if job == "icecarve":
                     r, passes, n = measure_icecarve(target, args, cuda)
-                    record("icecarve", r, passes)
+                    record("icecarve" if not args.sort_interval else f"icecarve_sort{args.sort_interval}", r, passes)
                 else:
                     plain, graph, passes, n = measure_example(target, args, cuda)
                     best = graph if graph and graph["wall"] < plain["wall"] else plain

@@ -246,6 +246,9 @@ class Simulation:
         self.use_graph = bool(self.device.startswith("cuda") if use_graph is None else use_graph)
         if self.use_graph and not self.device.startswith("cuda"):
             raise ValueError(f"use_graph=True needs a CUDA device, got {self.device!r}")
+        self._sort_interval = 0
+        self._perm: wp.array | None = None  # slot -> particle id as built, once reordered
+        self._since_sort = 0
         self._graphs: dict[float, tuple] = {}
         self._graph_seen: set[float] = set()
         self.graph_error: str | None = None
@@ -435,7 +438,7 @@ class Simulation:
         graphs = self._graphs_for(dt) if self.use_graph else None
         if graphs is None:
             for _ in range(n_sub):
-                self._substep(dt)
+                self._substep(dt, reorder=self._wants_sort())
             self._finish_step()
         else:
             one, block, finish = graphs
@@ -466,9 +469,10 @@ class Simulation:
         try:
             with wp.ScopedCapture(device=self.device) as c1:
                 self._substep(dt)
-            with wp.ScopedCapture(device=self.device) as cb:
-                for _ in range(self.GRAPH_BLOCK):
-                    self._substep(dt)
+            every = self.sort_interval if self.config.fluid_dynamics else 0
+            with wp.ScopedCapture(device=self.device) as cb:  # a block reorders every sort_interval substeps
+                for k in range(self.GRAPH_BLOCK):
+                    self._substep(dt, reorder=bool(every) and (k + 1) % every == 0)
             with wp.ScopedCapture(device=self.device) as cf:
                 self._finish_step()
         except Exception as exc:  # e.g. a driver without graph support: run eagerly, and say why
@@ -535,7 +539,62 @@ class Simulation:
             err.worlds = bad.tolist()
             raise err
 
-    def _substep(self, dt: float) -> None:
+    @property
+    def sort_interval(self) -> int:
+        """Reorder particles by (world, cell) every this many substeps (0: never, the default).
+
+        The gather kernels then read neighbours that lie close in memory; read-backs stay in build order. Only
+        scenes that move fluid reorder. Setting it drops captured CUDA graphs (they are recaptured)."""
+        return self._sort_interval
+
+    @sort_interval.setter
+    def sort_interval(self, value: int) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"sort_interval must be a non-negative integer (substeps), got {value!r}")
+        self._sort_interval = int(value)
+        self._since_sort = 0
+        self._graphs.clear()
+        self._graph_seen.clear()
+        if value and self._perm is None:  # allocated here, never inside a graph capture
+            n, dev = self.n_particles, self.device
+            self._perm = wp.array(np.arange(n, dtype=np.int32), dtype=wp.int32, device=dev)
+            self._scratch = {wp.float32: wp.zeros(n, dtype=wp.float32, device=dev),
+                             wp.int32: wp.zeros(n, dtype=wp.int32, device=dev),
+                             wp.vec3: wp.zeros(n, dtype=wp.vec3, device=dev)}
+
+    def _wants_sort(self) -> bool:
+        """Counts substeps toward the next reorder (eager steps)."""
+        if not (self.sort_interval and self.config.fluid_dynamics):
+            return False
+        self._since_sort += 1
+        if self._since_sort >= self.sort_interval:
+            self._since_sort = 0
+            return True
+        return False
+
+    def _reorder(self) -> None:
+        """Permute every per-particle array into the order the neighbour sort just produced (world, cell)."""
+        n, dev = self.n_particles, self.device
+        order = self.grid.values  # sorted particle indices (the first n entries)
+        kern = {wp.float32: worlds_mod.gather_float, wp.int32: worlds_mod.gather_int, wp.vec3: worlds_mod.gather_vec3}
+        m, st = self.model, self.state
+        arrays = [getattr(m, k) for k in (
+            "particle_mass", "particle_heat_capacity_lo", "particle_heat_capacity_hi", "particle_latent",
+            "particle_fixed", "particle_fixed_enthalpy", "particle_wall_velocity", "particle_body", "particle_world",
+            "particle_boundary_volume")]
+        arrays += [getattr(st, k) for k in (
+            "particle_x", "particle_v", "particle_enthalpy", "particle_temperature", "particle_liquid_fraction",
+            "particle_medium", "particle_active", "particle_ice_fraction", "particle_drained_enthalpy",
+            "particle_density", "particle_pressure", "particle_volume", "particle_interface")]
+        arrays += list(self._initial_state.values()) + [self._perm]
+        for a in arrays:
+            if a.shape[0] != n:
+                continue
+            tmp = self._scratch[a.dtype]
+            wp.launch(kern[a.dtype], n, inputs=[a, order], outputs=[tmp], device=dev)
+            wp.copy(a, tmp)
+
+    def _substep(self, dt: float, reorder: bool = False) -> None:
         cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
         n = m.n_particles
         h = cfg.support_radius
@@ -545,6 +604,10 @@ class Simulation:
         if cfg.fluid_dynamics:
             stages.append("neighbors")
             g.build(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
+            if reorder:
+                stages.append("sort_by_cell")
+                self._reorder()
+                g.build(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
         # 2. Density and pressure (Eq 3, 6, 7): only when something moves.
         if cfg.fluid_dynamics:
             stages.append("density_pressure")
@@ -672,34 +735,43 @@ class Simulation:
         """Particles in all worlds (n_worlds x particles_per_world)."""
         return self.model.n_particles
 
+    def _as_built(self, arr: wp.array) -> np.ndarray:
+        """Host copy of a per-particle array in build order (undoing any reordering by cell)."""
+        a = arr.numpy().copy()
+        if self._perm is None or a.shape[0] != self.n_particles:
+            return a
+        out = np.empty_like(a)
+        out[self._perm.numpy()] = a
+        return out
+
     def positions(self) -> np.ndarray:
         """Particle positions [m], (n, 3)."""
-        return self.state.particle_x.numpy().copy()
+        return self._as_built(self.state.particle_x)
 
     def velocities(self) -> np.ndarray:
         """Particle velocities [m/s], (n, 3)."""
-        return self.state.particle_v.numpy().copy()
+        return self._as_built(self.state.particle_v)
 
     def temperatures(self) -> np.ndarray:
         """Particle temperatures [C], (n,)."""
-        return self.state.particle_temperature.numpy().copy()
+        return self._as_built(self.state.particle_temperature)
 
     def liquid_fraction(self) -> np.ndarray:
         """Liquid fraction 0..1 of ice/water particles, (n,)."""
-        return self.state.particle_liquid_fraction.numpy().copy()
+        return self._as_built(self.state.particle_liquid_fraction)
 
     def media(self) -> np.ndarray:
         """Material of each particle (int values of :class:`Material`), (n,)."""
-        return self.state.particle_medium.numpy().copy()
+        return self._as_built(self.state.particle_medium)
 
     def active(self) -> np.ndarray:
         """True for simulated particles, False for drained ones, (n,)."""
-        return self.state.particle_active.numpy().astype(bool)
+        return self._as_built(self.state.particle_active).astype(bool)
 
     def densities(self) -> np.ndarray:
         """SPH densities [kg/m^3], (n,); empty for heat-only scenes (fluid_dynamics off), which compute none."""
-        return self.state.particle_density.numpy().copy()
+        return self._as_built(self.state.particle_density)
 
     def bodies(self) -> np.ndarray:
         """Body id (box index; -1 for tank walls), (n,)."""
-        return self.model.particle_body.numpy().copy()
+        return self._as_built(self.model.particle_body)

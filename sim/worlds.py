@@ -90,3 +90,22 @@ def pack_sums(sums: wp.array2d[wp.float64], col0: int, out: wp.array2d[wp.float6
     w = wp.tid()
     for k in range(sums.shape[1]):
         out[w, col0 + k] = sums[w, k]
+
+
+# Reordering particles by cell (Simulation.sort_interval): dst[i] = src[order[i]] for each per-particle array.
+@wp.kernel
+def gather_float(src: wp.array[float], order: wp.array[wp.int32], dst: wp.array[float]):
+    i = wp.tid()
+    dst[i] = src[order[i]]
+
+
+@wp.kernel
+def gather_int(src: wp.array[wp.int32], order: wp.array[wp.int32], dst: wp.array[wp.int32]):
+    i = wp.tid()
+    dst[i] = src[order[i]]
+
+
+@wp.kernel
+def gather_vec3(src: wp.array[wp.vec3], order: wp.array[wp.int32], dst: wp.array[wp.vec3]):
+    i = wp.tid()
+    dst[i] = src[order[i]]

@@ -226,3 +226,29 @@ def test_sb3_adapter_trains_and_reports_terminal_observations(device):
     model = PPO("MlpPolicy", VecMonitor(venv), n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu")
     model.learn(16)
     assert model.num_timesteps >= 16
+
+
+def test_sorting_particles_by_cell_changes_storage_not_results(device):
+    """sort_interval reorders the arrays by (world, cell); read-backs stay in build order and the physics agrees
+    with the unsorted run to rounding (neighbour sums change order)."""
+    plain, srt = _scene("paper", device, 2), _scene("paper", device, 2)
+    srt.sort_interval = 2
+    for s in (plain, srt):
+        for w in range(2):
+            s.set_emitter(0, world=w, **_emitters(w))
+        s.step(6 * s.dt)
+    assert srt.last_stages.count("neighbors") == 1
+    moved = srt._perm.numpy()
+    assert (moved != np.arange(srt.n_particles)).any(), "nothing was reordered"
+    np.testing.assert_array_equal(srt.bodies(), plain.bodies())
+    np.testing.assert_array_equal(srt.media(), plain.media())
+    np.testing.assert_allclose(srt.positions(), plain.positions(), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(srt.temperatures(), plain.temperatures(), rtol=1e-4, atol=1e-5)
+    for w in range(2):
+        a, b = srt.energy_ledger(world=w), plain.energy_ledger(world=w)
+        assert a["heat_emitter"] == pytest.approx(b["heat_emitter"], rel=1e-4)
+        assert abs(a["balance_error"]) < 1e-3 * abs(a["heat_emitter"])
+    srt.reset()
+    np.testing.assert_array_equal(srt.positions(), _scene("paper", device, 2).positions())
+    with pytest.raises(ValueError, match="sort_interval"):
+        srt.sort_interval = -1
