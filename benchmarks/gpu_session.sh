@@ -10,20 +10,20 @@ export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 case "${1:-part1}" in
 part1)
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -p no:cacheprovider \
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -p no:cacheprovider \
     tests/test_agreement.py tests/test_batched.py tests/test_sph_basics.py tests/test_api.py tests/test_stability.py \
     -k "not sb3" > "$OUT/gpu_tests.log" 2>&1
-  timeout 250 python3 benchmarks/speed_accuracy.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 200 python3 benchmarks/speed_accuracy.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --levels reference paper sph_air_convection sph_air surface_flux \
     > "$OUT/speed_accuracy.log" 2>&1
   ;;
 part2)
-  timeout 230 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 200 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     > "$OUT/gpu_throughput.log" 2>&1
   mkdir -p "$OUT/sorted"
-  timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT/sorted" \
+  timeout 50 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT/sorted" \
     --particles 1048576 --skip-example --sort-interval 16 > "$OUT/gpu_throughput_sorted.log" 2>&1
-  timeout 120 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 100 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --presets surface_flux paper --n-envs 1 16 64 256 --steps 50 --max-seconds 8 > "$OUT/env_throughput.log" 2>&1
   ;;
 esac
