@@ -34,7 +34,13 @@ def check(s: sim.Simulation) -> tuple[bool, float]:
     ok = bool(np.isfinite(x).all() and np.isfinite(t).all() and ((x[moving] >= lo) & (x[moving] <= hi)).all())
     led = s.energy_ledger()
     moved = abs(led["heat_emitter"]) + abs(led["heat_wall"]) + abs(led["heat_ambient"]) + abs(led["heat_fixed"])
-    return ok, abs(led["balance_error"]) / max(moved, 1e-12)
+    return ok, relative_balance(abs(led["balance_error"]), moved)
+
+
+def relative_balance(err: float, moved: float) -> float:
+    """|balance error| in units of the heat moved, with the tests' floor of 1e-6 J (float32 enthalpies of
+    thousands of particles do not sum more exactly than that): < 1e-3 passes."""
+    return err / (max(moved, 0.0) + 1e-3)
 
 
 def episode(steps: int, device, action_fn, **kw) -> dict:
@@ -67,6 +73,36 @@ def random_actions(rng, n):
     return rng.uniform(-1, 1, n).astype(np.float32)
 
 
+def vector_case(device, preset: str, steps: int, **kw) -> dict:
+    """An SPH level on a small block as 4 worlds of one batched env: full power still, full power sweeping, and
+    two random-action sequences. Every world must stay finite, in the tank and balanced."""
+    from icecarve_env.vector import IceCarveVectorEnv
+
+    env = IceCarveVectorEnv(4, preset=preset, device=device, target="O", block_size=(0.03, 0.03, 0.01),
+                            target_min_stroke=0.006, max_episode_steps=None, **kw)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    unstable = np.zeros(4, dtype=bool)
+    for k in range(steps):
+        a = rng.uniform(-1, 1, (4, 3)).astype(np.float32)
+        a[0] = (0.0, 0.0, 1.0)
+        a[1] = (np.cos(0.2 * k), np.sin(0.2 * k), 1.0)
+        obs, r, term, trunc, info = env.step(a)
+        if not (np.isfinite(r).all() and all(np.isfinite(v).all() for v in obs.values())):
+            raise AssertionError("NaN in observation or reward")
+        unstable |= info["unstable"]
+    s = env.sim
+    x = s.positions()
+    lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
+    moving = np.isin(s.media(), [sim.Material.WATER, sim.Material.AIR])
+    ok = bool(np.isfinite(x).all() and ((x[moving] >= lo) & (x[moving] <= hi)).all() and not unstable.any())
+    led = s.ledger_arrays()
+    moved = np.abs(led["heat_emitter"]) + np.abs(led["heat_wall"]) + np.abs(led["heat_ambient"])
+    bal = max(relative_balance(abs(e), m) for e, m in zip(led["balance_error"], moved, strict=True))
+    return dict(steps=steps, finite_in_tank=ok, balance=bal, score=float("nan"),
+                melted_g=1000 * float(np.maximum(led["melted_mass"], led["drained_mass"]).max()))
+
+
 def sim_case(device, preset, steps, **cfg):
     mats = cfg.pop("materials", None)
     c = sim.SimConfig.preset(preset, **cfg)
@@ -88,6 +124,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--device", default=None)
+    ap.add_argument("--sph-steps", type=int, default=40,
+                    help="env steps of the batched SPH-level cases (3 cm block; 1000 needs a GPU)")
+    ap.add_argument("--only", nargs="*", default=None, help="run only cases whose name contains one of these")
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
     args = ap.parse_args()
     n = args.steps
@@ -112,10 +151,18 @@ def main() -> None:
             materials={"air": {"viscosity": 5 * sim.DEFAULT_MATERIALS[sim.Material.AIR].viscosity}}),
         "paper preset at cfl 0.5, 2000 substeps": lambda: sim_case(args.device, "paper", 2000, cfl=0.5,
                                                                    thermal_factor=100.0),
+        **{f"{lv}: 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps)) for lv in ("sph_air", "sph_air_convection",
+                                                                                   "paper")},
+        **{f"{lv}: emitters touching the ice (2 mm), 4 worlds, {args.sph_steps} steps":
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, emitter_height=0.002))
+           for lv in ("sph_air", "sph_air_convection", "paper")},
         "cfl 0.9 (refused)": lambda: sim.SimConfig(cfl=0.9),
         "outlet at T_max (refused)": lambda: sim_case(args.device, "sph_air_convection", 1, buoyancy_t_max=90.0,
                                                       emitter=sim.EmitterConfig(max_temperature_rise=80.0)),
     }
+    if args.only:
+        cases = {k: v for k, v in cases.items() if any(o in k for o in args.only)}
     rows = []
     for name, fn in cases.items():
         t0 = time.perf_counter()
@@ -133,13 +180,20 @@ def main() -> None:
                          machine=args.machine, date=dt.date.today().isoformat()))
         print(f"{outcome:8s} {name}: {detail}")
     RESULTS.mkdir(parents=True, exist_ok=True)
-    with (RESULTS / "extremes.csv").open("w", newline="") as f:
+    path = RESULTS / "extremes.csv"
+    if path.exists():  # keep the cases not rerun this time
+        with path.open() as f:
+            names = {r["case"] for r in rows}
+            rows = [r for r in csv.DictReader(f) if r["case"] not in names] + rows
+    with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
     md = ["| case | outcome | detail | wall [s] |", "|---|---|---|---|"]
     md += [f"| {r['case']} | {r['outcome']} | {r['detail']} | {r['wall_s']} |" for r in rows]
-    (RESULTS / "extremes.md").write_text("\n".join(md) + f"\n\nMachine: {args.machine}, {rows[0]['date']}.\n")
+    machines = sorted({(r["machine"], r["date"]) for r in rows})
+    (RESULTS / "extremes.md").write_text("\n".join(md) + "\n\nMachines: " + ", ".join(f"{m} ({d})" for m, d in machines)
+                                         + ".\n")
 
 
 if __name__ == "__main__":
