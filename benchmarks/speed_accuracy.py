@@ -29,7 +29,7 @@ import numpy as np
 import icecarve_env  # noqa: F401
 
 RESULTS = Path(__file__).resolve().parent / "results"
-LADDER = ["surface_flux", "sph_air", "sph_air_convection", "paper", "reference"]
+LADDER = ["surface_flux", "surface_flux:jet_heat_transfer=5.1", "sph_air", "sph_air_convection", "paper", "reference"]
 FIELDS = ["level", "particles", "device", "machine", "s_per_env_step", "s_per_sim_second",
           "depth_error_vs_reference", "score", "iou", "steps", "date", "melted_g", "heat_kj"]
 #: The task: small enough that the finest level runs in minutes on one GPU.
@@ -44,8 +44,19 @@ def scripted_actions(steps: int) -> np.ndarray:
     return a
 
 
+def parse_level(level: str) -> tuple[str, dict]:
+    """``"preset"`` or ``"preset:key=value,..."`` (e.g. ``surface_flux:jet_heat_transfer=5.1``) -> (preset, kwargs)."""
+    preset, _, rest = level.partition(":")
+    kw = {}
+    for item in filter(None, rest.split(",")):
+        k, _, v = item.partition("=")
+        kw[k] = float(v)
+    return preset, kw
+
+
 def run_level(level: str, steps: int, device: str | None) -> dict:
-    env = gym.make("IceCarve-v0", preset=level, device=device, **TASK)
+    preset, extra = parse_level(level)
+    env = gym.make("IceCarve-v0", preset=preset, device=device, **TASK, **extra)
     obs, info = env.reset(seed=0)
     u = env.unwrapped
     # Start the emitter at the line's left end, centred in y (same for every level).
@@ -106,7 +117,8 @@ def main() -> None:
         r = run_level(lv, args.steps, args.device)
         runs.append(r)
         # saved and printed as each level finishes, so a run cut short keeps what it measured
-        np.savez(runs_dir / f"{lv}__{args.machine}__{r['device'].replace(':', '')}.npz",
+        safe = lv.replace(":", "+").replace("=", "-")  # file names portable to every OS
+        np.savez(runs_dir / f"{safe}__{args.machine}__{r['device'].replace(':', '')}.npz",
                  **{k: np.asarray(v) for k, v in r.items()})
         if lv == "reference":
             np.savez(ref_file, depth=r["depth"], steps=r["steps"], task=json.dumps({**TASK, "steps": r["steps"]}))

@@ -56,6 +56,10 @@ class EnvConfig:
         target_min_stroke: minimum stroke width of drawn glyphs [m] (wider than the emitter's footprint).
         obs_mode: "dict" (images + emitter vector, for MultiInputPolicy) or "flat" (one float vector, for MLPs).
         reward: weights of the reward terms.
+        jet_heat_transfer: surface-flux level only: the jet's heat-transfer coefficient [W/(m^2 K)]; None keeps the
+            preset's 25 (the order of magnitude of laminar impinging air jets at this nozzle and speed). 5.1 makes
+            the ice absorb what the SPH reference's does at this emitter (benchmarks/results/
+            surface_flux_calibration.md): SPH air under-resolves the 3 mm nozzle and delivers ~6x less heat.
     """
 
     preset: str = "surface_flux"
@@ -77,6 +81,7 @@ class EnvConfig:
     target_min_stroke: float = 0.018
     obs_mode: str = "dict"
     reward: RewardWeights = dataclasses.field(default_factory=RewardWeights)
+    jet_heat_transfer: float | None = None
 
     def __post_init__(self) -> None:
         if self.preset not in sim.PRESETS:
@@ -105,6 +110,11 @@ class EnvConfig:
         check_range("iou_depth_fraction", self.iou_depth_fraction, 0.01, 1.0)
         check_range("score_threshold", self.score_threshold, 0.0, 1.0)
         check_range("target_min_stroke", self.target_min_stroke, 0.0, min(self.block_size[:2]) / 2)
+        if self.jet_heat_transfer is not None:
+            check_range("jet_heat_transfer", self.jet_heat_transfer, 0.0, 1.0e6)
+            if self.preset != "surface_flux":
+                raise ValueError(f"jet_heat_transfer applies to the surface_flux preset only (preset={self.preset!r} "
+                                 f"models the air with particles)")
         if self.obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {list(OBS_MODES)}, got {self.obs_mode!r}")
 
@@ -127,6 +137,8 @@ class EnvConfig:
                                     cone_angle=self.cone_angle)
         overrides = dict(thermal_factor=self.thermal_factor, ambient_temperature=self.ambient_temperature,
                          emitter=emitter)
+        if self.jet_heat_transfer is not None:
+            overrides["jet_heat_transfer"] = self.jet_heat_transfer
         t_peak = self.ambient_temperature + self.max_temperature_rise
         base = sim.SimConfig.preset(self.preset)
         if base.convection and t_peak >= base.buoyancy_t_max - 1.0:

@@ -107,6 +107,24 @@ def test_bad_keywords_raise(device):
     env = _make(device)
     with pytest.raises(ValueError, match="target"):
         env.reset(seed=0, options={"taget": "A"})
+    with pytest.raises(ValueError, match="jet_heat_transfer applies to the surface_flux preset only"):
+        gym.make("IceCarve-v0", preset="sph_air", jet_heat_transfer=5.0, device=device)
+    with pytest.raises(ValueError, match="jet_heat_transfer"):
+        gym.make("IceCarve-v0", jet_heat_transfer=-1.0, device=device)
+
+
+def test_jet_heat_transfer_sets_the_surface_flux_coefficient(device):
+    """The calibrated coefficient reaches the simulator; the jet heat scales about with h (measured 6.2x for
+    25 / 5.1 = 4.9x: the exposed area and the surface temperature also change as the ice melts)."""
+    melted = {}
+    for h in (None, 5.1):
+        env = gym.make("IceCarve-v0", target="square", device=device, jet_heat_transfer=h)
+        env.reset(seed=0)
+        assert env.unwrapped.sim.config.jet_heat_transfer == (25.0 if h is None else 5.1)
+        for _ in range(8):
+            info = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))[-1]
+        melted[h] = info["heat_injected"]
+    assert 3.5 < melted[None] / melted[5.1] < 8.0, melted
 
 
 def test_reward_terms_add_up_and_info_keys(device):
