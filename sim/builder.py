@@ -1,7 +1,9 @@
-"""Scene description -> particles: boxes of media on one lattice, tank walls, emitters.
+"""Scene description -> particles: boxes and meshes of media on one lattice, tank walls, emitters.
 
 All boxes sample one simple-cubic lattice of spacing dx anchored at the tank's lower corner, so
 boxes tile without gaps or overlaps; a later box never overwrites an earlier one (fill the air last).
+A mesh body (:meth:`SceneBuilder.add_mesh`) is voxelised onto the same lattice sites, so it obeys the
+same rule: it tiles with the boxes, and a site that an earlier box or mesh holds is left to it.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ class BoxSpec:
     velocity: tuple
     depth_map: tuple | None
     body: int
+    #: lattice sites (n, 3) of a mesh body; None for a box, whose sites follow from lo, hi
+    indices: np.ndarray | None = None
 
 
 @dataclass
@@ -105,6 +109,76 @@ class SceneBuilder:
                 raise ValueError(f"box hi must exceed lo on every axis, got lo={lo}, hi={hi}")
             if lo[k] < self.tank_lo[k] - 1e-9 or hi[k] > self.tank_hi[k] + 1e-9:
                 raise ValueError(f"box {lo}..{hi} leaves the tank {self.tank_lo}..{self.tank_hi}")
+        t = self._check_body(mat, temperature, fixed_temperature, depth_map, "boxes")
+        body = len(self.boxes)
+        self.boxes.append(BoxSpec(mat, lo, hi, t, bool(fixed_temperature), _vec3("velocity", velocity),
+                                  tuple(int(d) for d in depth_map) if depth_map else None, body))
+        return body
+
+    def add_mesh(self, medium, mesh, lo=None, *, center=None, scale=1.0, temperature: float,
+                 fixed_temperature: bool = False, velocity=(0.0, 0.0, 0.0), depth_map: tuple | None = None,
+                 max_particles: int | None = None) -> int:
+        """Add a body of one medium shaped by a triangle mesh (e.g. an ice teapot); returns its body id.
+
+        The mesh is scaled, placed by its bounding box (``lo``: lower corner, or ``center``: centre) and filled
+        with the builder's lattice sites that lie inside it by the generalised winding number
+        (:func:`sim.shapes.voxelize_mesh`), so meshes that are not watertight still work. Its particles sit on
+        the same lattice as every box: they never overlap another body's, and, as for boxes, a site that an
+        earlier box or mesh already holds stays with that body (add meshes before ``add_air``). Like an ice box,
+        an ice mesh gets a carved-depth map over its bounding box's top face (``Simulation.depth_map``).
+
+        Args:
+            medium: ``Material`` or its name ("ice", "water", "air", "solid").
+            mesh: file path (.obj, .stl, .ply, .off, .glb; needs trimesh), ``trimesh.Trimesh``, or a
+                ``(vertices, faces)`` pair; the shipped teapot is ``sim.shapes.asset_path("teapot")``.
+            lo: where the lower corner of the scaled mesh's bounding box goes [m].
+            center: where the centre of that bounding box goes [m] (give ``lo`` or ``center``, not both).
+            scale: mesh units -> m, a number or (sx, sy, sz) (0.001 for a mesh in millimetres).
+            temperature, fixed_temperature, velocity, depth_map: as for :meth:`add_box`.
+            max_particles: refuse a mesh that gives more particles (default
+                :data:`sim.shapes.DEFAULT_MAX_PARTICLES`).
+
+        Raises:
+            FileNotFoundError: the mesh file does not exist.
+            ValueError: an unreadable or empty mesh, non-finite vertices, a mesh that leaves the tank, or one
+                too small (no particle) or too large (more than ``max_particles``) at this spacing.
+        """
+        from .shapes import DEFAULT_MAX_PARTICLES, _scale3, load_mesh, voxelize_mesh
+
+        mat = parse_material(medium)
+        t = self._check_body(mat, temperature, fixed_temperature, depth_map, "bodies")
+        if (lo is None) == (center is None):
+            raise ValueError("give exactly one of lo (lower corner of the mesh's bounding box) or center [m]")
+        if any(b.medium == Material.AIR and b.indices is None and (b.lo, b.hi) == (self.tank_lo, self.tank_hi)
+               for b in self.boxes):
+            raise ValueError("add meshes before add_air(): the air fill already holds every free lattice site")
+        v, f = load_mesh(mesh)
+        v = v * _scale3(scale)
+        bb_lo, bb_hi = v.min(axis=0), v.max(axis=0)
+        if lo is not None:
+            shift = np.asarray(_vec3("mesh lo", lo)) - bb_lo
+        else:
+            shift = np.asarray(_vec3("mesh center", center)) - 0.5 * (bb_lo + bb_hi)
+        v, bb_lo, bb_hi = v + shift, bb_lo + shift, bb_hi + shift
+        for k in range(3):
+            if bb_lo[k] < self.tank_lo[k] - 1e-9 or bb_hi[k] > self.tank_hi[k] + 1e-9:
+                raise ValueError(f"mesh bounding box {tuple(bb_lo.round(6))}..{tuple(bb_hi.round(6))} m leaves the "
+                                 f"tank {self.tank_lo}..{self.tank_hi}; move it (lo / center) or shrink it (scale)")
+        dx = self.config.spacing
+        pts = voxelize_mesh((v, f), dx, origin=self.tank_lo,
+                            max_particles=DEFAULT_MAX_PARTICLES if max_particles is None else max_particles)
+        # The points are lattice sites by construction; rounding recovers their integer indices exactly.
+        idx = np.rint((pts - np.asarray(self.tank_lo)) / dx - 0.5).astype(np.int64)
+        inside = np.all((idx >= 0) & (idx < np.asarray(self.cells)), axis=1)  # sites past the tank's last cell
+        idx = np.unique(idx[inside], axis=0)
+        body = len(self.boxes)
+        self.boxes.append(BoxSpec(mat, tuple(float(c) for c in bb_lo), tuple(float(c) for c in bb_hi), t,
+                                  bool(fixed_temperature), _vec3("velocity", velocity),
+                                  tuple(int(d) for d in depth_map) if depth_map else None, body, indices=idx))
+        return body
+
+    def _check_body(self, mat: Material, temperature, fixed_temperature: bool, depth_map, kind: str) -> float:
+        """Validate a body's medium, temperature and depth map; returns the temperature [C]."""
         t = float(temperature)
         if not math.isfinite(t) or t <= -273.15:
             raise ValueError(f"temperature must be a finite number above -273.15 C, got {temperature!r}")
@@ -118,13 +192,10 @@ class SceneBuilder:
             raise ValueError(f"water temperature must be >= 0 C, got {t}")
         if depth_map is not None:
             if mat != Material.ICE:
-                raise ValueError("depth_map is only valid for ice boxes")
+                raise ValueError(f"depth_map is only valid for ice {kind}")
             if len(depth_map) != 2 or min(int(d) for d in depth_map) < 1:
                 raise ValueError(f"depth_map must be (nx, ny) with both >= 1, got {depth_map!r}")
-        body = len(self.boxes)
-        self.boxes.append(BoxSpec(mat, lo, hi, t, bool(fixed_temperature), _vec3("velocity", velocity),
-                                  tuple(int(d) for d in depth_map) if depth_map else None, body))
-        return body
+        return t
 
     def add_air(self, temperature: float | None = None) -> int:
         """Fill every free lattice site of the tank with air (add it after the other boxes)."""
@@ -156,13 +227,13 @@ class SceneBuilder:
         return np.stack([c.ravel() for c in g], 1).astype(np.int64)
 
     def particles(self) -> dict[str, np.ndarray]:
-        """Host arrays of all particles (boxes in order, then tank walls if the scene moves fluid)."""
+        """Host arrays of all particles (boxes and meshes in order, then tank walls if the scene moves fluid)."""
         cfg, dx = self.config, self.config.spacing
         nx, ny, nz = self.cells
         occupied = np.zeros(nx * ny * nz, dtype=bool)
         parts = []
         for box in self.boxes:
-            idx = self._lattice_indices(box.lo, box.hi)
+            idx = self._lattice_indices(box.lo, box.hi) if box.indices is None else box.indices
             flat = (idx[:, 2] * ny + idx[:, 1]) * nx + idx[:, 0]
             keep = ~occupied[flat]
             idx, flat = idx[keep], flat[keep]
