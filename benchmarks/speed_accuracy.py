@@ -32,8 +32,9 @@ RESULTS = Path(__file__).resolve().parent / "results"
 LADDER = ["surface_flux", "surface_flux:jet_heat_transfer=5.1", "sph_air", "sph_air_convection", "paper", "reference"]
 FIELDS = ["level", "particles", "device", "machine", "s_per_env_step", "s_per_sim_second",
           "depth_error_vs_reference", "score", "iou", "steps", "date", "melted_g", "heat_kj"]
-#: The task: small enough that the finest level runs in minutes on one GPU.
-TASK = dict(target="line", block_size=(0.06, 0.06, 0.015), target_min_stroke=0.012, max_episode_steps=10_000)
+#: The task: small enough that the finest level (~18k particles, ~4100 substeps per env step) runs in about 45
+#: minutes on one CPU core, so the reference does not depend on a GPU being available.
+TASK = dict(target="line", block_size=(0.04, 0.04, 0.01), target_min_stroke=0.01, max_episode_steps=10_000)
 
 
 def scripted_actions(steps: int) -> np.ndarray:
