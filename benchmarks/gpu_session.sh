@@ -10,14 +10,14 @@ gpu="$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr ' ' '-')
 export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 case "${1:-part1}" in
-all)  # the essentials in one call (< 7 min): agreement + batched tests, throughput to 1M, env batches, the ladder
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 70 python3 -m pytest -q -p no:cacheprovider \
+all)  # the essentials in one call (< 5 min): agreement + batched tests, throughput to 1M, env batches, the ladder
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 60 python3 -m pytest -q -p no:cacheprovider \
     tests/test_agreement.py tests/test_batched.py -k "not sb3" > "$OUT/gpu_tests.log" 2>&1
-  timeout 120 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 100 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --particles 65536 262144 1048576 > "$OUT/gpu_throughput.log" 2>&1
-  timeout 70 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 60 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --presets surface_flux paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$OUT/env_throughput.log" 2>&1
-  timeout 100 python3 benchmarks/speed_accuracy.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 60 python3 benchmarks/speed_accuracy.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --levels surface_flux sph_air sph_air_convection paper reference > "$OUT/speed_accuracy.log" 2>&1
   ;;
 part1)
