@@ -11,11 +11,11 @@ export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 case "${1:-part1}" in
 mini)  # < 3 min: agreement tests, throughput to 1M, env batches at the surface-flux preset
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 45 python3 -m pytest -q -p no:cacheprovider -x tests/test_agreement.py \
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 40 python3 -m pytest -q -p no:cacheprovider -x tests/test_agreement.py \
     > "$OUT/gpu_tests.log" 2>&1
-  timeout 75 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --particles 65536 262144 1048576 --substeps 128 --pass-substeps 64 > "$OUT/gpu_throughput.log" 2>&1
-  timeout 40 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
+  timeout 30 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$OUT" \
     --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$OUT/env_throughput.log" 2>&1
   ;;
 all)  # the essentials in one call (< 5 min): agreement + batched tests, throughput to 1M, env batches, the ladder
