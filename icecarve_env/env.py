@@ -52,6 +52,22 @@ def build_scene(cfg: EnvConfig, device: str | None, n_worlds: int = 1) -> tuple[
     return s, geom
 
 
+def check_action(action, shape: tuple) -> np.ndarray:
+    """The action as float64 of ``shape``; ValueError for non-numeric, misshapen, non-finite or out-of-space ones."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action must be a numeric array of shape {shape}") from exc
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape} (dx, dy, power per emitter), "
+                         f"got {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"action contains NaN or inf: {a}")
+    if (np.abs(a) > 1.0 + 1e-6).any():
+        raise ValueError(f"action values must lie in [-1, 1] (the action space), got {a}")
+    return np.clip(a, -1.0, 1.0)
+
+
 def make_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Space]:
     """(action space, observation space) of one IceCarve-v0 env (see :class:`IceCarveEnv`)."""
     ne = cfg.n_emitters
@@ -233,18 +249,7 @@ class IceCarveEnv(gym.Env):
 
     # Helpers -------------------------------------------------------------------------------------------
     def _check_action(self, action) -> np.ndarray:
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be a numeric array of shape {self.action_space.shape}") from exc
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape} (dx, dy, power per emitter), "
-                             f"got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action contains NaN or inf: {a}")
-        if (np.abs(a) > 1.0 + 1e-6).any():
-            raise ValueError(f"action values must lie in [-1, 1] (the action space), got {a}")
-        return np.clip(a, -1.0, 1.0)
+        return check_action(action, self.action_space.shape)
 
     def _emitter_vector(self) -> np.ndarray:
         lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])

@@ -28,7 +28,7 @@ import sim
 
 from . import DEFAULT_MAX_EPISODE_STEPS
 from .config import EnvConfig
-from .env import build_scene, make_spaces
+from .env import build_scene, check_action, make_spaces
 from .rewards import carved_ious, match_scores, off_target_volumes, reward_terms_batch
 from .targets import make_target
 
@@ -229,18 +229,7 @@ class IceCarveVectorEnv(VectorEnv):
         return np.concatenate([self._emitter_xy, z], axis=-1)
 
     def _check_actions(self, actions) -> np.ndarray:
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"actions must be a numeric array of shape {self.action_space.shape}") from exc
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"actions must have shape {self.action_space.shape} (num_envs, 3 per emitter: dx, dy, "
-                             f"power), got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError("actions contain NaN or inf")
-        if (np.abs(a) > 1.0 + 1e-6).any():
-            raise ValueError("action values must lie in [-1, 1] (the action space)")
-        return np.clip(a, -1.0, 1.0)
+        return check_action(actions, self.action_space.shape)
 
     def _emitter_vector(self) -> np.ndarray:
         lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
