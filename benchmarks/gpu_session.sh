@@ -4,12 +4,36 @@
 #   bash benchmarks/gpu_session.sh all     # the essentials of both parts in one call (short device budgets)
 #   bash benchmarks/gpu_session.sh part1   # CUDA tests (incl. CPU/GPU agreement, batched env), the ladder + reference
 #   bash benchmarks/gpu_session.sh part2   # gpu_throughput (vs Warp's example_sph), env_throughput N = 1..256
+#   bash benchmarks/gpu_session.sh v2      # one call (< 9.5 min): tests, throughput + neighbour variants, env, ladder
+# Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
+# after every stage (a run cut off by the time limit keeps what it finished).
 set -u
 export PYTHONUNBUFFERED=1
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # the benchmarks import sim and icecarve_env from the checkout
 gpu="$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr ' ' '-')"
 export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 case "${1:-part1}" in
+v2)
+  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
+  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_agreement.py tests/test_batched.py tests/test_sph_basics.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  timeout 130 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    > "$R/gpu_throughput.log" 2>&1; pack throughput
+  for v in "--skin 0.1" "--skin 0.2" "--sort-interval 16" "--skin 0.2 --sort-interval 32"; do
+    timeout 45 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+      --particles 262144 1048576 --skip-example $v >> "$R/gpu_variants.log" 2>&1
+  done; pack variants
+  timeout 200 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets surface_flux paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$R/env_throughput.log" 2>&1
+  pack env
+  timeout 80 python3 benchmarks/speed_accuracy.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --levels surface_flux sph_air sph_air_convection paper reference > "$R/speed_accuracy.log" 2>&1; pack ladder
+  grep -h -E "PASS|FAIL|passed|failed|env-steps|s/step" "$R"/*.log "$R"/*.md | head -60
+  exit 0
+  ;;
 mini)  # < 3 min: agreement tests, throughput to 1M, env batches at the surface-flux preset
   ICECARVE_TEST_DEVICE=cuda:0 timeout 40 python3 -m pytest -q -p no:cacheprovider -x tests/test_agreement.py \
     > "$OUT/gpu_tests.log" 2>&1

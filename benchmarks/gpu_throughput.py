@@ -84,6 +84,8 @@ TANK_SIDE, TANK_ASPECT = 0.12, 0.75
 #: icecarve kernel -> pass of the substep (names the issue uses); unknown kernels keep their own name.
 ICE_PASSES = {
     "compute_cell_keys": "neighbors", "find_cell_ranges": "neighbors", "build_neighbor_list": "neighbors",
+    "gather_sorted_positions": "neighbors", "clear_cells": "neighbors", "count_build": "neighbors",
+    "flag_displacement": "neighbors", "flush_heat_log": "ledger_sums",
     "compute_density_pressure": "density_pressure", "conduct_heat": "heat", "emit_into_air": "emitters",
     "surface_flux_heat": "emitters", "update_phase": "phase_change", "compute_accelerations": "forces",
     "integrate_leapfrog": "integrate", "check_finite": "step_checks (once per step call)",
@@ -158,7 +160,7 @@ def _lattice_total(a: int) -> int:
     return (a + 4) ** 2 * (nz + 4)
 
 
-def build_icecarve(target: int, device: str, preset: str):
+def build_icecarve(target: int, device: str, preset: str, skin: float = 0.0):
     """The all-media scene with about ``target`` particles (walls included); returns (sim, description)."""
     a0 = max(3, round((target / TANK_ASPECT) ** (1 / 3)))
     a = min(range(max(3, a0 - 12), a0 + 12), key=lambda a: abs(_lattice_total(a) - target))
@@ -168,7 +170,7 @@ def build_icecarve(target: int, device: str, preset: str):
     dx = min(max(TANK_SIDE / a, lo_dx * 1.0001), hi_dx * 0.9999)
     side = a * dx
     height = side * TANK_ASPECT
-    cfg = sim.SimConfig.preset(preset, spacing=dx)
+    cfg = sim.SimConfig.preset(preset, spacing=dx, neighbor_skin=skin)
     b = sim.SceneBuilder(cfg, tank=((0.0, 0.0, 0.0), (side, side, height)))
     ice_top = 0.6 * height
     # Ice at 0 C sits in the melting band, so the phase-change pass converts ice to water from the start.
@@ -204,7 +206,7 @@ def icecarve_neighbors(s) -> float:
 def measure_icecarve(target: int, args, cuda: bool) -> tuple[dict, dict, list[str]]:
     """Returns (row values, passes, notes)."""
     t0 = time.perf_counter()
-    s, desc = build_icecarve(target, args.device, args.preset)
+    s, desc = build_icecarve(target, args.device, args.preset, args.skin)
     if args.sort_interval:
         s.sort_interval = args.sort_interval  # reorder the arrays by cell every N substeps
     build_s = time.perf_counter() - t0
@@ -225,15 +227,18 @@ def measure_icecarve(target: int, args, cuda: bool) -> tuple[dict, dict, list[st
     nb0 = icecarve_neighbors(s)
     n_calls = max(1, math.ceil(args.substeps / chunk))
     wp.synchronize_device(args.device)
+    builds0 = int(s.grid.n_builds.numpy()[0])
     t0 = time.perf_counter()
     done = 0
     for _ in range(n_calls):
         done += s.step(chunk * s.dt)
     wp.synchronize_device(args.device)
     wall = time.perf_counter() - t0
+    builds = int(s.grid.n_builds.numpy()[0]) - builds0
     nb1 = icecarve_neighbors(s)
-    notes.append(f"{done} substeps in {n_calls} step() calls of {chunk}; neighbours {nb0:.1f} before, "
-                 f"{nb1:.1f} after; emitter heat so far {s.energy_ledger()['heat_emitter']:.3g} J")
+    notes.append(f"{done} substeps in {n_calls} step() calls of {chunk}; list entries per particle {nb0:.1f} "
+                 f"before, {nb1:.1f} after (neighbour skin {args.skin:g} h); lists rebuilt in {builds} of {done} "
+                 f"substeps; emitter heat so far {s.energy_ledger()['heat_emitter']:.3g} J")
     passes = {}
     if cuda and args.pass_substeps > 0:
         calls = max(1, math.ceil(args.pass_substeps / chunk))
@@ -454,6 +459,12 @@ def _nearest(rows: list[dict], impl: str, machine: str, target: int) -> dict | N
     return min(sel, key=lambda r: abs(int(r["particles"]) - target), default=None)
 
 
+def icecarve_label(args) -> str:
+    """'icecarve' for the defaults, else e.g. 'icecarve_skin0.2_sort16' (the variant's own rows)."""
+    return ("icecarve" + (f"_skin{args.skin:g}" if args.skin else "")
+            + (f"_sort{args.sort_interval}" if args.sort_interval else ""))
+
+
 def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine: str, notes: list[str],
                    args) -> None:
     md = ["# GPU throughput: icecarve multiphase substep vs Warp's example_sph", "",
@@ -467,27 +478,30 @@ def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine:
         ms = float(r["ms_per_substep"])
         md.append(f"| {r['implementation']} | {r['particles']} | {r['mean_neighbors']} | {r['machine']} | "
                   f"{r['ms_per_substep']} | {1e3 / ms:.1f} | {float(r['particle_steps_per_s']):.4g} | {r['date']} |")
-    md += ["", "## Targets", ""]
-    for m in sorted({r["machine"] for r in rows}):
-        ice, ex_ = _nearest(rows, "icecarve", m, RATIO_SIZE), _nearest(rows, "warp_example", m, RATIO_SIZE)
+    md += ["", "## Targets", "", "Per icecarve variant ('icecarve' = the defaults of the commit that wrote the row; "
+           "'_skinS' = SimConfig.neighbor_skin S, '_sortN' = Simulation.sort_interval N).", ""]
+    for m, impl in sorted({(r["machine"], r["implementation"]) for r in rows
+                           if r["implementation"].startswith("icecarve")}):
+        ice, ex_ = _nearest(rows, impl, m, RATIO_SIZE), _nearest(rows, "warp_example", m, RATIO_SIZE)
         if ice and ex_:
             ratio = float(ice["particle_steps_per_s"]) / float(ex_["particle_steps_per_s"])
             verdict = "PASS" if ratio >= RATIO_TARGET else "FAIL"
-            md.append(f"- {m}: icecarve / warp_example throughput at ~1M particles ({ice['particles']} vs "
+            md.append(f"- {m}, {impl}: throughput / warp_example at ~1M particles ({ice['particles']} vs "
                       f"{ex_['particles']}) = **{ratio:.2f}x** (target >= {RATIO_TARGET:g}x): **{verdict}**")
         else:
-            md.append(f"- {m}: throughput ratio at ~1M particles: not measured (needs both rows near {RATIO_SIZE})")
-        paper = _nearest(rows, "icecarve", m, PAPER_SIZE)
+            md.append(f"- {m}, {impl}: throughput ratio at ~1M particles: not measured (needs both rows near "
+                      f"{RATIO_SIZE})")
+        paper = _nearest(rows, impl, m, PAPER_SIZE)
         if paper:
             rate = 1e3 / float(paper["ms_per_substep"])
             verdict = "PASS" if rate >= PAPER_TARGET else "FAIL"
-            md.append(f"- {m}: paper-scale all-media scene ({paper['particles']} particles) at **{rate:.0f} "
+            md.append(f"- {m}, {impl}: paper-scale all-media scene ({paper['particles']} particles) at **{rate:.0f} "
                       f"substeps/s** (target >= {PAPER_TARGET:g}): **{verdict}**")
         else:
-            md.append(f"- {m}: paper-scale scene (~{PAPER_SIZE} particles): not measured")
+            md.append(f"- {m}, {impl}: paper-scale scene (~{PAPER_SIZE} particles): not measured")
         for target in sorted({int(r["particles"]) for r in rows if r["machine"] == m
-                              and r["implementation"] == "icecarve"}):
-            a, b = _nearest(rows, "icecarve", m, target), _nearest(rows, "warp_example", m, target)
+                              and r["implementation"] == impl}):
+            a, b = _nearest(rows, impl, m, target), _nearest(rows, "warp_example", m, target)
             if a and b:
                 md.append(f"  - ratio at {a['particles']} / {b['particles']} particles: "
                           f"{float(a['particle_steps_per_s']) / float(b['particle_steps_per_s']):.2f}x")
@@ -534,6 +548,8 @@ def main() -> None:
     ap.add_argument("--skip-example", action="store_true", help="do not run Warp's example")
     ap.add_argument("--sort-interval", type=int, default=0,
                     help="icecarve: reorder particles by cell every N substeps (Simulation.sort_interval; 0 = off)")
+    ap.add_argument("--skin", type=float, default=0.0,
+                    help="icecarve: Verlet skin of the neighbour list, fraction of h (SimConfig.neighbor_skin)")
     ap.add_argument("--skip-icecarve", action="store_true", help="do not run the icecarve substep")
     args = ap.parse_args()
     device = wp.get_device(args.device)
@@ -574,7 +590,7 @@ def main() -> None:
             try:
                 if job == "icecarve":
                     r, passes, n = measure_icecarve(target, args, cuda)
-                    record("icecarve" if not args.sort_interval else f"icecarve_sort{args.sort_interval}", r, passes)
+                    record(icecarve_label(args), r, passes)
                 else:
                     plain, graph, passes, n = measure_example(target, args, cuda)
                     best = graph if graph and graph["wall"] < plain["wall"] else plain

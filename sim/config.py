@@ -77,6 +77,10 @@ class SimConfig:
         ambient_heat_transfer: surface-flux model: coefficient toward ambient on exposed ice [W/(m^2 K)].
         periodic: tank axes (x, y, z) that wrap around instead of having walls.
         max_neighbors: capacity of the per-particle neighbour list; overflow stops the step with an error.
+        neighbor_skin: Verlet skin of the neighbour list as a fraction of h (0 = rebuild every substep). The
+            list then holds pairs within h (1 + skin) and is rebuilt only once some particle has moved more
+            than skin h / 2 since the last build (checked on the device every substep), which is exact: no
+            pair within h is ever missing. Scenes that do not move never rebuild either way.
     """
 
     spacing: float = 0.005
@@ -102,6 +106,7 @@ class SimConfig:
     ambient_heat_transfer: float = 10.0
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
+    neighbor_skin: float = 0.0
     emitter: EmitterConfig = field(default_factory=EmitterConfig)
 
     def __post_init__(self) -> None:
@@ -128,6 +133,7 @@ class SimConfig:
             raise ValueError(f"periodic must be 3 booleans (x, y, z), got {self.periodic!r}")
         if not (8 <= int(self.max_neighbors) <= 512):
             raise ValueError(f"max_neighbors must be in [8, 512], got {self.max_neighbors!r}")
+        check_range("neighbor_skin", self.neighbor_skin, 0.0, 0.5)
         if not isinstance(self.emitter, EmitterConfig):
             raise ValueError("emitter must be an EmitterConfig")
 

@@ -80,7 +80,7 @@ def emit_into_air(
     # State in/out (own slot):
     enthalpy: wp.array[float],
     v: wp.array[wp.vec3],
-    ledger: wp.array2d[wp.float64],
+    heat_log: wp.array2d[wp.float64],
 ):
     """Sec 7: relax temperature and velocity of air inside each emitter's cone toward the outlet values."""
     i = wp.tid()
@@ -98,7 +98,7 @@ def emit_into_air(
         e_target = temperature_to_enthalpy(t_out, c_lo[i], c_hi[i], latent[i], 1)
         de = relax * (e_target - enthalpy[i])
         enthalpy[i] = enthalpy[i] + de
-        wp.atomic_add(ledger, w, L_EMIT, wp.float64(de))
+        heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(de)
         v[i] = v[i] + (d * outlet_speed - v[i]) * relax
 
 
@@ -134,7 +134,7 @@ def surface_flux_heat(
     ice_fraction: wp.array[float],
     # State in/out (own slot):
     enthalpy: wp.array[float],
-    ledger: wp.array2d[wp.float64],
+    heat_log: wp.array2d[wp.float64],
 ):
     """Surface-flux model: jet and ambient heat flux into exposed ice (and resting water) particles.
 
@@ -149,7 +149,7 @@ def surface_flux_heat(
     xi = x[i]
     g = wp.vec3(0.0)
     for n in range(nbr_count[i]):
-        j = nbr_index[i, n]
+        j = nbr_index[n, i]
         if medium[j] != AIR and active[j] != 0:
             g += cubic_grad(min_image(xi - x[j], length, periodic), h) * volume[j]
     gl = wp.length(g)
@@ -173,8 +173,8 @@ def surface_flux_heat(
         t_out = t_amb + emitter_power[e] * dt_max
         q_jet += h_jet * area * fp * facing * (t_out - ti)
     enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
-    wp.atomic_add(ledger, w, L_AMB, wp.float64(q_amb * dt))
-    wp.atomic_add(ledger, w, L_EMIT, wp.float64(q_jet * dt))
+    heat_log[L_AMB, i] = heat_log[L_AMB, i] + wp.float64(q_amb * dt)
+    heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(q_jet * dt)
 
 
 def surface_area_calibration(spacing: float, h: float) -> float:

@@ -125,7 +125,7 @@ def compute_boundary_volume(
         return
     s = cubic_w(0.0, h)
     for n in range(nbr_count[i]):
-        j = nbr_index[i, n]
+        j = nbr_index[n, i]
         if medium[j] == SOLID:
             s += cubic_w(wp.length(min_image(x[i] - x[j], length, periodic)), h)
     volume[i] = wp.min(1.0 / s, cell_volume)
@@ -167,8 +167,10 @@ def compute_density_pressure(
     rho = mass[i] * cubic_w(0.0, h)
     on_interface = int(0)
     for n in range(nbr_count[i]):
-        j = nbr_index[i, n]
+        j = nbr_index[n, i]
         r = wp.length(min_image(xi - x[j], length, periodic))
+        if r >= h or active[j] == 0:  # lists with a Verlet skin hold pairs up to h (1 + skin)
+            continue
         mj = medium[j]
         if mj == SOLID:
             rho += rho0 * volume[j] * cubic_w(r, h)
@@ -236,9 +238,11 @@ def compute_accelerations(
     c_i = wp.sqrt(mat_stiffness[mi])
     a = gravity
     for n in range(nbr_count[i]):
-        j = nbr_index[i, n]
+        j = nbr_index[n, i]
         d = min_image(xi - x[j], length, periodic)
         r = wp.length(d)
+        if r >= h or active[j] == 0:  # lists with a Verlet skin hold pairs up to h (1 + skin)
+            continue
         mj = medium[j]
         if mj == SOLID:
             vb = volume[j]

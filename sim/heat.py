@@ -103,12 +103,13 @@ def conduct_heat(
     active: wp.array[wp.int32],
     # State out (own slot):
     enthalpy: wp.array[float],
-    ledger: wp.array2d[wp.float64],
+    heat_log: wp.array2d[wp.float64],
     error_flags: wp.array2d[wp.int32],
 ):
     """E_i += dt * (Eq 1 over neighbours + wall cooling); held particles reset to their fixed enthalpy.
 
-    Reads temperatures only (written by update_phase), writes only its own enthalpy: safe in place.
+    Reads temperatures only (written by update_phase), writes only its own enthalpy and heat-log column: safe
+    in place, and no atomics (heat_log is flushed into the world ledger once per step).
     """
     i = wp.tid()
     if active[i] == 0 or body[i] == WALL_BODY:
@@ -119,7 +120,7 @@ def conduct_heat(
     ki = mat_conductivity[medium[i]]
     q = float(0.0)
     for n in range(nbr_count[i]):
-        j = nbr_index[i, n]
+        j = nbr_index[n, i]
         if body[j] == WALL_BODY or active[j] == 0:  # lists of static scenes may still hold drained particles
             continue
         d = min_image(xi - x[j], length, periodic)
@@ -135,10 +136,10 @@ def conduct_heat(
     if wall_coeff > 0.0 and medium[i] != SOLID:
         qw = wall_cooling(xi, vi, ti, t_amb, wall_coeff, h_wall, tank_lo, tank_hi, periodic)
         q += qw
-        wp.atomic_add(ledger, w, L_WALL, wp.float64(qw * dt))
+        heat_log[L_WALL, i] = heat_log[L_WALL, i] + wp.float64(qw * dt)
     e = enthalpy[i] + q * dt
     if fixed[i] != 0:
-        wp.atomic_add(ledger, w, L_FIXED, wp.float64(fixed_enthalpy[i] - e))
+        heat_log[L_FIXED, i] = heat_log[L_FIXED, i] + wp.float64(fixed_enthalpy[i] - e)
         e = fixed_enthalpy[i]
     if not wp.isfinite(e):
         error_flags[w, F_NONFINITE] = 1

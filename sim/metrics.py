@@ -110,3 +110,25 @@ def ledger_sums(
             wp.atomic_add(sums, w, 3, wp.float64(mass[i]))
         else:
             wp.atomic_add(sums, w, 3, wp.float64(mass[i] * (1.0 - ice_fraction[i])))
+
+
+@wp.kernel
+def flush_heat_log(
+    world: wp.array[wp.int32],
+    # In/out:
+    heat_log: wp.array2d[wp.float64],
+    ledger: wp.array2d[wp.float64],
+):
+    """Add each particle's heat log (N_LEDGER, n) [J] into its world's ledger row and zero it.
+
+    The substep kernels write the heat they book into their own particle's column (no atomics: a float64
+    atomic on one address per world from every particle serialised the GPU's heat pass); this runs once
+    per step, before the ledger is read, before a reorder and before a reset.
+    """
+    i = wp.tid()
+    w = world[i]
+    for k in range(heat_log.shape[0]):
+        v = heat_log[k, i]
+        if v != wp.float64(0.0):
+            wp.atomic_add(ledger, w, k, v)
+            heat_log[k, i] = wp.float64(0.0)

@@ -3,6 +3,12 @@
 Particles are sorted by (world, cell) with a radix sort; each active particle then gathers the
 indices of all particles of its world within the support radius into a fixed-capacity list that
 every later pass of the substep reads. Periodic axes use the minimum-image convention.
+
+Memory layout, for the GPU (measured on an H100 in benchmarks/results/gpu_throughput*.md): the list is
+stored neighbour-major, ``index[k, i]`` is the k-th neighbour of particle i, so that the threads of a warp
+(consecutive i) read and write consecutive words; the search runs its threads in sorted (cell) order and
+reads candidate positions from a copy of ``x`` gathered into that order, so a warp scans the same few
+cells and its candidates are contiguous in memory.
 """
 
 from __future__ import annotations
@@ -31,7 +37,44 @@ def cell_coord(x: wp.vec3, origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i):
 
 
 @wp.kernel
+def flag_displacement(
+    x: wp.array[wp.vec3],
+    x_build: wp.array[wp.vec3],
+    active: wp.array[wp.int32],
+    length: wp.vec3,
+    periodic: wp.vec3,
+    limit: float,
+    # Out:
+    rebuild: wp.array[wp.int32],
+):
+    """Verlet criterion: rebuild[0] = 1 once an active particle is more than ``limit`` [m] from where the list
+    was built (limit = skin / 2: two particles then cannot have closed in by more than the skin)."""
+    i = wp.tid()
+    if active[i] == 0:
+        return
+    d = min_image(x[i] - x_build[i], length, periodic)
+    if wp.dot(d, d) > limit * limit:
+        rebuild[0] = 1
+
+
+@wp.kernel
+def count_build(rebuild: wp.array[wp.int32], n_builds: wp.array[wp.int32]):
+    if rebuild[0] != 0:
+        n_builds[0] = n_builds[0] + 1
+
+
+@wp.kernel
+def clear_cells(rebuild: wp.array[wp.int32], cell_start: wp.array[wp.int32], cell_end: wp.array[wp.int32]):
+    c = wp.tid()
+    if rebuild[0] == 0:
+        return
+    cell_start[c] = 0
+    cell_end[c] = 0
+
+
+@wp.kernel
 def compute_cell_keys(
+    rebuild: wp.array[wp.int32],
     # Model:
     world: wp.array[wp.int32],
     origin: wp.vec3,
@@ -45,6 +88,8 @@ def compute_cell_keys(
     values: wp.array[wp.int32],
 ):
     i = wp.tid()
+    if rebuild[0] == 0:  # keys and values keep the last (sorted) order, which the sort then leaves alone
+        return
     n_cells = dims[0] * dims[1] * dims[2]
     if active[i] == 0:
         keys[i] = 2147483647  # sorted past every real cell
@@ -55,7 +100,23 @@ def compute_cell_keys(
 
 
 @wp.kernel
+def gather_sorted_positions(
+    rebuild: wp.array[wp.int32],
+    x: wp.array[wp.vec3],
+    sorted_index: wp.array[wp.int32],
+    # Out:
+    x_sorted: wp.array[wp.vec3],
+):
+    """x_sorted[s] = x[sorted_index[s]]: candidate positions contiguous per cell for the search."""
+    s = wp.tid()
+    if rebuild[0] == 0:
+        return
+    x_sorted[s] = x[sorted_index[s]]
+
+
+@wp.kernel
 def find_cell_ranges(
+    rebuild: wp.array[wp.int32],
     keys: wp.array[wp.int32],
     n: int,
     n_total_cells: int,
@@ -64,6 +125,8 @@ def find_cell_ranges(
     cell_end: wp.array[wp.int32],
 ):
     s = wp.tid()
+    if rebuild[0] == 0:
+        return
     k = keys[s]
     if k >= n_total_cells:
         return
@@ -75,6 +138,7 @@ def find_cell_ranges(
 
 @wp.kernel
 def build_neighbor_list(
+    rebuild: wp.array[wp.int32],
     # Model:
     world: wp.array[wp.int32],
     origin: wp.vec3,
@@ -85,22 +149,32 @@ def build_neighbor_list(
     radius: float,
     max_neighbors: int,
     # State in:
-    x: wp.array[wp.vec3],
     active: wp.array[wp.int32],
     sorted_index: wp.array[wp.int32],
+    x_sorted: wp.array[wp.vec3],
     cell_start: wp.array[wp.int32],
     cell_end: wp.array[wp.int32],
     # Out:
     nbr_count: wp.array[wp.int32],
     nbr_index: wp.array2d[wp.int32],
+    x_build: wp.array[wp.vec3],
     error_flags: wp.array2d[wp.int32],
     overflow_flag: int,
 ):
-    i = wp.tid()
+    """nbr_index[k, i] for k < nbr_count[i]: the particles of i's world within ``radius`` of it.
+
+    Thread t handles particle i = sorted_index[t] (cell order); each particle's list is the same as an
+    index-order launch would build (cells in z, y, x order, each cell in sorted order).
+    """
+    t = wp.tid()
+    if rebuild[0] == 0:  # the list built last time is still valid (Verlet skin)
+        return
+    i = sorted_index[t]
     nbr_count[i] = 0
+    xi = x_sorted[t]
+    x_build[i] = xi
     if active[i] == 0:
         return
-    xi = x[i]
     c = cell_coord(xi, origin, cell, dims)
     base = world[i] * dims[0] * dims[1] * dims[2]
     r2 = radius * radius
@@ -121,12 +195,11 @@ def build_neighbor_list(
                 if not skip:
                     key = base + (nc[2] * dims[1] + nc[1]) * dims[0] + nc[0]
                     for s in range(cell_start[key], cell_end[key]):
-                        j = sorted_index[s]
-                        if j != i:
-                            d = min_image(xi - x[j], length, periodic)
+                        if s != t:
+                            d = min_image(xi - x_sorted[s], length, periodic)
                             if wp.dot(d, d) < r2:
                                 if count < max_neighbors:
-                                    nbr_index[i, count] = j
+                                    nbr_index[count, i] = sorted_index[s]
                                 count += 1
     if count > max_neighbors:
         error_flags[world[i], overflow_flag] = 1
@@ -138,7 +211,9 @@ class NeighborGrid:
     """Owns the sort buffers and the neighbour list of one Model (allocated once)."""
 
     def __init__(self, n: int, n_worlds: int, origin, cell, dims, length, periodic, radius: float,
-                 max_neighbors: int, device):
+                 max_neighbors: int, device, skin: float = 0.0):
+        """``radius`` is the list radius [m] (support plus skin); ``skin`` [m] > 0 enables the Verlet
+        criterion in :meth:`update`. Cells must be at least ``radius`` wide."""
         self.n = n
         self.origin = wp.vec3(*origin)
         self.cell = wp.vec3(*cell)
@@ -155,29 +230,69 @@ class NeighborGrid:
         self.cell_start = wp.zeros(self.n_total_cells, dtype=wp.int32, device=device)
         self.cell_end = wp.zeros(self.n_total_cells, dtype=wp.int32, device=device)
         self.count = wp.zeros(n, dtype=wp.int32, device=device)
-        self.index = wp.zeros((n, self.max_neighbors), dtype=wp.int32, device=device)
+        #: neighbour-major list: index[k, i] is particle i's k-th neighbour (coalesced on the GPU)
+        self.index = wp.zeros((self.max_neighbors, n), dtype=wp.int32, device=device)
+        self.x_sorted = wp.zeros(max(n, 1), dtype=wp.vec3, device=device)
+        self.x_build = wp.zeros(max(n, 1), dtype=wp.vec3, device=device)
+        self.skin = float(skin)
+        self.rebuild = wp.ones(1, dtype=wp.int32, device=device)  # device flag: 1 = the list is stale
+        self.n_builds = wp.zeros(1, dtype=wp.int32, device=device)  # lists built so far (benchmarks, tests)
         self.device = device
 
-    def build(self, world, x, active, error_flags, overflow_flag: int) -> None:
-        """Rebuild the neighbour list from current positions (no host synchronisation)."""
+    def force_rebuild(self) -> None:
+        """Mark the list stale (particles were moved, reordered or reset from outside the substep)."""
+        self.rebuild.fill_(1)
+
+    def update(self, world, x, active, error_flags, overflow_flag: int) -> None:
+        """The substep's neighbour search: rebuild every call without a skin; with one, only when the Verlet
+        criterion (or :meth:`force_rebuild`) says so, decided on the device (no host synchronisation)."""
+        if self.skin > 0.0:
+            wp.launch(flag_displacement, self.n, inputs=[x, self.x_build, active, self.length, self.periodic,
+                                                          0.5 * self.skin], outputs=[self.rebuild], device=self.device)
+        else:
+            self.rebuild.fill_(1)
+        self._build(world, x, active, error_flags, overflow_flag)
+
+    def sort(self, world, x, active) -> None:
+        """Sort particle indices by (world, cell) into ``values[:n]`` (inactive ones last) and mark the list
+        stale: the indices it holds are about to change meaning (a reorder follows)."""
+        self.force_rebuild()
+        self._sort(world, x, active)
+
+    def _sort(self, world, x, active) -> None:
         n = self.n
-        wp.launch(compute_cell_keys, n, inputs=[world, self.origin, self.cell, self.dims, x, active],
+        wp.launch(compute_cell_keys, n, inputs=[self.rebuild, world, self.origin, self.cell, self.dims, x, active],
                   outputs=[self.keys, self.values], device=self.device)
         wp.utils.radix_sort_pairs(self.keys, self.values, n)
-        self.cell_start.zero_()
-        self.cell_end.zero_()
-        wp.launch(find_cell_ranges, n, inputs=[self.keys, n, self.n_total_cells],
-                  outputs=[self.cell_start, self.cell_end], device=self.device)
+
+    def build(self, world, x, active, error_flags, overflow_flag: int) -> None:
+        """Rebuild the neighbour list from current positions now (no host synchronisation)."""
+        self.force_rebuild()
+        self._build(world, x, active, error_flags, overflow_flag)
+
+    def _build(self, world, x, active, error_flags, overflow_flag: int) -> None:
+        """Sort, cell ranges and lists, each kernel a no-op unless the device flag ``rebuild`` is set; clears it."""
+        n, dev = self.n, self.device
+        self._sort(world, x, active)
+        wp.launch(gather_sorted_positions, n, inputs=[self.rebuild, x, self.values], outputs=[self.x_sorted],
+                  device=dev)
+        wp.launch(clear_cells, self.n_total_cells, inputs=[self.rebuild], outputs=[self.cell_start, self.cell_end],
+                  device=dev)
+        wp.launch(find_cell_ranges, n, inputs=[self.rebuild, self.keys, n, self.n_total_cells],
+                  outputs=[self.cell_start, self.cell_end], device=dev)
         wp.launch(build_neighbor_list, n,
-                  inputs=[world, self.origin, self.cell, self.dims, self.length, self.periodic, self.radius,
-                          self.max_neighbors, x, active, self.values, self.cell_start, self.cell_end],
-                  outputs=[self.count, self.index, error_flags, overflow_flag], device=self.device)
+                  inputs=[self.rebuild, world, self.origin, self.cell, self.dims, self.length, self.periodic,
+                          self.radius, self.max_neighbors, active, self.values, self.x_sorted, self.cell_start,
+                          self.cell_end],
+                  outputs=[self.count, self.index, self.x_build, error_flags, overflow_flag], device=dev)
+        wp.launch(count_build, 1, inputs=[self.rebuild], outputs=[self.n_builds], device=dev)
+        self.rebuild.zero_()
 
     def to_sets(self) -> list[set[int]]:
         """Host copy of the list as sets (tests and debugging only)."""
         cnt = self.count.numpy()
         idx = self.index.numpy()
-        return [set(idx[i, : cnt[i]].tolist()) for i in range(self.n)]
+        return [set(idx[: cnt[i], i].tolist()) for i in range(self.n)]
 
 
 def brute_force_neighbors(x: np.ndarray, radius: float, world: np.ndarray | None = None,

@@ -36,6 +36,10 @@ class Simulation:
         cfg = builder.config
         self.config = cfg
         self.device = str(wp.get_device(device))
+        if use_graph not in (None, True, False):
+            raise ValueError(f"use_graph must be None (CUDA graphs on CUDA devices), True or False, got {use_graph!r}")
+        if use_graph and not self.device.startswith("cuda"):  # checked before anything is compiled
+            raise ValueError(f"use_graph=True needs a CUDA device, got {self.device!r}")
         mats = builder.materials
         host = builder.particles()
         n = len(host["x"])  # per world until the arrays are tiled below
@@ -150,6 +154,7 @@ class Simulation:
         state.particle_interface = i32(np.zeros(nd))
         state.error_flags = wp.zeros((W, N_FLAGS), dtype=wp.int32, device=dev)
         state.ledger = wp.zeros((W, N_LEDGER), dtype=wp.float64, device=dev)
+        state.particle_heat_log = wp.zeros((N_LEDGER, n * W), dtype=wp.float64, device=dev)
         self.state = state
         self._accel = wp.zeros(nd * W, dtype=wp.vec3, device=dev)
 
@@ -168,7 +173,9 @@ class Simulation:
         self._control_dirty = True
 
         # Neighbour grid over the tank plus its walls ---------------------------------------------
-        h = cfg.support_radius
+        # Lists hold pairs within h (1 + skin); only scenes that move use a skin (static lists never go stale).
+        skin = cfg.neighbor_skin * cfg.support_radius if cfg.fluid_dynamics else 0.0
+        h = cfg.support_radius + skin
         origin, cell, dims, length = [], [], [], []
         for k in range(3):
             lo, hi = builder.tank_lo[k], builder.tank_hi[k]
@@ -183,14 +190,17 @@ class Simulation:
                 dims.append(nc)
             else:
                 pad = 3.0 * dx
-                nc = max(1, int(math.ceil((span + 2 * pad) / h)))
+                # floor: cells at least one list radius wide, or the 27-cell search would miss pairs
+                nc = max(1, int(math.floor((span + 2 * pad) / h + 1e-9)))
                 origin.append(lo - pad)
                 cell.append((span + 2 * pad) / nc)
                 dims.append(nc)
         model.grid_origin, model.grid_cell, model.grid_dims = tuple(origin), tuple(cell), tuple(dims)
         self._length = wp.vec3(*length)
         self._periodic = wp.vec3(*[1.0 if p else 0.0 for p in cfg.periodic])
-        self.grid = NeighborGrid(n * W, W, origin, cell, dims, length, cfg.periodic, h, cfg.max_neighbors, dev)
+        self.grid = NeighborGrid(n * W, W, origin, cell, dims, length, cfg.periodic, h, cfg.max_neighbors, dev,
+                                 skin=skin)
+        h = cfg.support_radius
         self._tank_lo, self._tank_hi = wp.vec3(*builder.tank_lo), wp.vec3(*builder.tank_hi)
         self._gravity = wp.vec3(*cfg.gravity)
 
@@ -244,8 +254,6 @@ class Simulation:
         # CUDA graphs of the substep loop (one per substep length): captured on the second step of a given dt,
         # after the first has loaded every module, then replayed with no Python launches and no host sync.
         self.use_graph = bool(self.device.startswith("cuda") if use_graph is None else use_graph)
-        if self.use_graph and not self.device.startswith("cuda"):
-            raise ValueError(f"use_graph=True needs a CUDA device, got {self.device!r}")
         self._sort_interval = 0
         self._perm: wp.array | None = None  # slot -> particle id as built, once reordered
         self._since_sort = 0
@@ -275,6 +283,7 @@ class Simulation:
             worlds: None for all worlds, else world indices or a boolean mask of shape (n_worlds,): only those
                 worlds are restored (the others continue undisturbed).
         """
+        self._flush_heat_log()  # then the reset worlds' rows are cleared with the rest of their ledger
         if worlds is None:
             for name, arr in self._initial_state.items():
                 wp.copy(getattr(self.state, name), arr)
@@ -485,6 +494,7 @@ class Simulation:
     def _finish_step(self) -> None:
         """End of a step on the device: finiteness check, ledger sums, depth maps, all packed into the read-out."""
         m, s, dev = self.model, self.state, self.device
+        self._flush_heat_log()
         wp.launch(integrate.check_finite, m.n_particles,
                   inputs=[m.particle_world, s.particle_x, s.particle_v, s.particle_enthalpy],
                   outputs=[s.error_flags], device=dev)
@@ -503,6 +513,11 @@ class Simulation:
                                s.particle_medium, s.particle_active, s.particle_liquid_fraction, dev)
             wp.launch(worlds_mod.pack_map, blk.top.shape, inputs=[blk.top, blk.col0], outputs=[self._readout],
                       device=dev)
+
+    def _flush_heat_log(self) -> None:
+        """Move the per-particle heat logs of the substeps into the per-world ledger (device side)."""
+        wp.launch(metrics.flush_heat_log, self.model.n_particles, inputs=[self.model.particle_world],
+                  outputs=[self.state.particle_heat_log, self.state.ledger], device=self.device)
 
     def _read(self) -> np.ndarray:
         """The one device->host copy of a step: the packed read-out (n_worlds, columns), float64."""
@@ -575,6 +590,7 @@ class Simulation:
     def _reorder(self) -> None:
         """Permute every per-particle array into the order the neighbour sort just produced (world, cell)."""
         n, dev = self.n_particles, self.device
+        self._flush_heat_log()  # the logs are not permuted: they are empty after this
         order = self.grid.values  # sorted particle indices (the first n entries)
         kern = {wp.float32: worlds_mod.gather_float, wp.int32: worlds_mod.gather_int, wp.vec3: worlds_mod.gather_vec3}
         m, st = self.model, self.state
@@ -603,11 +619,11 @@ class Simulation:
         # and the gather kernels skip neighbours that have drained since.
         if cfg.fluid_dynamics:
             stages.append("neighbors")
-            g.build(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
-            if reorder:
+            if reorder:  # sort, permute every array into that order, then build the list on the new order
                 stages.append("sort_by_cell")
+                g.sort(m.particle_world, s.particle_x, s.particle_active)
                 self._reorder()
-                g.build(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
+            g.update(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
         # 2. Density and pressure (Eq 3, 6, 7): only when something moves.
         if cfg.fluid_dynamics:
             stages.append("density_pressure")
@@ -626,7 +642,7 @@ class Simulation:
                           self._tank_lo, self._tank_hi, self._length, self._periodic, dt, g.count, g.index,
                           s.particle_x, s.particle_temperature, s.particle_volume, s.particle_medium,
                           s.particle_active],
-                  outputs=[s.particle_enthalpy, s.ledger, s.error_flags], device=dev)
+                  outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=dev)
         # 4. Emitters (Sec 7): into SPH air, or as a surface flux on exposed ice.
         e = cfg.emitter
         tan_a = math.tan(math.radians(e.cone_angle))
@@ -638,7 +654,7 @@ class Simulation:
                               m.particle_world, m.particle_heat_capacity_lo, m.particle_heat_capacity_hi,
                               m.particle_latent, self.control.emitter_position, self.control.emitter_direction,
                               self.control.emitter_power, s.particle_x, s.particle_medium, s.particle_active],
-                      outputs=[s.particle_enthalpy, s.particle_v, s.ledger], device=dev)
+                      outputs=[s.particle_enthalpy, s.particle_v, s.particle_heat_log], device=dev)
         elif cfg.air_model == "surface_flux":
             stages.append("surface_flux_heat")
             wp.launch(em.surface_flux_heat, n,
@@ -648,7 +664,7 @@ class Simulation:
                               self.control.emitter_position, self.control.emitter_direction,
                               self.control.emitter_power, s.particle_x, s.particle_temperature, s.particle_medium,
                               s.particle_active, s.particle_volume, s.particle_ice_fraction],
-                      outputs=[s.particle_enthalpy, s.ledger], device=dev)
+                      outputs=[s.particle_enthalpy, s.particle_heat_log], device=dev)
         # 5. Phase change (Sec 5): temperature and liquid fraction from enthalpy, melting, draining.
         self._update_phase()
         stages.append("update_phase")

@@ -122,6 +122,9 @@ class State:
     error_flags: wp.array = None
     #: per-world energy ledger, float64 (n_worlds, N_LEDGER) [J]
     ledger: wp.array = None
+    #: heat booked per ledger channel by each particle since the last flush into ``ledger``, float64
+    #: (N_LEDGER, n) [J]; the substep kernels write their own column, the step's end adds it up per world
+    particle_heat_log: wp.array = None
 
 
 @dataclass

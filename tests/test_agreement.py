@@ -7,9 +7,12 @@ check the GPU against it:
 
 - per-substep states of the first 10 substeps: positions, velocities, enthalpies within 1e-4 relative
   (of each field's scale) -- float32 arithmetic differs only in rounding (FMA contraction, libm ulps);
-- episode level: melted mass and mean carved-depth error (the unclipped part of the match score) within 2 %
-  after a surface-flux episode and a short SPH-air episode (rounding differences grow in a flow, so these are
-  looser by design).
+- episode level (``EPISODE_TOL``): melted mass and mean carved-depth error (the unclipped part of the match
+  score) after a 40-step surface-flux episode within 2 %; after a 20-step SPH-air episode, where rounding
+  differences grow in the flow (the air is chaotic: single particles' paths part within a few hundred
+  substeps), the emitter's heat and the heat the ice took up within 2 % and 5 %, melted mass and depth
+  error within 10 %. A 3-step SPH-air episode melted too little (0.4 mg) for its melted mass to be a
+  stable statistic: the H100 gave 0.68 mg against the CPU's 0.39 mg.
 """
 
 from __future__ import annotations
@@ -23,7 +26,10 @@ import pytest
 DATA = Path(__file__).resolve().parent / "data" / "agreement_cpu.npz"
 SUBSTEPS = (1, 2, 5, 10)
 FIELDS = ("particle_x", "particle_v", "particle_enthalpy")
-EPISODE_TOL = dict(melted_mass=0.02, depth_error=0.02)  # relative
+EPISODE_TOL = {  # relative tolerance of each episode quantity on CUDA against the CPU
+    "surface_flux": dict(melted_mass=0.02, depth_error=0.02),
+    "sph_air": dict(heat_emitter=0.02, ice_heat=0.05, melted_mass=0.10, depth_error=0.10),
+}
 
 
 def substep_states(device: str) -> dict[str, np.ndarray]:
@@ -59,10 +65,16 @@ def episode(device: str, preset: str, steps: int) -> dict[str, float]:
     for _ in range(steps):
         _, _, term, trunc, info = env.step(np.array([0.3, 0.0, 1.0], dtype=np.float32))
         assert not (term or trunc) or not info["unstable"]
-    return dict(melted_mass=info["melted_mass"], depth_error=info["depth_error"])
+    s = env.unwrapped.sim
+    ledger = s.energy_ledger()
+    ice = s._as_built(s.model.particle_latent) > 0  # the water substance: ice and its melt
+    ice_heat = float(s._as_built(s.state.particle_enthalpy)[ice].astype(np.float64).sum()
+                     - s._as_built(s._initial_state["particle_enthalpy"])[ice].astype(np.float64).sum())
+    return dict(melted_mass=info["melted_mass"], depth_error=info["depth_error"], heat_emitter=ledger["heat_emitter"],
+                ice_heat=ice_heat)
 
 
-EPISODES = {"surface_flux": 40, "sph_air": 3}
+EPISODES = {"surface_flux": 40, "sph_air": 20}
 
 
 def _reference() -> dict:
@@ -95,9 +107,11 @@ def test_episode_quantities_agree_with_the_cpu_reference(device, preset):
     ref = _reference()
     got = episode(device, preset, EPISODES[preset])
     assert float(ref[f"{preset}_melted_mass"]) > 0
-    for k, tol in EPISODE_TOL.items():
+    rel = {k: abs(got[k] - float(ref[f"{preset}_{k}"])) / abs(float(ref[f"{preset}_{k}"])) for k in EPISODE_TOL[preset]}
+    print(f"{preset} on {device}: relative difference from the CPU " + ", ".join(f"{k} {v:.2e}" for k, v in rel.items()))
+    for k, tol in EPISODE_TOL[preset].items():
         r = float(ref[f"{preset}_{k}"])
-        assert got[k] == pytest.approx(r, rel=tol if _is_cuda(device) else 1e-6), f"{preset} {k}: {got[k]} vs cpu {r}"
+        assert rel[k] <= (tol if _is_cuda(device) else 1e-6), f"{preset} {k}: {got[k]} vs cpu {r}"
 
 
 if __name__ == "__main__":

@@ -78,12 +78,13 @@ def test_kernel_sums_consistent_on_lattice(device):
 
 @pytest.mark.parametrize("periodic", [(False, False, False), (True, True, False)])
 def test_neighbor_search_equals_brute_force(device, periodic):
-    """The grid neighbour lists equal O(n^2) brute force, including across periodic boundaries."""
+    """The grid neighbour lists equal O(n^2) brute force, including across periodic boundaries, in a tank whose
+    sides are no multiple of h (cells narrower than h once made the 27-cell search miss pairs)."""
     cfg = sim.SimConfig(spacing=0.004, fluid_dynamics=False, air_model="surface_flux", periodic=periodic)
-    tank = ((0.0, 0.0, 0.0), (0.04, 0.04, 0.032))
+    tank = ((0.0, 0.0, 0.0), (0.044, 0.04, 0.0345))
     b = sim.SceneBuilder(cfg, tank)
-    b.add_box("ice", (0.0, 0.0, 0.0), (0.04, 0.04, 0.016), temperature=-5.0)
-    b.add_box("water", (0.0, 0.0, 0.016), (0.04, 0.02, 0.028), temperature=5.0)
+    b.add_box("ice", (0.0, 0.0, 0.0), (0.044, 0.04, 0.016), temperature=-5.0)
+    b.add_box("water", (0.0, 0.0, 0.016), (0.044, 0.02, 0.028), temperature=5.0)
     s = b.build(device)
     # Jitter positions so that cell boundaries and distances are not all lattice-aligned.
     rng = np.random.default_rng(1)
@@ -97,6 +98,41 @@ def test_neighbor_search_equals_brute_force(device, periodic):
     # Pairs at exactly the cut-off radius may differ by float rounding; none do in practice with jitter.
     assert not mismatched, f"{len(mismatched)} particles differ, e.g. {mismatched[:3]}"
     assert np.mean([len(w) for w in want]) > 15  # the test covers real neighbourhoods
+
+
+def _sloshing_water(skin: float, device):
+    cfg = sim.SimConfig(spacing=0.004, air_model="surface_flux", melt_water="particles", neighbor_skin=skin,
+                        wall_heat_transfer=0.0)
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.04, 0.028, 0.04)))
+    b.add_box("water", (0.0, 0.0, 0.0), (0.016, 0.028, 0.028), temperature=5.0)  # a dam that collapses
+    return b.build(device, use_graph=False)
+
+
+def test_verlet_skin_list_holds_every_pair_and_rebuilds_less(device):
+    """With a skin the list is rebuilt only when some particle moved skin/2; in between it still holds every
+    pair within h (checked against brute force each substep) and the flow is the same as with fresh lists.
+
+    "The same" up to the order of summation: the skin list holds the pairs in the order of the last build, and
+    float32 sums in another order differ by ~1e-7 of the density, which Eq 6's max(k (rho - rho0), 0) turns
+    into pressure that starts a substep earlier or later for a particle at rest density (measured: 5e-4 of the
+    top speed from substep 3 on, not growing over 60 substeps; positions within 3e-8 m)."""
+    s = _sloshing_water(0.3, device)
+    ref = _sloshing_water(0.0, device)
+    h = s.config.support_radius
+    substeps = 60
+    for _ in range(substeps):
+        s.step(s.dt)
+        ref.step(ref.dt)
+        want = brute_force_neighbors(s.positions(), h)
+        got = s.grid.to_sets()
+        assert all(w <= g for w, g in zip(want, got, strict=True)), "a pair within h is missing from the skin list"
+    assert float(np.abs(ref.velocities()).max()) > 0.05  # the dam broke: particles moved
+    builds = int(s.grid.n_builds.numpy()[0])
+    assert 1 <= builds <= substeps // 3, builds
+    assert int(ref.grid.n_builds.numpy()[0]) >= substeps
+    scale = float(np.abs(ref.velocities()).max())
+    assert float(np.abs(s.velocities() - ref.velocities()).max()) <= 2e-3 * scale
+    np.testing.assert_allclose(s.positions(), ref.positions(), rtol=0, atol=1e-6)
 
 
 def test_neighbor_overflow_is_an_error(device):
