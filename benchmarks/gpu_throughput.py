@@ -160,7 +160,7 @@ def _lattice_total(a: int) -> int:
     return (a + 4) ** 2 * (nz + 4)
 
 
-def build_icecarve(target: int, device: str, preset: str, skin: float = 0.0):
+def build_icecarve(target: int, device: str, preset: str, skin: float | None = None):
     """The all-media scene with about ``target`` particles (walls included); returns (sim, description)."""
     a0 = max(3, round((target / TANK_ASPECT) ** (1 / 3)))
     a = min(range(max(3, a0 - 12), a0 + 12), key=lambda a: abs(_lattice_total(a) - target))
@@ -237,7 +237,7 @@ def measure_icecarve(target: int, args, cuda: bool) -> tuple[dict, dict, list[st
     builds = int(s.grid.n_builds.numpy()[0]) - builds0
     nb1 = icecarve_neighbors(s)
     notes.append(f"{done} substeps in {n_calls} step() calls of {chunk}; list entries per particle {nb0:.1f} "
-                 f"before, {nb1:.1f} after (neighbour skin {args.skin:g} h); lists rebuilt in {builds} of {done} "
+                 f"before, {nb1:.1f} after (neighbour skin {s.neighbor_skin:g} h); lists rebuilt in {builds} of {done} "
                  f"substeps; emitter heat so far {s.energy_ledger()['heat_emitter']:.3g} J")
     passes = {}
     if cuda and args.pass_substeps > 0:
@@ -461,7 +461,7 @@ def _nearest(rows: list[dict], impl: str, machine: str, target: int) -> dict | N
 
 def icecarve_label(args) -> str:
     """'icecarve' for the defaults, else e.g. 'icecarve_skin0.2_sort16' (the variant's own rows)."""
-    return ("icecarve" + (f"_skin{args.skin:g}" if args.skin else "")
+    return ("icecarve" + (f"_skin{args.skin:g}" if args.skin is not None else "")
             + (f"_sort{args.sort_interval}" if args.sort_interval else ""))
 
 
@@ -548,8 +548,9 @@ def main() -> None:
     ap.add_argument("--skip-example", action="store_true", help="do not run Warp's example")
     ap.add_argument("--sort-interval", type=int, default=0,
                     help="icecarve: reorder particles by cell every N substeps (Simulation.sort_interval; 0 = off)")
-    ap.add_argument("--skin", type=float, default=0.0,
-                    help="icecarve: Verlet skin of the neighbour list, fraction of h (SimConfig.neighbor_skin)")
+    ap.add_argument("--skin", type=float, default=None,
+                    help="icecarve: Verlet skin of the neighbour list, fraction of h (SimConfig.neighbor_skin; "
+                         "default: the config's, 0.1 on CUDA)")
     ap.add_argument("--skip-icecarve", action="store_true", help="do not run the icecarve substep")
     args = ap.parse_args()
     device = wp.get_device(args.device)

@@ -20,6 +20,9 @@ CFL_MAX = 0.5
 SPACING_RANGE = (5.0e-4, 0.05)
 
 
+#: SimConfig.neighbor_skin when left None on a CUDA device (benchmarks/results/gpu_throughput.md)
+DEFAULT_CUDA_SKIN = 0.1
+
 @dataclass(frozen=True)
 class EmitterConfig:
     """Fixed properties of one hair-dryer-like heat emitter (Sec 7). Pose and power are Control.
@@ -80,7 +83,10 @@ class SimConfig:
         neighbor_skin: Verlet skin of the neighbour list as a fraction of h (0 = rebuild every substep). The
             list then holds pairs within h (1 + skin) and is rebuilt only once some particle has moved more
             than skin h / 2 since the last build (checked on the device every substep), which is exact: no
-            pair within h is ever missing. Scenes that do not move never rebuild either way.
+            pair within h is ever missing. Scenes that do not move never rebuild either way. None (default)
+            = 0.1 on CUDA devices, 0 on the CPU: measured in benchmarks/results/gpu_throughput.md, 0.1 made the
+            paper-scale substep 1.22x faster on an H200 (0.2: 1.04x), while on one CPU core 0.25 was 1.2x
+            slower (the passes loop over more list entries and the search is a smaller share there).
     """
 
     spacing: float = 0.005
@@ -106,7 +112,7 @@ class SimConfig:
     ambient_heat_transfer: float = 10.0
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
-    neighbor_skin: float = 0.0
+    neighbor_skin: float | None = None
     emitter: EmitterConfig = field(default_factory=EmitterConfig)
 
     def __post_init__(self) -> None:
@@ -133,11 +139,20 @@ class SimConfig:
             raise ValueError(f"periodic must be 3 booleans (x, y, z), got {self.periodic!r}")
         if not (8 <= int(self.max_neighbors) <= 512):
             raise ValueError(f"max_neighbors must be in [8, 512], got {self.max_neighbors!r}")
-        check_range("neighbor_skin", self.neighbor_skin, 0.0, 0.5)
+        if self.neighbor_skin is not None:
+            check_range("neighbor_skin", self.neighbor_skin, 0.0, 0.5)
         if not isinstance(self.emitter, EmitterConfig):
             raise ValueError("emitter must be an EmitterConfig")
 
     # Derived values ------------------------------------------------------------------------
+    def skin_for(self, device: str) -> float:
+        """The neighbour skin (fraction of h) a simulation on ``device`` uses (see ``neighbor_skin``)."""
+        if not self.fluid_dynamics:
+            return 0.0
+        if self.neighbor_skin is None:
+            return DEFAULT_CUDA_SKIN if str(device).startswith("cuda") else 0.0
+        return float(self.neighbor_skin)
+
     @property
     def support_radius(self) -> float:
         """h_F [m]: support of the fluid kernels (Eq 2-6) and of the neighbour search."""

@@ -174,7 +174,9 @@ class Simulation:
 
         # Neighbour grid over the tank plus its walls ---------------------------------------------
         # Lists hold pairs within h (1 + skin); only scenes that move use a skin (static lists never go stale).
-        skin = cfg.neighbor_skin * cfg.support_radius if cfg.fluid_dynamics else 0.0
+        #: the neighbour skin in use, a fraction of h (SimConfig.neighbor_skin resolved for this device)
+        self.neighbor_skin = cfg.skin_for(self.device)
+        skin = self.neighbor_skin * cfg.support_radius
         h = cfg.support_radius + skin
         origin, cell, dims, length = [], [], [], []
         for k in range(3):

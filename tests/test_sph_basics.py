@@ -142,3 +142,14 @@ def test_neighbor_overflow_is_an_error(device):
     b.add_box("ice", (0, 0, 0), (0.02, 0.02, 0.02), temperature=-1.0)
     with pytest.raises(sim.UnstableSimulationError, match="max_neighbors"):
         b.build(device)
+
+
+def test_neighbor_skin_default_and_errors():
+    """None means 0.1 h on CUDA and none on the CPU; static scenes never use one; bad values name the field."""
+    cfg = sim.SimConfig()
+    assert cfg.skin_for("cuda:0") == pytest.approx(0.1) and cfg.skin_for("cpu") == 0.0
+    assert sim.SimConfig(neighbor_skin=0.3).skin_for("cpu") == pytest.approx(0.3)
+    assert sim.SimConfig(fluid_dynamics=False, air_model="surface_flux", neighbor_skin=0.3).skin_for("cuda:0") == 0.0
+    for bad in (-0.1, 0.6, float("nan"), "0.1"):
+        with pytest.raises(ValueError, match="neighbor_skin"):
+            sim.SimConfig(neighbor_skin=bad)
