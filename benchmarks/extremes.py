@@ -30,7 +30,7 @@ def check(s: sim.Simulation) -> tuple[bool, float]:
     """(finite and inside the tank, |energy balance error| / heat moved)."""
     x, t = s.positions(), s.temperatures()
     lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
-    moving = np.isin(s.media(), [sim.Material.WATER, sim.Material.AIR])
+    moving = s.media() != int(sim.Material.SOLID)  # fluids, and ice (anchored or free)
     ok = bool(np.isfinite(x).all() and np.isfinite(t).all() and ((x[moving] >= lo) & (x[moving] <= hi)).all())
     led = s.energy_ledger()
     moved = abs(led["heat_emitter"]) + abs(led["heat_wall"]) + abs(led["heat_ambient"]) + abs(led["heat_fixed"])
@@ -94,7 +94,7 @@ def vector_case(device, preset: str, steps: int, **kw) -> dict:
     s = env.sim
     x = s.positions()
     lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
-    moving = np.isin(s.media(), [sim.Material.WATER, sim.Material.AIR])
+    moving = s.media() != int(sim.Material.SOLID)
     ok = bool(np.isfinite(x).all() and ((x[moving] >= lo) & (x[moving] <= hi)).all() and not unstable.any())
     led = s.ledger_arrays()
     moved = np.abs(led["heat_emitter"]) + np.abs(led["heat_wall"]) + np.abs(led["heat_ambient"])
@@ -120,6 +120,30 @@ def sim_case(device, preset, steps, **cfg):
                 melted_g=1000 * s.energy_ledger()["melted_mass"])
 
 
+def free_ice_case(device, preset: str, substeps: int, drop: bool, spin: float = 0.0, **cfg) -> dict:
+    """A free rigid block (Sec 5.3) at an edge: dropped from the top of the tank into water under a full-power
+    emitter (``drop``), or spun fast in air so that it strikes the walls; SPH levels."""
+    c = sim.SimConfig.preset(preset, **cfg)
+    dx = c.spacing
+    L, H = 10 * dx, 14 * dx
+    b = sim.SceneBuilder(c, ((0, 0, 0), (L, L, H)))
+    if drop:
+        b.add_box("ice", (3 * dx, 3 * dx, H - 4 * dx), (7 * dx, 7 * dx, H - dx), temperature=-1.0, anchored=False)
+        b.add_box("water", (0, 0, 0), (L, L, 5 * dx), temperature=5.0)
+    else:
+        # as long as the tank is wide: spun about z it strikes the side walls at once and keeps grinding on them
+        b.add_box("ice", (0.5 * dx, 4 * dx, 5 * dx), (9.5 * dx, 6 * dx, 7 * dx), temperature=-1.0, anchored=False,
+                  angular_velocity=(0.0, 0.0, spin))
+    if c.air_model == "sph":
+        b.add_air()
+    b.add_emitter((L / 2, L / 2, H - 0.5 * dx), power=1.0)
+    s = b.build(device)
+    s.step(substeps * s.dt)
+    ok, bal = check(s)
+    return dict(steps=substeps, finite_in_tank=ok, balance=bal, score=float("nan"),
+                melted_g=1000 * s.energy_ledger()["melted_mass"])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1000)
@@ -128,7 +152,9 @@ def main() -> None:
                     help="env steps of the batched SPH-level cases (3 cm block; 1000 needs a GPU)")
     ap.add_argument("--only", nargs="*", default=None, help="run only cases whose name contains one of these")
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
+    ap.add_argument("--out", default=str(RESULTS), help="output folder (extremes.csv and .md, merged by case)")
     args = ap.parse_args()
+    results = Path(args.out)
     n = args.steps
     cases = {
         f"full power, 2 emitters, {n} steps": lambda: episode(n, args.device, full_power, n_emitters=2, target="A"),
@@ -157,6 +183,14 @@ def main() -> None:
         **{f"{lv}: emitters touching the ice (2 mm), 4 worlds, {args.sph_steps} steps":
            (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, emitter_height=0.002))
            for lv in ("sph_air", "sph_air_convection", "paper")},
+        **{f"{lv}: free rigid ice, 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, free_ice=True)) for lv in ("sph_air", "paper")},
+        f"paper: free rigid ice, emitters touching (2 mm), 4 worlds, {args.sph_steps} steps":
+            lambda: vector_case(args.device, "paper", args.sph_steps, emitter_height=0.002, free_ice=True),
+        "paper: free ice dropped into water under full power, cfl 0.5, 3000 substeps":
+            lambda: free_ice_case(args.device, "paper", 3000, drop=True, cfl=0.5, thermal_factor=100.0),
+        "sph_air: free ice as wide as the tank spun at 30 rad/s against the walls, 3000 substeps":
+            lambda: free_ice_case(args.device, "sph_air", 3000, drop=False, spin=30.0),
         "cfl 0.9 (refused)": lambda: sim.SimConfig(cfl=0.9),
         "outlet at T_max (refused)": lambda: sim_case(args.device, "sph_air_convection", 1, buoyancy_t_max=90.0,
                                                       emitter=sim.EmitterConfig(max_temperature_rise=80.0)),
@@ -179,8 +213,8 @@ def main() -> None:
         rows.append(dict(case=name, outcome=outcome, detail=detail, wall_s=f"{time.perf_counter() - t0:.1f}",
                          machine=args.machine, date=dt.date.today().isoformat()))
         print(f"{outcome:8s} {name}: {detail}")
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / "extremes.csv"
+    results.mkdir(parents=True, exist_ok=True)
+    path = results / "extremes.csv"
     if path.exists():  # keep the cases not rerun this time
         with path.open() as f:
             names = {r["case"] for r in rows}
@@ -192,7 +226,7 @@ def main() -> None:
     md = ["| case | outcome | detail | wall [s] |", "|---|---|---|---|"]
     md += [f"| {r['case']} | {r['outcome']} | {r['detail']} | {r['wall_s']} |" for r in rows]
     machines = sorted({(r["machine"], r["date"]) for r in rows})
-    (RESULTS / "extremes.md").write_text("\n".join(md) + "\n\nMachines: " + ", ".join(f"{m} ({d})" for m, d in machines)
+    (results / "extremes.md").write_text("\n".join(md) + "\n\nMachines: " + ", ".join(f"{m} ({d})" for m, d in machines)
                                          + ".\n")
 
 

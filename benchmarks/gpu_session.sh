@@ -14,6 +14,22 @@ gpu="$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr ' ' '-')
 export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 case "${1:-part1}" in
+v3)  # after the rigid bodies and the CUDA skin default: CUDA tests, default-config throughput, SPH extremes
+  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
+  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 170 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_rigid.py tests/test_sph_basics.py tests/test_agreement.py tests/test_batched.py \
+    tests/test_extremes.py::test_random_actions_with_free_rigid_ice_stay_finite > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 --skip-example > "$R/gpu_throughput.log" 2>&1; pack throughput
+  timeout 280 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 1000 --only "sph_air: 4 worlds" > "$R/extremes_sph.log" 2>&1; pack extremes_sph_air
+  timeout 110 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 100 --only "paper: free rigid ice, 4 worlds" > "$R/extremes_free.log" 2>&1; pack extremes_free
+  grep -h -E "PASS|FAIL|passed|failed|env-steps|stable|refused" "$R"/*.log "$R"/*.md | head -40
+  exit 0
+  ;;
 v2)
   R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
   pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }

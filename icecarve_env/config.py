@@ -60,6 +60,8 @@ class EnvConfig:
             preset's 25 (the order of magnitude of laminar impinging air jets at this nozzle and speed). 5.1 makes
             the ice absorb what the SPH reference's does at this emitter (benchmarks/results/
             surface_flux_calibration.md): SPH air under-resolves the 3 mm nozzle and delivers ~6x less heat.
+        free_ice: the block is a free rigid body resting on the tank floor (Sec 5.3: it can slide, tip, and split
+            where it is melted through) instead of anchored; presets with fluid dynamics only (not surface_flux).
     """
 
     preset: str = "surface_flux"
@@ -82,6 +84,7 @@ class EnvConfig:
     obs_mode: str = "dict"
     reward: RewardWeights = dataclasses.field(default_factory=RewardWeights)
     jet_heat_transfer: float | None = None
+    free_ice: bool = False
 
     def __post_init__(self) -> None:
         if self.preset not in sim.PRESETS:
@@ -115,6 +118,11 @@ class EnvConfig:
             if self.preset != "surface_flux":
                 raise ValueError(f"jet_heat_transfer applies to the surface_flux preset only (preset={self.preset!r} "
                                  f"models the air with particles)")
+        if not isinstance(self.free_ice, bool):
+            raise ValueError(f"free_ice must be True or False, got {self.free_ice!r}")
+        if self.free_ice and not sim.SimConfig.preset(self.preset).fluid_dynamics:
+            raise ValueError(f"free_ice needs a preset with fluid dynamics (sph_air, sph_air_convection, paper, "
+                             f"reference); preset={self.preset!r} moves nothing")
         if self.obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {list(OBS_MODES)}, got {self.obs_mode!r}")
 

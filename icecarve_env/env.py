@@ -38,7 +38,8 @@ def build_scene(cfg: EnvConfig, device: str | None, n_worlds: int = 1) -> tuple[
     nozzle_z = lz + cfg.emitter_height
     tank_hi = (lx + 2 * margin, ly + 2 * margin, nozzle_z + HEADROOM)
     b = sim.SceneBuilder(scfg, tank=((0.0, 0.0, 0.0), tank_hi))
-    b.add_box("ice", block_lo, block_hi, temperature=cfg.ice_temperature, depth_map=cfg.resolution)
+    b.add_box("ice", block_lo, block_hi, temperature=cfg.ice_temperature, depth_map=cfg.resolution,
+              anchored=not cfg.free_ice)
     if scfg.air_model == "sph":
         b.add_air()
     centre = (margin + lx / 2, margin + ly / 2, nozzle_z)

@@ -29,6 +29,10 @@ class BoxSpec:
     body: int
     #: lattice sites (n, 3) of a mesh body; None for a box, whose sites follow from lo, hi
     indices: np.ndarray | None = None
+    #: ice only: False = a free rigid body (Sec 5.3, sim/rigid.py); True = held in place (the carving default)
+    anchored: bool = True
+    #: free ice only: initial angular velocity [rad/s] about its centre of mass
+    angular_velocity: tuple = (0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -91,7 +95,8 @@ class SceneBuilder:
 
     # Scene description -----------------------------------------------------------------------
     def add_box(self, medium, lo, hi, temperature: float, fixed_temperature: bool = False,
-                velocity=(0.0, 0.0, 0.0), depth_map: tuple | None = None) -> int:
+                velocity=(0.0, 0.0, 0.0), depth_map: tuple | None = None, anchored: bool = True,
+                angular_velocity=(0.0, 0.0, 0.0)) -> int:
         """Add a box of one medium; returns its body id.
 
         Args:
@@ -99,8 +104,12 @@ class SceneBuilder:
             lo, hi: opposite corners [m]; particles are placed at lattice sites inside.
             temperature: initial temperature [C].
             fixed_temperature: solids only: hold the temperature (heating plate); the ledger counts the heat.
-            velocity: solids: surface velocity of the (static) boundary [m/s]; fluids: initial velocity [m/s].
+            velocity: solids: surface velocity of the (static) boundary [m/s]; fluids and free ice: initial
+                velocity [m/s].
             depth_map: ice only: (nx, ny) cells of the carved-depth map of its top face; default one per column.
+            anchored: ice only: False makes the box a free rigid body (Sec 5.3: it falls, floats, collides and
+                splits where it melts through; needs ``fluid_dynamics``); True (default) holds it in place.
+            angular_velocity: free ice only: initial spin about its centre of mass [rad/s].
         """
         mat = parse_material(medium)
         lo, hi = _vec3("box lo", lo), _vec3("box hi", hi)
@@ -109,15 +118,19 @@ class SceneBuilder:
                 raise ValueError(f"box hi must exceed lo on every axis, got lo={lo}, hi={hi}")
             if lo[k] < self.tank_lo[k] - 1e-9 or hi[k] > self.tank_hi[k] + 1e-9:
                 raise ValueError(f"box {lo}..{hi} leaves the tank {self.tank_lo}..{self.tank_hi}")
-        t = self._check_body(mat, temperature, fixed_temperature, depth_map, "boxes")
+        t = self._check_body(mat, temperature, fixed_temperature, depth_map, "boxes", anchored)
+        spin = _vec3("angular_velocity", angular_velocity)
+        if anchored and any(spin):
+            raise ValueError("angular_velocity is only valid for free ice (anchored=False)")
         body = len(self.boxes)
         self.boxes.append(BoxSpec(mat, lo, hi, t, bool(fixed_temperature), _vec3("velocity", velocity),
-                                  tuple(int(d) for d in depth_map) if depth_map else None, body))
+                                  tuple(int(d) for d in depth_map) if depth_map else None, body,
+                                  anchored=bool(anchored), angular_velocity=spin))
         return body
 
     def add_mesh(self, medium, mesh, lo=None, *, center=None, scale=1.0, temperature: float,
                  fixed_temperature: bool = False, velocity=(0.0, 0.0, 0.0), depth_map: tuple | None = None,
-                 max_particles: int | None = None) -> int:
+                 max_particles: int | None = None, anchored: bool = True) -> int:
         """Add a body of one medium shaped by a triangle mesh (e.g. an ice teapot); returns its body id.
 
         The mesh is scaled, placed by its bounding box (``lo``: lower corner, or ``center``: centre) and filled
@@ -134,7 +147,7 @@ class SceneBuilder:
             lo: where the lower corner of the scaled mesh's bounding box goes [m].
             center: where the centre of that bounding box goes [m] (give ``lo`` or ``center``, not both).
             scale: mesh units -> m, a number or (sx, sy, sz) (0.001 for a mesh in millimetres).
-            temperature, fixed_temperature, velocity, depth_map: as for :meth:`add_box`.
+            temperature, fixed_temperature, velocity, depth_map, anchored: as for :meth:`add_box`.
             max_particles: refuse a mesh that gives more particles (default
                 :data:`sim.shapes.DEFAULT_MAX_PARTICLES`).
 
@@ -146,7 +159,7 @@ class SceneBuilder:
         from .shapes import DEFAULT_MAX_PARTICLES, _scale3, load_mesh, voxelize_mesh
 
         mat = parse_material(medium)
-        t = self._check_body(mat, temperature, fixed_temperature, depth_map, "bodies")
+        t = self._check_body(mat, temperature, fixed_temperature, depth_map, "bodies", anchored)
         if (lo is None) == (center is None):
             raise ValueError("give exactly one of lo (lower corner of the mesh's bounding box) or center [m]")
         if any(b.medium == Material.AIR and b.indices is None and (b.lo, b.hi) == (self.tank_lo, self.tank_hi)
@@ -174,11 +187,20 @@ class SceneBuilder:
         body = len(self.boxes)
         self.boxes.append(BoxSpec(mat, tuple(float(c) for c in bb_lo), tuple(float(c) for c in bb_hi), t,
                                   bool(fixed_temperature), _vec3("velocity", velocity),
-                                  tuple(int(d) for d in depth_map) if depth_map else None, body, indices=idx))
+                                  tuple(int(d) for d in depth_map) if depth_map else None, body, indices=idx,
+                                  anchored=bool(anchored)))
         return body
 
-    def _check_body(self, mat: Material, temperature, fixed_temperature: bool, depth_map, kind: str) -> float:
-        """Validate a body's medium, temperature and depth map; returns the temperature [C]."""
+    def _check_body(self, mat: Material, temperature, fixed_temperature: bool, depth_map, kind: str,
+                    anchored: bool = True) -> float:
+        """Validate a body's medium, temperature, depth map and anchoring; returns the temperature [C]."""
+        if not isinstance(anchored, (bool, np.bool_)):
+            raise ValueError(f"anchored must be True or False, got {anchored!r}")
+        if not anchored:
+            if mat != Material.ICE:
+                raise ValueError(f"anchored=False is only valid for ice {kind} (free rigid bodies); got {mat.name}")
+            if not self.config.fluid_dynamics:
+                raise ValueError("free ice (anchored=False) needs fluid_dynamics=True: a heat-only scene moves nothing")
         t = float(temperature)
         if not math.isfinite(t) or t <= -273.15:
             raise ValueError(f"temperature must be a finite number above -273.15 C, got {temperature!r}")
@@ -248,7 +270,7 @@ class SceneBuilder:
         walls = None
         if cfg.fluid_dynamics and fluids:
             walls = self._wall_indices()
-        x, medium, temp, body, fixed, vel = [], [], [], [], [], []
+        x, medium, temp, body, fixed, vel, lattice = [], [], [], [], [], [], []
         lo = np.asarray(self.tank_lo)
         for box, idx in parts:
             n = len(idx)
@@ -258,6 +280,7 @@ class SceneBuilder:
             body.append(np.full(n, box.body))
             fixed.append(np.full(n, int(box.fixed_temperature)))
             vel.append(np.tile(box.velocity, (n, 1)))
+            lattice.append(idx)
         if walls is not None and len(walls):
             n = len(walls)
             x.append(lo + (walls + 0.5) * dx)
@@ -266,10 +289,12 @@ class SceneBuilder:
             body.append(np.full(n, -1))
             fixed.append(np.zeros(n, dtype=int))
             vel.append(np.zeros((n, 3)))
+            lattice.append(walls)
         if not x:
             raise ValueError("the scene has no particles: add at least one box inside the tank")
         return dict(x=np.concatenate(x), medium=np.concatenate(medium), temperature=np.concatenate(temp),
-                    body=np.concatenate(body), fixed=np.concatenate(fixed), velocity=np.concatenate(vel))
+                    body=np.concatenate(body), fixed=np.concatenate(fixed), velocity=np.concatenate(vel),
+                    lattice=np.concatenate(lattice).astype(np.int64))
 
     def _wall_indices(self) -> np.ndarray:
         """Two layers of boundary particles outside every non-periodic tank face (Akinci 2012)."""

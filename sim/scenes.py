@@ -27,8 +27,9 @@ are placed with a random sub-spacing offset and a small random yaw (the pillar's
 each seed voxelises the body into a different particle set; the submerged block moves by up to one site, and the
 emitters by up to a quarter spacing. Effects the paper calls subtle are averaged over seeds in the tests.
 
-Ice is anchored in this release (the rigid-body motion of Sec 5.3 is not implemented): every ice body is held in
-place, whether it rests on the floor, on a stand, hangs from a ceiling or floats in mid-air.
+Ice is anchored in every scene but ``floating`` (Fig 11 with a free rigid block, Sec 5.3, sim/rigid.py): held in
+place, whether it rests on the floor, on a stand, hangs from a ceiling or sits in mid-air, so that what each figure
+is about (which part melts first, where the cold air goes) is measured on a body that stays put.
 """
 
 from __future__ import annotations
@@ -492,33 +493,71 @@ def half_submerged(size: str = "small", seed: int = 0, device: str | None = None
     the air. The test checks that the melted share of the lower (submerged) half exceeds the upper half's (measured
     at 0.1 s, small: 7.0 % vs 0.76 %; 20 % vs 1.9 % at 0.3 s).
 
-    The paper's dinosaur floats; ice here is anchored (rigid-body motion, Sec 5.3, is not implemented), so the
-    block is held in place with its lower half below the water line, 1 cm above the tank floor. Water and air at
+    The paper's dinosaur floats (``floating`` lets the block float); here the block is anchored with its lower half
+    below the water line, 1 cm above the tank floor, so that the two halves are equal. Water and air at
     ``temperature`` (default 20 C), ice at 0 C; melt water is drained. Scene parameters: ``temperature`` [C],
     ``ice_speedup``. Small: 2 x 2 x 3 cm block in a 5 cm tank (~2,700 particles); full: 4 x 4 x 6 cm at 2.5 mm.
     """
+    return _block_in_water("half_submerged", size, seed, device, overrides, free=False)
+
+
+def _block_in_water(name: str, size: str, seed: int, device, overrides: dict, *, free: bool):
+    """Fig 11's tank: an ice block in water and air at one temperature; anchored half under the water line, or
+    free and released at its floating depth (Archimedes, with the default densities)."""
     dx = _check_size(size)
     p, cfg_o = _split_overrides(overrides, dict(temperature=20.0, ice_speedup=ICE_SPEEDUP))
     rng = np.random.default_rng(seed)
     k = 1.0 if size == "small" else 2.0
-    side, height, lift = 0.02 * k, 0.03 * k, 0.01 * k
     tank = ((0.0, 0.0, 0.0), (0.05 * k, 0.05 * k, 0.05 * k))
-    water_line = lift + 0.5 * height
+    if free:
+        side = height = 0.02 * k
+        water_line = 0.03 * k
+        draft = height * DEFAULT_MATERIALS[Material.ICE].rest_density / DEFAULT_MATERIALS[Material.WATER].rest_density
+        lift = _snap_up(water_line - draft, dx)
+    else:
+        side, height, lift = 0.02 * k, 0.03 * k, 0.01 * k
+        water_line = lift + 0.5 * height
     cfg = _config("sph_air_convection", dx, cfg_o, ambient_temperature=float(p["temperature"]))
     b = SceneBuilder(cfg, tank=tank, materials=_ice_materials(p["ice_speedup"]))
     shift = rng.integers(-1, 2, 2) * dx  # the block's place in the tank, by whole sites
     c = np.array([0.5 * tank[1][0], 0.5 * tank[1][1]]) + shift
     b.add_box("ice", (c[0] - side / 2, c[1] - side / 2, lift), (c[0] + side / 2, c[1] + side / 2, lift + height),
-              temperature=0.0)
+              temperature=0.0, anchored=not free)
     b.add_box("water", (0.0, 0.0, 0.0), (tank[1][0], tank[1][1], water_line), temperature=float(p["temperature"]))
     b.add_air(temperature=float(p["temperature"]))
     sim = b.build(device)
     x0 = sim.positions()
     ice = np.nonzero(sim.bodies() == 0)[0]
     groups = dict(ice=ice, lower=ice[x0[ice, 2] < water_line], upper=ice[x0[ice, 2] >= water_line])
-    meta = _meta("half_submerged", size, seed, sim, tank, groups=groups, water_line=water_line,
+    meta = _meta(name, size, seed, sim, tank, groups=groups, water_line=water_line,
                  slice_y=float(c[1]), t_range=(0.0, max(30.0, float(p["temperature"]))), ice_speedup=p["ice_speedup"])
     return sim, meta
+
+
+def _measure_floating(sim: Simulation, meta: dict) -> dict:
+    out = _measure_submerged(sim, meta)
+    st = sim.rigid_body_states()
+    x, m = sim.positions(), sim.media()
+    ice = x[m == int(Material.ICE)]
+    out.update(bottom_above_floor_mm=1e3 * (float(ice[:, 2].min()) - 0.5 * sim.config.spacing) if len(ice) else 0.0,
+               speed=float(np.linalg.norm(st["velocity"], axis=1).max(initial=0.0)))
+    return out
+
+
+@_register("floating", "Fig. 11", "a free ice block floating in water as warm as the air (rigid body, Sec 5.3): it "
+           "stays afloat and its submerged part melts faster", seconds={"small": 0.3, "full": 2.0},
+           measure=_measure_floating)
+def floating(size: str = "small", seed: int = 0, device: str | None = None, **overrides):
+    """Fig. 11 with the block free, as the paper's floating dinosaur: a rigid ice body (Sec 5.3) in water.
+
+    The block is released where it floats (Archimedes: 917 / 1000 of it under the water line) and is held up by the
+    water's pressure on its particles, "an ice particle as if it were a water particle"; ``melted_submerged`` /
+    ``melted_in_air`` compare its particles that started below and above the line (the mechanism of Fig 11), and
+    ``bottom_above_floor_mm`` shows that it floats rather than rests on the floor. Melt water is drained (as in
+    ``half_submerged``). Scene parameters: ``temperature`` [C], ``ice_speedup``. Small: a 2 cm cube in a 5 cm tank
+    filled 3 cm deep; full: a 4 cm cube at 2.5 mm.
+    """
+    return _block_in_water("floating", size, seed, device, overrides, free=True)
 
 
 # ---------------------------------------------------------------------------------------------------------------

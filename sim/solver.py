@@ -15,11 +15,13 @@ import warp as wp
 
 from . import emitters as em
 from . import fluid, heat, integrate, metrics, phase
+from . import rigid as rigid_mod
 from . import worlds as worlds_mod
 from .builder import SceneBuilder
 from .materials import Material
 from .metrics import DepthBlock
 from .neighbors import NeighborGrid
+from .rigid import RigidBodies
 from .stability import MAX_MACH, UnstableSimulationError, step_limits
 from .types import FLAG_NEIGHBOR_OVERFLOW, FLAG_NONFINITE, FLAG_RUNAWAY, N_FLAGS, N_LEDGER, Control, Model, State
 
@@ -77,13 +79,24 @@ class Simulation:
         volume = np.full(n, vol0)
 
         # Stability ----------------------------------------------------------------------------
+        # Free ice (Sec 5.3): index of each particle's free rigid body, -1 for everything else.
+        free_boxes = [b.body for b in builder.boxes if b.medium == Material.ICE and not b.anchored]
+        free_body = np.full(n, -1, dtype=np.int64)
+        for k, bid in enumerate(free_boxes):
+            free_body[(host["body"] == bid) & (medium == Material.ICE)] = k
+        if free_boxes and (free_body < 0).all():
+            raise ValueError("the free ice bodies hold no particles (other bodies took their lattice sites)")
+        has_free_ice = bool(free_boxes)
         moving = [m for m in present if m in (Material.WATER, Material.AIR)] if cfg.fluid_dynamics else []
+        if has_free_ice:
+            moving.append(Material.ICE)  # free ice moves like water: its speed of sound bounds the step
         g = float(np.linalg.norm(cfg.gravity))
         height = builder.tank_hi[2] - builder.tank_lo[2]
-        speed = {Material.WATER: math.sqrt(2 * g * height), Material.AIR: 0.5}
+        speed = {Material.WATER: math.sqrt(2 * g * height), Material.AIR: 0.5, Material.ICE: math.sqrt(2 * g * height)}
         if builder.emitters and cfg.air_model == "sph":
             speed[Material.AIR] = max(speed[Material.AIR], cfg.emitter.outlet_speed)
-        init_speed = float(np.linalg.norm(host["velocity"][np.isin(medium, [1, 0])], axis=1).max(initial=0.0))
+        movers = np.isin(medium, [1, 0]) | (free_body >= 0)
+        init_speed = float(np.linalg.norm(host["velocity"][movers], axis=1).max(initial=0.0))
         for m in moving:
             c = math.sqrt(mats[m].stiffness)
             if max(speed[m], init_speed) > MAX_MACH * c:
@@ -215,6 +228,17 @@ class Simulation:
                       inputs=[self.grid.count, self.grid.index, self._length, self._periodic, h, dx**3,
                               state.particle_x, state.particle_medium],
                       outputs=[model.particle_boundary_volume], device=dev)
+        #: free ice bodies (Sec 5.3), or None when every ice body is anchored (no rigid arrays or launches)
+        self.rigid: RigidBodies | None = None
+        if has_free_ice:
+            spins = np.array([b.angular_velocity for b in builder.boxes if b.medium == Material.ICE and not b.anchored],
+                             dtype=np.float64).reshape(-1, 3)
+            self.rigid = RigidBodies(n_per_world=n, n_worlds=W, free_body=free_body, x=host["x"], mass=mass,
+                                     velocity=host["velocity"], lattice=host["lattice"], dx=dx,
+                                     dt_max=self.limits.dt, device=dev, angular_velocity=spins)
+            # the particles start with the rigid motion's velocities (v = V + omega x r)
+            state.particle_v.assign(np.where(np.tile(free_body, W)[:, None] >= 0, self.rigid.initial_particle_velocity(),
+                                             state.particle_v.numpy()).astype(np.float32))
         self._update_phase()
         self._kappa = em.surface_area_calibration(dx, h) if cfg.air_model == "surface_flux" else 1.0
 
@@ -310,6 +334,8 @@ class Simulation:
                       outputs=[s.error_flags, s.ledger], device=self.device)
         for cur, init in zip((self._emit_pos, self._emit_dir, self._emit_pow), self._initial_control, strict=True):
             cur[sel] = init[sel]
+        if self.rigid is not None:
+            self.rigid.reset(sel, None if self._perm is None else self._perm.numpy())
         self._control_dirty = True
         if self.config.fluid_dynamics:
             self.grid.build(self.model.particle_world, self.state.particle_x, self.state.particle_active,
@@ -467,6 +493,8 @@ class Simulation:
         self._emitter_power = (heat_now - self._last_emitter_heat) / duration
         self._last_emitter_heat = heat_now.copy()
         self._check_flags(out)
+        if self.rigid is not None:
+            self._split_bodies()
         return n_sub
 
     def _graphs_for(self, dt: float):
@@ -605,6 +633,8 @@ class Simulation:
             "particle_medium", "particle_active", "particle_ice_fraction", "particle_drained_enthalpy",
             "particle_density", "particle_pressure", "particle_volume", "particle_interface")]
         arrays += list(self._initial_state.values()) + [self._perm]
+        if self.rigid is not None:
+            arrays += [self.rigid.rigid, self.rigid.r_body]
         for a in arrays:
             if a.shape[0] != n:
                 continue
@@ -687,8 +717,81 @@ class Simulation:
                               self.limits.max_speed, dt, m.particle_world, self._accel, s.particle_medium,
                               s.particle_active],
                       outputs=[s.particle_x, s.particle_v, s.error_flags], device=dev)
+        # 7. Free ice as rigid bodies (Sec 5.3): forces on its particles, summed per body, rigid motion.
+        if self.rigid is not None:
+            stages.append("rigid_bodies")
+            self._rigid_substep(dt)
         #: the stages the last substep launched (a scene launches only what it needs; tests check it)
         self.last_stages = tuple(stages)
+
+    def _rigid_substep(self, dt: float) -> None:
+        cfg, m, s, g, rb, dev = self.config, self.model, self.state, self.grid, self.rigid, self.device
+        n = m.n_particles
+        wp.launch(rigid_mod.rigid_particle_forces, n,
+                  inputs=[m.particle_mass, m.mat_viscosity, m.mat_stiffness, m.particle_wall_velocity, self._gravity,
+                          cfg.artificial_viscosity, cfg.support_radius, cfg.spacing, rb.omega,
+                          rigid_mod.CONTACT_DAMPING, rigid_mod.ICE_FRICTION, self._length, self._periodic, g.count,
+                          g.index, rb.rigid, s.particle_x, s.particle_v, s.particle_medium, s.particle_active,
+                          s.particle_density, s.particle_pressure],
+                  outputs=[self._accel], device=dev)
+        wp.launch(rigid_mod.accumulate_bodies, n,
+                  inputs=[m.particle_mass, rb.rigid, rb.r_body, rb.body_p, s.particle_x, s.particle_medium,
+                          s.particle_active, self._accel],
+                  outputs=[rb.body_count, rb.body_mass, rb.body_m1, rb.body_m2, rb.body_force, rb.body_torque],
+                  device=dev)
+        wp.launch(rigid_mod.integrate_bodies, rb.n_worlds * rb.capacity,
+                  inputs=[dt, cfg.spacing**2 / 6.0],
+                  outputs=[rb.body_count, rb.body_mass, rb.body_m1, rb.body_m2, rb.body_force, rb.body_torque,
+                           rb.body_p, rb.body_q, rb.body_v, rb.body_l, rb.body_w, rb.body_c, rb.body_count_prev,
+                           rb.body_alive], device=dev)
+        wp.launch(rigid_mod.place_rigid_particles, n,
+                  inputs=[m.particle_world, rb.r_body, rb.body_p, rb.body_q, rb.body_v, rb.body_w, rb.body_c,
+                          s.particle_medium, s.particle_active, FLAG_NONFINITE],
+                  outputs=[rb.rigid, s.particle_x, s.particle_v, s.error_flags], device=dev)
+
+    def _split_bodies(self) -> None:
+        """After a step: pieces that melting cut off a free body become bodies of their own (host side)."""
+        perm = None if self._perm is None else self._perm.numpy()
+        self.rigid.split(self._as_built(self.state.particle_x).astype(np.float64),
+                         self._as_built(self.state.particle_medium), perm)
+
+    def rigid_body_states(self, world: int = 0) -> dict[str, np.ndarray]:
+        """The free ice bodies of one world that still hold ice (Sec 5.3), one row each.
+
+        Returns:
+            dict with ``slot`` (body index), ``n_particles``, ``mass`` [kg], ``com`` [m], ``velocity`` [m/s] of the
+            centre of mass, ``angular_velocity`` [rad/s], ``orientation`` (quaternion x, y, z, w), all (k, ...);
+            empty arrays when the scene has no free ice.
+        """
+        w = self._check_world(world)
+        if self.rigid is None:
+            z = np.zeros((0, 3))
+            return dict(slot=np.zeros(0, int), n_particles=np.zeros(0, int), mass=np.zeros(0), com=z, velocity=z,
+                        angular_velocity=z, orientation=np.zeros((0, 4)))
+        rb = self.rigid
+        rig = rb.rigid.numpy()
+        ice = (self.state.particle_medium.numpy() == int(Material.ICE)) & (rig >= 0)
+        mass = self.model.particle_mass.numpy()
+        x = self.state.particle_x.numpy().astype(np.float64)
+        lo, hi = w * rb.capacity, (w + 1) * rb.capacity
+        alive = np.nonzero(rb.body_alive.numpy()[lo:hi])[0] + lo
+        rows = dict(slot=[], n_particles=[], mass=[], com=[])
+        for b in alive:
+            sel = ice & (rig == b)
+            if not sel.any():
+                continue
+            mb = mass[sel].astype(np.float64)
+            rows["slot"].append(b - lo)
+            rows["n_particles"].append(int(sel.sum()))
+            rows["mass"].append(mb.sum())
+            rows["com"].append((x[sel] * mb[:, None]).sum(0) / mb.sum())
+        slots = np.array(rows["slot"], dtype=int) + lo
+        out = {k: np.array(v) for k, v in rows.items()}
+        out["com"] = out["com"].reshape(-1, 3)
+        out["velocity"] = rb.body_v.numpy()[slots].astype(np.float64).reshape(-1, 3)
+        out["angular_velocity"] = rb.body_w.numpy()[slots].astype(np.float64).reshape(-1, 3)
+        out["orientation"] = rb.body_q.numpy()[slots].astype(np.float64).reshape(-1, 4)
+        return out
 
     def _update_phase(self) -> None:
         m, s = self.model, self.state

@@ -111,6 +111,10 @@ def test_bad_keywords_raise(device):
         gym.make("IceCarve-v0", preset="sph_air", jet_heat_transfer=5.0, device=device)
     with pytest.raises(ValueError, match="jet_heat_transfer"):
         gym.make("IceCarve-v0", jet_heat_transfer=-1.0, device=device)
+    with pytest.raises(ValueError, match="free_ice needs a preset with fluid dynamics"):
+        gym.make("IceCarve-v0", free_ice=True, device=device)
+    with pytest.raises(ValueError, match="free_ice must be True or False"):
+        gym.make("IceCarve-v0", preset="sph_air", free_ice=1, device=device)
 
 
 def test_jet_heat_transfer_sets_the_surface_flux_coefficient(device):

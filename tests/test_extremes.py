@@ -119,16 +119,44 @@ def test_random_actions_at_the_paper_level_stay_finite(device, actions):
         venv = _VENV[device] = IceCarveVectorEnv(4, preset="paper", target="O", block_size=(0.03, 0.03, 0.01),
                                                  target_min_stroke=0.006, step_duration=0.02, emitter_height=0.004,
                                                  max_episode_steps=None, device=device)
-    venv.reset(seed=2)
+    _drive_batched(venv, actions, seed=2)
+
+
+def _drive_batched(venv, actions, seed: int):
+    """Step a batched env through hypothesis actions; every world finite, in the tank, ledger closed to 0.1 %."""
+    venv.reset(seed=seed)
     for a in actions:
         obs, r, term, trunc, info = venv.step(np.asarray(a, dtype=np.float32))
         assert np.isfinite(r).all() and not info["unstable"].any() and not trunc.any()
         assert all(np.isfinite(v).all() for v in obs.values()) and venv.observation_space.contains(obs)
     s = venv.sim
     x = s.positions()
-    assert np.isfinite(x).all() and np.isfinite(s.temperatures()).all()
-    moving = np.isin(s.media(), [sim.Material.WATER, sim.Material.AIR])
-    assert ((x[moving] >= np.array(s.model.tank_lo)) & (x[moving] <= np.array(s.model.tank_hi))).all()
+    assert np.isfinite(x).all() and np.isfinite(s.temperatures()).all() and np.isfinite(s.velocities()).all()
+    inside = (x >= np.array(s.model.tank_lo)) & (x <= np.array(s.model.tank_hi))
+    assert inside[s.media() != int(sim.Material.SOLID)].all()  # fluids and ice, anchored or free
     led = s.ledger_arrays()
     scale = np.abs(led["heat_emitter"]) + np.abs(led["heat_wall"]) + 1e-6
     assert (np.abs(led["balance_error"]) <= 1e-3 * scale + 1e-6).all(), led["balance_error"]
+    return s
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(actions=st.lists(st.lists(st.lists(st.floats(-1.0, 1.0, allow_nan=False, width=32), min_size=3, max_size=3),
+                                 min_size=4, max_size=4), min_size=1, max_size=3))
+def test_random_actions_with_free_rigid_ice_stay_finite(device, actions):
+    """The same with the block free (Sec 5.3, ``free_ice=True``) at the full model, emitters 4 mm above it: every
+    world stays finite, ice and fluids inside the tank, the ledger balanced, the block on (not through) the floor."""
+    from icecarve_env.vector import IceCarveVectorEnv
+
+    key = (device, "free")
+    venv = _VENV.get(key)
+    if venv is None:
+        venv = _VENV[key] = IceCarveVectorEnv(4, preset="paper", target="O", block_size=(0.03, 0.03, 0.01),
+                                              target_min_stroke=0.006, step_duration=0.02, emitter_height=0.004,
+                                              max_episode_steps=None, device=device, free_ice=True)
+    s = _drive_batched(venv, actions, seed=3)
+    for w in range(4):
+        st_w = s.rigid_body_states(w)
+        assert len(st_w["slot"]) >= 1 and np.abs(st_w["velocity"]).max() < 0.5
+    ice = s.positions()[s.media() == int(sim.Material.ICE)]
+    assert ice[:, 2].min() > 0.0  # resting on the floor, not through it

@@ -129,6 +129,20 @@ def test_fig11_submerged_half_melts_faster(device):
     assert r["melted_submerged"] > 3.0 * r["melted_in_air"] > 0.0, r
 
 
+def test_fig11_free_block_floats_and_melts_faster_below(device):
+    """Fig 11 with a free rigid block (Sec 5.3): released at its floating depth it stays afloat (held by the water,
+    not the floor) and nearly still, and the part below the water line melts faster than the part above.
+
+    Measured (0.2 s): bottom 11 mm above the floor, speed 2 mm/s, submerged 14 % vs above the line 5 %.
+    """
+    r = _run("floating", 0, 0.2, device)
+    print(f"\nFig 11 (free): bottom {r['bottom_above_floor_mm']:.1f} mm above the floor, speed {r['speed']:.4f} m/s, "
+          f"melted share submerged {r['melted_submerged']:.4f}, above {r['melted_in_air']:.4f}")
+    assert r["bottom_above_floor_mm"] > 5.0, r
+    assert r["speed"] < 0.02, r
+    assert r["melted_submerged"] > 1.5 * r["melted_in_air"] > 0.0, r
+
+
 def test_fig12_emitters_carve_the_symbol(device):
     """Fig 12: three sweeping emitters carve the symbol: mean carved depth inside it > 3x the depth outside.
 
