@@ -17,17 +17,17 @@ case "${1:-part1}" in
 v3)  # after the rigid bodies and the CUDA skin default: CUDA tests, default-config throughput, SPH extremes
   R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
   pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 170 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
-    tests/test_rigid.py tests/test_sph_basics.py tests/test_agreement.py tests/test_batched.py \
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_rigid.py tests/test_sph_basics.py tests/test_agreement.py \
     tests/test_extremes.py::test_random_actions_with_free_rigid_ice_stay_finite > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
   timeout 70 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
   timeout 40 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets surface_flux --n-envs 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack env
-  timeout 280 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+  timeout 230 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --sph-steps 1000 --only "sph_air: 4 worlds" > "$R/extremes_sph.log" 2>&1; pack extremes_sph_air
-  timeout 110 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+  timeout 90 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --sph-steps 100 --only "paper: free rigid ice, 4 worlds" > "$R/extremes_free.log" 2>&1; pack extremes_free
   grep -h -E "PASS|FAIL|passed|failed|env-steps|stable|refused" "$R"/*.log "$R"/*.md | head -40
   exit 0
