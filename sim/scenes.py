@@ -813,7 +813,8 @@ def run(name: str, size: str = "small", seed: int = 0, seconds: float | None = N
     """Build a scene, run it for ``seconds`` in ``frames`` steps and measure its mechanism.
 
     With ``render`` it writes ``out/<name>.mp4`` (or .gif), ``out/<name>_first.png``, ``_middle.png`` and
-    ``_last.png``; with ``mesh`` also the final ice surface ``out/<name>_ice.obj`` (marching cubes, needs trimesh).
+    ``_last.png``; with ``mesh`` also the final ice surface ``out/<name>_ice.obj`` (marching cubes, needs trimesh)
+    and a shaded still of it, ``out/<name>_ice.png``.
 
     Returns:
         dict with ``sim``, ``meta``, ``metrics`` (the scene's measure at the end), ``files`` (paths written) and
@@ -878,12 +879,14 @@ def run(name: str, size: str = "small", seed: int = 0, seconds: float | None = N
         files.insert(0, writer.path)
     metrics = spec.measure(sim, meta)
     if mesh:
-        from .surface import export_mesh, particle_surface
+        from .surface import export_mesh, particle_surface, render_mesh
 
         v, f = particle_surface(sim, media=("ice",))
         if len(f):
             out.mkdir(parents=True, exist_ok=True)
             files.append(export_mesh(v, f, out / f"{name}_ice.obj"))
+            files.append(render_mesh(v, f, out / f"{name}_ice.png",
+                                     title=f"{name} ({spec.figure}): ice surface at t = {sim.time:.2f} s"))
         else:
             print("no ice left: no mesh written", file=sys.stderr)
     return dict(sim=sim, meta=meta, metrics=metrics, files=files, wall_s=time.perf_counter() - t0)

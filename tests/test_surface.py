@@ -183,3 +183,20 @@ def test_readme_surfaces_example_runs(tmp_path, monkeypatch):
     _assert_closed(ns["v"], ns["f"])
     assert (tmp_path / "teapot.usd").stat().st_size > 0
     assert (ns["s"].bodies() == ns["pot"]).sum() > 500
+
+
+def test_shaded_still_of_a_mesh(box_sim, tmp_path):
+    """render_mesh writes a PNG in which faces turned toward the light are brighter than faces turned away."""
+    import imageio.v2 as iio
+
+    from sim.surface import render_mesh
+
+    v, f = particle_surface(box_sim, media=("ice",))
+    p = render_mesh(v, f, tmp_path / "box.png", size_px=(320, 240), title="box")
+    img = iio.imread(p)[..., :3].astype(float)
+    assert img.shape[:2] == (240, 320)
+    surface = img[(np.abs(img - 255).sum(axis=2) > 30)]  # pixels the mesh (or axes) covers
+    lum = surface.mean(axis=1)
+    assert np.percentile(lum, 90) - np.percentile(lum, 10) > 40  # lit and shaded faces differ
+    with pytest.raises(ValueError):
+        render_mesh(np.zeros((0, 3)), np.zeros((0, 3), int), tmp_path / "none.png")
