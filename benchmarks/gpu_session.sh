@@ -14,6 +14,35 @@ gpu="$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr ' ' '-')
 export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 case "${1:-part1}" in
+v5)  # the CUDA rigid-body tests and the default-config throughput only (~2 min)
+  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
+  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 75 python3 -m pytest -q -s -p no:cacheprovider \
+    tests/test_rigid.py tests/test_sph_basics.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  timeout 45 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 --pass-substeps 0 > "$R/gpu_throughput.log" 2>&1; pack throughput
+  grep -h -E "PASS|FAIL|passed|failed" "$R"/*.log "$R"/*.md | head -20
+  exit 0
+  ;;
+v4)  # v3 cut to ~4 min of device time
+  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
+  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 80 python3 -m pytest -q -s -p no:cacheprovider \
+    tests/test_rigid.py tests/test_sph_basics.py \
+    tests/test_extremes.py::test_random_actions_with_free_rigid_ice_stay_finite > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  timeout 50 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 --pass-substeps 0 > "$R/gpu_throughput.log" 2>&1; pack throughput
+  timeout 25 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets surface_flux --n-envs 256 --steps 30 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack env
+  timeout 80 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 300 --only "sph_air: 4 worlds" > "$R/extremes_sph.log" 2>&1; pack extremes_sph_air
+  timeout 45 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 50 --only "paper: free rigid ice, 4 worlds" > "$R/extremes_free.log" 2>&1; pack extremes_free
+  grep -h -E "PASS|FAIL|passed|failed|env-steps|stable|refused" "$R"/*.log "$R"/*.md | head -40
+  exit 0
+  ;;
 v3)  # after the rigid bodies and the CUDA skin default: CUDA tests, default-config throughput, SPH extremes
   R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
   pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }

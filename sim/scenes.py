@@ -596,20 +596,22 @@ def icicles(size: str = "small", seed: int = 0, device: str | None = None, **ove
 
     Mechanism (Sec 8, Fig 13): the warm stream hits the first icicle, melts it, and is spread sideways around it;
     what goes on reaches the next icicles weaker, so they melt one after another, the first most. The melt water is
-    kept as SPH particles ("paper" preset), so the paper's droplets blown away by the air can form. The test checks
-    that each of the first three icicles loses a larger share than the next. Measured (small, seed 0): melted shares
-    [0.42, 0.18, 0.013, 0.0] at 0.2 s, [0.97, 0.66, 0.20, 0.02] at 0.6 s; the warm air spreads 12 mm off the axis
-    behind the first icicle, 9 mm in front of it. The droplets are not reproduced as blown away at this size: the
-    24 drops of 0.6 s fall and drift 2.5 mm *upstream* (with the closed tank's return flow near the floor) and
-    4.4 mm sideways.
+    kept as SPH particles ("paper" preset), so the paper's droplets blown away by the air can form: the jet is aimed
+    25 deg down, at the icicles' lower parts, where the melt water gathers and drips. The test checks that each of the
+    first three icicles loses a larger share than the next and that the drops travel downstream. Measured (small,
+    0.6 s, seeds 0-2): melted shares [0.72-0.80, 0.50-0.54, 0.03-0.05, 0.001-0.005]; 16-18 drops, carried 5.9-6.8 mm
+    downstream on average when run as one 0.6 s step (3.9-7.5 mm in six 0.1 s frames: the substep length differs),
+    2-3 mm sideways. With the jet at the height of the icicles' middles (``aim``
+    = 5.7 deg) the drops form below the stream, fall out of it and drift with the closed tank's return flow
+    instead (+4.2, -6.0, -4.9 mm for seeds 0-2).
 
     The icicles (different lengths and widths) hang from a solid (glass) ceiling; ice is anchored, so an icicle
     stays in place while it melts (its melt water falls). Room and ice at 0 C, outlet 150 K above, G = 3,000 so that
     the first icicle melts through within 0.4 s. Scene parameters: ``ice_speedup``, ``rise`` [K] (outlet temperature
-    rise). Small: 4 icicles in an 8 x 4 x 5 cm tank (~3,400 particles); full: twice the size at 2.5 mm.
+    rise), ``aim`` [deg] (the jet's angle below the horizontal). Small: 4 icicles in an 8 x 4 x 5 cm tank (~3,400 particles); full: twice the size at 2.5 mm.
     """
     dx = _check_size(size)
-    p, cfg_o = _split_overrides(overrides, dict(ice_speedup=ICICLE_ICE_SPEEDUP, rise=150.0))
+    p, cfg_o = _split_overrides(overrides, dict(ice_speedup=ICICLE_ICE_SPEEDUP, rise=150.0, aim=25.0))
     rng = np.random.default_rng(seed)
     k = 1.0 if size == "small" else 2.0
     tank = ((0.0, 0.0, 0.0), (0.08 * k, 0.04 * k, 0.05 * k))
@@ -632,7 +634,8 @@ def icicles(size: str = "small", seed: int = 0, device: str | None = None, **ove
     b.add_air()
     jy, jz = rng.uniform(-0.25, 0.25, 2) * dx
     nozzle = np.array([0.008 * k, yc + jy, ceiling - 0.012 * k + jz])
-    b.add_emitter(position=tuple(nozzle), direction=(1.0, 0.0, -0.1), power=1.0)
+    aim = math.radians(float(p["aim"]))
+    b.add_emitter(position=tuple(nozzle), direction=(math.cos(aim), 0.0, -math.sin(aim)), power=1.0)
     sim = b.build(device)
     bodies = sim.bodies()
     groups = {f"icicle{i}": np.nonzero(bodies == i + 1)[0] for i in range(len(rows))}

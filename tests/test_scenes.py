@@ -155,20 +155,24 @@ def test_fig12_emitters_carve_the_symbol(device):
     assert r["depth_inside_mm"] > 3.0 * r["depth_outside_mm"], r
 
 
-def test_fig13_icicles_melt_one_after_another(device):
-    """Fig 13: the icicles melt in the order the stream meets them: each of the first three loses more than the next.
+def test_fig13_icicles_melt_one_after_another_and_drops_are_blown_away(device):
+    """Fig 13: the icicles melt in the order the stream meets them (each of the first three loses more than the
+    next), and the stream blows the melt-water drops downstream, for every seed of three.
 
-    The first icicle is twice as wide as the second, so its lead is not a matter of thinness. Measured (0.2 s):
-    melted shares [0.415, 0.178, 0.013, 0.0001]; the warm air spreads 11.7 mm off the axis behind the first icicle,
-    7.4 mm in front of it (reported, not asserted: a free jet widens downstream too).
+    The first icicle is twice as wide as the second, so its lead is not a matter of thinness. Measured (0.6 s):
+    melted shares [0.733, 0.527, 0.045, 0.004] (seed 0); 17-18 drops carried 6.8, 6.4, 5.9 mm downstream
+    (seeds 0-2), 1.8-2.7 mm sideways.
     """
-    r = _run("icicles", 0, 0.2, device)
-    m = r["melted"]
-    print(f"\nFig 13: melted share per icicle along the stream {np.round(m, 4).tolist()}; warm air off axis "
-          f"{r['warm_spread_before_mm']:.1f} mm before / {r['warm_spread_after_mm']:.1f} mm after the first icicle; "
-          f"{r['n_drops']} drops")
-    assert m[0] > 0.1, m
-    assert m[0] > m[1] > m[2] >= m[3], m
+    runs = [_run("icicles", s, 0.6, device) for s in (0, 1, 2)]
+    for seed, r in enumerate(runs):
+        m = r["melted"]
+        print(f"\nFig 13 seed {seed}: melted share per icicle along the stream {np.round(m, 4).tolist()}; warm air "
+              f"off axis {r['warm_spread_before_mm']:.1f} mm before / {r['warm_spread_after_mm']:.1f} mm after the "
+              f"first icicle; {r['n_drops']} drops, {r['drop_dx_mm']:.2f} mm downstream, {r['drop_dy_mm']:.2f} sideways")
+        assert m[0] > 0.3, m
+        assert m[0] > m[1] > m[2] >= m[3], m
+        assert r["n_drops"] >= 5 and r["drop_dx_mm"] > 0.0, r
+    assert np.mean([r["drop_dx_mm"] for r in runs]) > 2.0
 
 
 def test_cli_writes_video_and_stills(tmp_path, device):
