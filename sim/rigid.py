@@ -51,6 +51,12 @@ CONTACT_OMEGA_DT = 0.3
 CONTACT_DAMPING = 1.0
 #: Coulomb friction coefficient ice-ice and ice-wall (wet ice is slippery: 0.02-0.1 measured; 0.1 here)
 ICE_FRICTION = 0.1
+#: per-body sums are spread over this many slots (particle i adds to lane i mod LANES) and added up by the body's
+#: own thread: float atomics from every particle of a large body on one address serialise on a GPU (removing the
+#: heat ledger's single-address atomics took the heat pass from 1.70 to 0.47 ms per substep at 1M particles,
+#: benchmarks/results/gpu_throughput.md). Not measured on a GPU for the bodies themselves.
+LANES = 32
+LANES_C = wp.constant(LANES)
 #: lattice neighbours that keep ice particles of one body together (face and edge neighbours)
 _OFFSETS = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
                      if 0 < i * i + j * j + k * k <= 2], dtype=np.int64)
@@ -175,7 +181,8 @@ def accumulate_bodies(
     body_force: wp.array[wp.vec3],
     body_torque: wp.array[wp.vec3],
 ):
-    """Per body: mass, first and second moments of the body-frame offsets, force and torque about p."""
+    """Per body (in LANES slots each): count, mass, first and second moments of the body-frame offsets, force and
+    torque about p."""
     i = wp.tid()
     b = rigid[i]
     if b < 0 or active[i] == 0 or medium[i] != ICE:
@@ -183,12 +190,13 @@ def accumulate_bodies(
     m = mass[i]
     r = r_body[i]
     f = accel[i] * m
-    wp.atomic_add(body_count, b, 1)
-    wp.atomic_add(body_mass, b, m)
-    wp.atomic_add(body_m1, b, r * m)
-    wp.atomic_add(body_m2, b, wp.outer(r, r) * m)
-    wp.atomic_add(body_force, b, f)
-    wp.atomic_add(body_torque, b, wp.cross(x[i] - body_p[b], f))
+    k = b * LANES_C + i % LANES_C
+    wp.atomic_add(body_count, k, 1)
+    wp.atomic_add(body_mass, k, m)
+    wp.atomic_add(body_m1, k, r * m)
+    wp.atomic_add(body_m2, k, wp.outer(r, r) * m)
+    wp.atomic_add(body_force, k, f)
+    wp.atomic_add(body_torque, k, wp.cross(x[i] - body_p[b], f))
 
 
 @wp.func
@@ -223,18 +231,26 @@ def integrate_bodies(
 ):
     """Symplectic Euler step of every live body; zeroes its sums for the next substep."""
     b = wp.tid()
-    count = body_count[b]
-    m = body_mass[b]
-    m1 = body_m1[b]
-    m2 = body_m2[b]
-    f = body_force[b]
-    tq = body_torque[b]
-    body_count[b] = 0
-    body_mass[b] = 0.0
-    body_m1[b] = wp.vec3(0.0)
-    body_m2[b] = wp.mat33(0.0)
-    body_force[b] = wp.vec3(0.0)
-    body_torque[b] = wp.vec3(0.0)
+    count = int(0)
+    m = float(0.0)
+    m1 = wp.vec3(0.0)
+    m2 = wp.mat33(0.0)
+    f = wp.vec3(0.0)
+    tq = wp.vec3(0.0)
+    for lane in range(LANES_C):  # add up the body's lanes and clear them for the next substep
+        k = b * LANES_C + lane
+        count += body_count[k]
+        m += body_mass[k]
+        m1 += body_m1[k]
+        m2 += body_m2[k]
+        f += body_force[k]
+        tq += body_torque[k]
+        body_count[k] = 0
+        body_mass[k] = 0.0
+        body_m1[k] = wp.vec3(0.0)
+        body_m2[k] = wp.mat33(0.0)
+        body_force[k] = wp.vec3(0.0)
+        body_torque[k] = wp.vec3(0.0)
     if body_alive[b] == 0:
         return
     if count == 0:  # every particle melted
@@ -400,12 +416,13 @@ class RigidBodies:
         self.body_c = f32(self._host0["c"], wp.vec3)
         self.body_count_prev = wp.array(self._host0["count_prev"], dtype=wp.int32, device=device)
         self.body_alive = wp.array(self._host0["alive"], dtype=wp.int32, device=device)
-        self.body_count = wp.zeros(W * B, dtype=wp.int32, device=device)
-        self.body_mass = wp.zeros(W * B, dtype=wp.float32, device=device)
-        self.body_m1 = wp.zeros(W * B, dtype=wp.vec3, device=device)
-        self.body_m2 = wp.zeros(W * B, dtype=wp.mat33, device=device)
-        self.body_force = wp.zeros(W * B, dtype=wp.vec3, device=device)
-        self.body_torque = wp.zeros(W * B, dtype=wp.vec3, device=device)
+        L = LANES  # per-substep sums, LANES slots per body (accumulate_bodies)
+        self.body_count = wp.zeros(W * B * L, dtype=wp.int32, device=device)
+        self.body_mass = wp.zeros(W * B * L, dtype=wp.float32, device=device)
+        self.body_m1 = wp.zeros(W * B * L, dtype=wp.vec3, device=device)
+        self.body_m2 = wp.zeros(W * B * L, dtype=wp.mat33, device=device)
+        self.body_force = wp.zeros(W * B * L, dtype=wp.vec3, device=device)
+        self.body_torque = wp.zeros(W * B * L, dtype=wp.vec3, device=device)
         # Splitting graph, in build order: lattice neighbours within one initial body, tiled over the worlds.
         free = np.nonzero(free_body >= 0)[0]
         e = lattice_edges(lattice[free], free_body[free])
