@@ -80,6 +80,7 @@ def compute_cell_keys(
     origin: wp.vec3,
     cell: wp.vec3,
     dims: wp.vec3i,
+    sentinel: int,
     # State in:
     x: wp.array[wp.vec3],
     active: wp.array[wp.int32],
@@ -92,7 +93,7 @@ def compute_cell_keys(
         return
     n_cells = dims[0] * dims[1] * dims[2]
     if active[i] == 0:
-        keys[i] = 2147483647  # sorted past every real cell
+        keys[i] = sentinel  # n_worlds n_cells: sorted past every real cell
     else:
         c = cell_coord(x[i], origin, cell, dims)
         keys[i] = world[i] * n_cells + (c[2] * dims[1] + c[1]) * dims[0] + c[0]
@@ -225,6 +226,9 @@ class NeighborGrid:
         self.n_total_cells = int(n_worlds * dims[0] * dims[1] * dims[2])
         if self.n_total_cells >= 2**31 - 1:
             raise ValueError("tank too large for the neighbour grid; increase spacing or shrink the tank")
+        # Keys are < n_total_cells (the sentinel of inactive particles = n_total_cells): the radix sort only needs
+        # the bits that can be set (e.g. 18 of 32 for a 1M-particle scene), so it makes fewer passes.
+        self.key_bits = max(1, int(self.n_total_cells).bit_length())
         self.keys = wp.zeros(2 * max(n, 1), dtype=wp.int32, device=device)
         self.values = wp.zeros(2 * max(n, 1), dtype=wp.int32, device=device)
         self.cell_start = wp.zeros(self.n_total_cells, dtype=wp.int32, device=device)
@@ -261,9 +265,10 @@ class NeighborGrid:
 
     def _sort(self, world, x, active) -> None:
         n = self.n
-        wp.launch(compute_cell_keys, n, inputs=[self.rebuild, world, self.origin, self.cell, self.dims, x, active],
+        wp.launch(compute_cell_keys, n,
+                  inputs=[self.rebuild, world, self.origin, self.cell, self.dims, self.n_total_cells, x, active],
                   outputs=[self.keys, self.values], device=self.device)
-        wp.utils.radix_sort_pairs(self.keys, self.values, n)
+        wp.utils.radix_sort_pairs(self.keys, self.values, n, 0, self.key_bits)
 
     def build(self, world, x, active, error_flags, overflow_flag: int) -> None:
         """Rebuild the neighbour list from current positions now (no host synchronisation)."""
