@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=docs/gallery
 mkdir -p "$out"
-for name in teapot viscosity_x5 convection_on floating symbol icicles; do
+for name in teapot viscosity_x5 convection_on floating symbol icicles split; do
   python -m sim.scenes "$name" --frames 12 --out "$out" --mesh --device cpu
   rm -f "$out/$name.mp4" "$out/$name.gif" "$out/${name}_ice.obj" "$out/${name}_first.png" "$out/${name}_middle.png"
 done

@@ -755,6 +755,17 @@ class Simulation:
         self.rigid.split(self._as_built(self.state.particle_x).astype(np.float64),
                          self._as_built(self.state.particle_medium), perm)
 
+    def rigid_bodies_of_particles(self) -> np.ndarray:
+        """Per particle (build order, all worlds): the slot of the free ice body it belongs to within its world
+        (the ``slot`` of :meth:`rigid_body_states`), -1 for every other particle (anchored ice, fluids, walls,
+        ice that melted off)."""
+        if self.rigid is None:
+            return np.full(self.n_particles, -1, dtype=np.int64)
+        rig = self._as_built(self.rigid.rigid).astype(np.int64)
+        ice = self._as_built(self.state.particle_medium) == int(Material.ICE)
+        out = np.where((rig >= 0) & ice, rig % self.rigid.capacity, -1)
+        return out
+
     def rigid_body_states(self, world: int = 0) -> dict[str, np.ndarray]:
         """The free ice bodies of one world that still hold ice (Sec 5.3), one row each.
 

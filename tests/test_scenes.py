@@ -175,6 +175,19 @@ def test_fig13_icicles_melt_one_after_another_and_drops_are_blown_away(device):
     assert np.mean([r["drop_dx_mm"] for r in runs]) > 2.0
 
 
+def test_sec53_heat_source_cuts_a_free_bar_in_two(device):
+    """Sec 5.3: a jet aimed at the middle of a free ice bar melts it through; the bar becomes two rigid bodies, one
+    made of the particles that started left of the jet, the other of those right of it.
+
+    Measured (0.6 s in one step, seed 0): pieces of 24 and 16 particles of the bar's 56.
+    """
+    r = _run("split", 0, 0.6, device)
+    print(f"\nSec 5.3 split: {r['n_bodies']} bodies of {r['pieces']} particles, {r['melted_g']:.2f} g melted")
+    assert r["n_bodies"] == 2, r
+    assert r["started_left_of_jet"] == 1 and r["started_right_of_jet"] == 1, r
+    assert min(r["pieces"]) >= 8, r
+
+
 def test_cli_writes_video_and_stills(tmp_path, device):
     """``python -m sim.scenes <name>`` writes the video (mp4, or GIF without ffmpeg), three stills and a mesh."""
     out = tmp_path / "scenes"
