@@ -54,11 +54,13 @@ def test_registry_lists_every_figure():
 
 
 def test_full_sizes_build(device):
-    """Every scene builds at the "full" size (2.5 mm, ~10^5 particles; built, not run: that is a GPU job)."""
+    """Every scene builds at the "full" size (2.5 mm, twice the small size's resolution: ~8x its particles, ~10^5
+    for the scenes with air; built, not run: that is a GPU job)."""
     for name in scenes.SCENES:
         sim, meta = scenes.build(name, size="full", device=device)
-        print(f"\nfull {name}: {sim.n_particles} particles, substep {sim.dt:.3g} s")
-        assert sim.config.spacing == scenes.SPACING["full"] and sim.n_particles > 50_000, name
+        small, _ = scenes.build(name, size="small", device=device)
+        print(f"\nfull {name}: {sim.n_particles} particles ({small.n_particles} small), substep {sim.dt:.3g} s")
+        assert sim.config.spacing == scenes.SPACING["full"] and sim.n_particles > 6 * small.n_particles, name
         assert all(len(g) for g in meta["groups"].values()), name
 
 
