@@ -84,7 +84,8 @@ def make_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Space]:
 
 
 class IceCarveEnv(gym.Env):
-    """Carve a target symbol into the top of an anchored block of ice with hair-dryer-like heat emitters.
+    """Carve a target symbol into the top of a block of ice (anchored; free with ``free_ice=True``) with
+    hair-dryer-like heat emitters.
 
     ## Description
     A block of ice sits in a cold workshop. Above it, ``n_emitters`` nozzles blow hot air straight down
