@@ -87,6 +87,8 @@ class SimConfig:
             = 0.1 on CUDA devices, 0 on the CPU: measured in benchmarks/results/gpu_throughput.md, 0.1 made the
             paper-scale substep 1.22x faster on an H200 (0.2: 1.04x), while on one CPU core 0.25 was 1.2x
             slower (the passes loop over more list entries and the search is a smaller share there).
+        ice_friction: Coulomb friction coefficient of free ice (Sec 5.3) on the tank, solids, anchored ice and
+            other bodies (wet ice is slippery: 0.02-0.1 measured; sim/rigid.py).
     """
 
     spacing: float = 0.005
@@ -113,6 +115,7 @@ class SimConfig:
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
     neighbor_skin: float | None = None
+    ice_friction: float = 0.1
     emitter: EmitterConfig = field(default_factory=EmitterConfig)
 
     def __post_init__(self) -> None:
@@ -139,6 +142,7 @@ class SimConfig:
             raise ValueError(f"periodic must be 3 booleans (x, y, z), got {self.periodic!r}")
         if not (8 <= int(self.max_neighbors) <= 512):
             raise ValueError(f"max_neighbors must be in [8, 512], got {self.max_neighbors!r}")
+        check_range("ice_friction", self.ice_friction, 0.0, 2.0)
         if self.neighbor_skin is not None:
             check_range("neighbor_skin", self.neighbor_skin, 0.0, 0.5)
         if not isinstance(self.emitter, EmitterConfig):

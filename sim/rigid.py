@@ -42,6 +42,7 @@ AIR = wp.constant(int(Material.AIR))
 WATER = wp.constant(int(Material.WATER))
 ICE = wp.constant(int(Material.ICE))
 SOLID = wp.constant(int(Material.SOLID))
+TANK_WALL = wp.constant(-1)  # body id of the tank's boundary particles (SceneBuilder._wall_indices)
 
 #: contact spring: omega_c dt_max = this (explicit spring integration is stable for omega dt < 2; a body resting
 #: on its bottom layer then sinks (n_layers g / omega_c^2) into it, 0.3 % of a spacing for a 10-layer block)
@@ -49,8 +50,6 @@ CONTACT_OMEGA_DT = 0.3
 #: damping ratio of the normal spring per particle pair (a body resting on N_c contacts with M = k N_c m sees
 #: 1 / sqrt(k) of it: a dropped 4-layer cube bounces back with ~a third of its speed, tests/test_rigid.py)
 CONTACT_DAMPING = 1.0
-#: Coulomb friction coefficient ice-ice and ice-wall (wet ice is slippery: 0.02-0.1 measured; 0.1 here)
-ICE_FRICTION = 0.1
 #: per-body sums are spread over this many slots (particle i adds to lane i mod LANES) and added up by the body's
 #: own thread: float atomics from every particle of a large body on one address serialise on a GPU (removing the
 #: heat ledger's single-address atomics took the heat pass from 1.70 to 0.47 ms per substep at 1M particles,
@@ -104,9 +103,12 @@ def rigid_particle_forces(
     mu: float,
     length: wp.vec3,
     periodic: wp.vec3,
+    tank_lo: wp.vec3,
+    tank_hi: wp.vec3,
     nbr_count: wp.array[wp.int32],
     nbr_index: wp.array2d[wp.int32],
     rigid: wp.array[wp.int32],
+    body: wp.array[wp.int32],
     # State in:
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
@@ -117,7 +119,12 @@ def rigid_particle_forces(
     # Out (own slot of free ice particles):
     accel: wp.array[wp.vec3],
 ):
-    """Acceleration of each free ice particle: fluid pair forces as for water, contacts, gravity (Sec 5.3)."""
+    """Acceleration of each free ice particle: fluid pair forces as for water, contacts, gravity (Sec 5.3).
+
+    The tank's faces act as planes half a spacing outside the last lattice layer (where the wall particles would
+    touch): contact with the wall *particles* would make the floor an egg-crate whose hollows hold a block (one
+    launched at 0.3 m/s along the floor stopped after 14 mm even without friction). Solid boxes inside the tank
+    (a ceiling, a stand) keep particle contacts."""
     i = wp.tid()
     b = rigid[i]
     if b < 0 or active[i] == 0 or medium[i] != ICE:
@@ -138,7 +145,8 @@ def rigid_particle_forces(
             continue
         mj = medium[j]
         if mj == SOLID:
-            a += contact_acceleration(d, vi - wall_velocity[j], d0, omega, zeta, mu)
+            if body[j] != TANK_WALL:
+                a += contact_acceleration(d, vi - wall_velocity[j], d0, omega, zeta, mu)
             continue
         if mj == ICE:
             if rigid[j] != b:  # another body, or anchored ice
@@ -160,6 +168,16 @@ def rigid_particle_forces(
                 nu = art_visc * hs * 0.5 * (c_i + c_j) * 2.0 / (rho_i + density[j])
                 pi_ij = -nu * vx / (r * r + 0.01 * hs * hs)
                 a -= cubic_grad(d, h) * (mass[j] * pi_ij)
+    for k in range(3):  # the tank's faces
+        if periodic[k] == 0.0:
+            e = wp.vec3(0.0)
+            e[k] = 1.0
+            depth = tank_lo[k] + 0.5 * d0 - xi[k]
+            if depth > 0.0:
+                a += contact_acceleration(e * (d0 - wp.min(depth, 0.99 * d0)), vi, d0, omega, zeta, mu)
+            depth = xi[k] - (tank_hi[k] - 0.5 * d0)
+            if depth > 0.0:
+                a += contact_acceleration(e * (-(d0 - wp.min(depth, 0.99 * d0))), vi, d0, omega, zeta, mu)
     accel[i] = a
 
 

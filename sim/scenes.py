@@ -588,9 +588,8 @@ def split(size: str = "small", seed: int = 0, device: str | None = None, **overr
     (surface-flux model: no air particles; melt water kept as SPH particles) melts a slice across the bar; when the
     slice is gone the bar's ice falls into two lattice-connected components and the simulator makes them two
     bodies, one on each side of the jet. Splitting is checked after every ``step``, so a long step keeps the cut
-    bar one body until it ends. Measured (small, 56 particles): seed 0 gives pieces of 22 and 22 in six 0.1 s
-    frames, 24 and 16 in one 0.6 s step (seed 1: 24 and 20), each made of particles that started on its side of
-    the jet.
+    bar one body until it ends. Measured (small, 56 particles, seed 0, one 0.6 s step): pieces of 22 and 22, each
+    made of particles that started on its side of the jet.
     Scene parameters: ``ice_speedup``, ``rise`` [K]. Small: a 7 x 1 x 1 cm bar at 5 mm; full: 14 x 2 x 2 cm at
     2.5 mm. ``seed`` moves the emitter along the bar by up to a quarter spacing.
     """

@@ -52,6 +52,25 @@ def test_free_fall_then_rest_on_the_floor_and_reset(device):
     assert np.abs(s.rigid_body_states()["velocity"]).max() == 0.0
 
 
+@pytest.mark.parametrize("friction", [0.0, 0.3])
+def test_block_slides_on_the_floor_with_coulomb_friction(device, friction):
+    """A block launched along the floor slides v^2 / (2 mu g) before it stops (15.3 mm at 0.3 m/s and mu = 0.3),
+    and without friction keeps its speed: the tank's faces are planes, not a bumpy layer of wall particles."""
+    b = sim.SceneBuilder(_cfg(ice_friction=friction), ((0, 0, 0), (0.1, 0.03, 0.03)))
+    b.add_box("ice", (0.008, 0.008, 0.0), (0.024, 0.024, 0.008), temperature=-5.0, anchored=False,
+              velocity=(0.3, 0.0, 0.0))
+    s = b.build(device)
+    x0 = s.rigid_body_states()["com"][0, 0]
+    s.step(0.15)
+    st = s.rigid_body_states()
+    slid = st["com"][0, 0] - x0
+    if friction == 0.0:
+        assert st["velocity"][0, 0] == pytest.approx(0.3, abs=1e-3) and slid == pytest.approx(0.045, abs=5e-4)
+    else:
+        assert abs(st["velocity"][0, 0]) < 1e-3
+        assert slid == pytest.approx(0.3**2 / (2 * friction * 9.81), rel=0.03)
+
+
 def test_ice_floats_in_water(device):
     """A block dropped into water of the same density class floats (Archimedes: 917 / 1000 of it under the
     water line) instead of sinking to the floor; measured 0.87-0.89 at this coarse spacing (3 ice layers)."""
@@ -146,6 +165,8 @@ def test_free_ice_arguments_are_checked():
         b.add_box("water", (0, 0, 0), (0.04, 0.04, 0.01), temperature=1.0, anchored=False)
     with pytest.raises(ValueError, match="angular_velocity is only valid for free ice"):
         b.add_box("ice", (0, 0, 0), (0.04, 0.04, 0.01), temperature=-1.0, angular_velocity=(0, 0, 1))
+    with pytest.raises(ValueError, match="ice_friction"):
+        sim.SimConfig(ice_friction=-0.1)
     with pytest.raises(ValueError, match="anchored must be True or False"):
         b.add_box("ice", (0, 0, 0), (0.04, 0.04, 0.01), temperature=-1.0, anchored="no")
     static = sim.SceneBuilder(sim.SimConfig(spacing=DX, fluid_dynamics=False, air_model="surface_flux"),
