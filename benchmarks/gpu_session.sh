@@ -13,10 +13,12 @@ export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # the benchmarks import sim
 gpu="$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr ' ' '-')"
 export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
+# Modes v2-v5 write under $OUT/r and pack it into $OUT/results.tgz after every stage.
+R="$OUT/r"
+case "${1:-part1}" in v*) mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/" ;; esac
+pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
 case "${1:-part1}" in
 v5)  # the CUDA rigid-body tests and the default-config throughput only (~2 min)
-  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
-  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
   ICECARVE_TEST_DEVICE=cuda:0 timeout 75 python3 -m pytest -q -s -p no:cacheprovider \
     tests/test_rigid.py tests/test_sph_basics.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
@@ -26,8 +28,6 @@ v5)  # the CUDA rigid-body tests and the default-config throughput only (~2 min)
   exit 0
   ;;
 v4)  # v3 cut to ~4 min of device time
-  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
-  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
   ICECARVE_TEST_DEVICE=cuda:0 timeout 80 python3 -m pytest -q -s -p no:cacheprovider \
     tests/test_rigid.py tests/test_sph_basics.py \
     tests/test_extremes.py::test_random_actions_with_free_rigid_ice_stay_finite > "$R/gpu_tests.log" 2>&1
@@ -44,8 +44,6 @@ v4)  # v3 cut to ~4 min of device time
   exit 0
   ;;
 v3)  # after the rigid bodies and the CUDA skin default: CUDA tests, default-config throughput, SPH extremes
-  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
-  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
   ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
     tests/test_rigid.py tests/test_sph_basics.py tests/test_agreement.py \
     tests/test_extremes.py::test_random_actions_with_free_rigid_ice_stay_finite > "$R/gpu_tests.log" 2>&1
@@ -62,8 +60,6 @@ v3)  # after the rigid bodies and the CUDA skin default: CUDA tests, default-con
   exit 0
   ;;
 v2)
-  R="$OUT/r"; mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
-  pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
   ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
     tests/test_agreement.py tests/test_batched.py tests/test_sph_basics.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests

@@ -14,6 +14,6 @@ from .surface import export_mesh, particle_surface, render_mesh
 
 __all__ = [
     "CFL_MAX", "DEFAULT_MATERIALS", "PRESETS", "EmitterConfig", "Material", "MaterialProps", "SceneBuilder",
-    "SimConfig", "Simulation", "UnstableSimulationError", "asset_path", "export_mesh", "particle_surface", "render_mesh",
-    "voxelize_mesh",
+    "SimConfig", "Simulation", "UnstableSimulationError", "asset_path", "export_mesh", "particle_surface",
+    "render_mesh", "voxelize_mesh",
 ]

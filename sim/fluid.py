@@ -91,6 +91,31 @@ def viscous_acceleration(r: float, rho_i: float, mu_i: float, mu_j: float, u_ji:
 
 
 @wp.func
+def pair_pressure_acceleration(d: wp.vec3, h: float, mi: int, mj: int, m_i: float, m_j: float, rho_i: float,
+                               rho_j: float, p_i: float, p_j: float):
+    """Pressure acceleration of i from a fluid or ice neighbour j [m/s^2]: the energy-conserving air pair force
+    (sim/air.py) when either is air, Eq 2 in its variational form otherwise. Shared by the fluid kernel and the
+    free-ice kernel (sim/rigid.py), so both sides of a pair use one formula."""
+    if mi == AIR or mj == AIR:
+        return air_pair_pressure_acceleration(d, h, mi, mj, m_i, m_j, rho_i, rho_j, p_i, p_j)
+    return pressure_acceleration(d, m_j, rho_i, rho_j, p_i, p_j, h)
+
+
+@wp.func
+def artificial_viscosity_term(d: wp.vec3, r: float, u_ji: wp.vec3, alpha: float, h: float, c_i: float, c_j: float,
+                              rho_i: float, rho_j: float, m_j: float):
+    """Monaghan's artificial viscosity of i from j, to be subtracted from i's acceleration [m/s^2]: m_j Pi_ij grad W
+    for approaching pairs (zero otherwise), with h/2 as the smoothing length and the mean speed of sound."""
+    vx = wp.dot(-u_ji, d)
+    if alpha <= 0.0 or vx >= 0.0:
+        return wp.vec3(0.0)
+    hs = 0.5 * h
+    nu = alpha * hs * 0.5 * (c_i + c_j) * 2.0 / (rho_i + rho_j)
+    pi_ij = -nu * vx / (r * r + 0.01 * hs * hs)
+    return cubic_grad(d, h) * (m_j * pi_ij)
+
+
+@wp.func
 def rest_density(medium: int, t: float, mat_rest_density: wp.array[float], convection: int, theta: float):
     """Rest density of a particle: Eq 7 for air with convection on, the medium's rho0 otherwise."""
     rho0 = mat_rest_density[medium]
@@ -259,11 +284,7 @@ def compute_accelerations(
             c_j = c_i
         else:
             vj = mass[j] / density[j]
-            if mi == AIR or mj == AIR:
-                # Energy-conserving pair force for the air's number density (sim/air.py).
-                a += air_pair_pressure_acceleration(d, h, mi, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
-            else:
-                a += pressure_acceleration(d, mass[j], rho_i, density[j], p_i, pressure[j], h)
+            a += pair_pressure_acceleration(d, h, mi, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
             u_ji = v[j] - vi
             a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
             m_j = mass[j]
@@ -273,12 +294,7 @@ def compute_accelerations(
                 kij = 2.0 * rho0_i / (rho_i + rho_j)
                 a -= d * (gamma * kij * m_j * cohesion_c(r, h) / r)
         if art_visc > 0.0:
-            vx = wp.dot(-u_ji, d)
-            if vx < 0.0:
-                hs = 0.5 * h
-                nu = art_visc * hs * 0.5 * (c_i + c_j) * 2.0 / (rho_i + rho_j)
-                pi_ij = -nu * vx / (r * r + 0.01 * hs * hs)
-                a -= cubic_grad(d, h) * (m_j * pi_ij)
+            a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, c_j, rho_i, rho_j, m_j)
     if mi == AIR and convection != 0:
         a += wp.vec3(0.0, 0.0, buoyancy_acceleration(temperature[i], t_amb, t_max, sigma))
     accel[i] = a

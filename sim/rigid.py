@@ -32,9 +32,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .air import air_pair_pressure_acceleration
-from .fluid import pressure_acceleration, viscous_acceleration
-from .kernels import cubic_grad
+from .fluid import artificial_viscosity_term, pair_pressure_acceleration, viscous_acceleration
 from .materials import Material
 from .neighbors import min_image
 
@@ -154,20 +152,12 @@ def rigid_particle_forces(
             continue
         # A water or air neighbour: the fluid kernel's pair terms with i as the ice side.
         vj = mass[j] / density[j]
-        if mj == AIR:
-            a += air_pair_pressure_acceleration(d, h, ICE, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
-        else:
-            a += pressure_acceleration(d, mass[j], rho_i, density[j], p_i, pressure[j], h)
+        a += pair_pressure_acceleration(d, h, ICE, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
         u_ji = v[j] - vi
         a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
         if art_visc > 0.0:
-            vx = wp.dot(-u_ji, d)
-            if vx < 0.0:
-                hs = 0.5 * h
-                c_j = wp.sqrt(mat_stiffness[mj])
-                nu = art_visc * hs * 0.5 * (c_i + c_j) * 2.0 / (rho_i + density[j])
-                pi_ij = -nu * vx / (r * r + 0.01 * hs * hs)
-                a -= cubic_grad(d, h) * (mass[j] * pi_ij)
+            a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, wp.sqrt(mat_stiffness[mj]), rho_i, density[j],
+                                           mass[j])
     for k in range(3):  # the tank's faces
         if periodic[k] == 0.0:
             e = wp.vec3(0.0)
@@ -475,9 +465,10 @@ class RigidBodies:
         """Live free bodies per world, (n_worlds,)."""
         return self.body_alive.numpy().reshape(self.n_worlds, self.capacity).sum(axis=1)
 
-    def split(self, x_built: np.ndarray, medium_built: np.ndarray, perm: np.ndarray | None) -> int:
+    def split(self, positions, medium_built: np.ndarray, perm: np.ndarray | None) -> int:
         """Give every piece that melting cut off a body its own body (host side, between steps); returns the
-        number of new bodies. ``x_built``, ``medium_built``: positions and media in build order."""
+        number of new bodies. ``medium_built``: media in build order; ``positions()``: positions in build order,
+        called (one more device->host copy) only when some body has fallen apart."""
         rigid_cur = self.rigid.numpy()
         rigid = rigid_cur if perm is None else _unpermute(rigid_cur, perm)
         ice = (medium_built == int(Material.ICE)) & (rigid >= 0)
@@ -494,6 +485,7 @@ class RigidBodies:
         split_bodies = bodies[counts > 1]
         if len(split_bodies) == 0:
             return 0
+        x_built = positions()
         host = {k: a.numpy() for k, a in (("p", self.body_p), ("q", self.body_q), ("v", self.body_v),
                                            ("l", self.body_l), ("w", self.body_w), ("c", self.body_c),
                                            ("count_prev", self.body_count_prev), ("alive", self.body_alive))}

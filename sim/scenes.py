@@ -662,7 +662,8 @@ def icicles(size: str = "small", seed: int = 0, device: str | None = None, **ove
     The icicles (different lengths and widths) hang from a solid (glass) ceiling; ice is anchored, so an icicle
     stays in place while it melts (its melt water falls). Room and ice at 0 C, outlet 150 K above, G = 3,000 so that
     the first icicle melts through within 0.4 s. Scene parameters: ``ice_speedup``, ``rise`` [K] (outlet temperature
-    rise), ``aim`` [deg] (the jet's angle below the horizontal). Small: 4 icicles in an 8 x 4 x 5 cm tank (~3,400 particles); full: twice the size at 2.5 mm.
+    rise), ``aim`` [deg] (the jet's angle below the horizontal). Small: 4 icicles in an 8 x 4 x 5 cm tank (~3,400
+    particles); full: twice the size at 2.5 mm.
     """
     dx = _check_size(size)
     p, cfg_o = _split_overrides(overrides, dict(ice_speedup=ICICLE_ICE_SPEEDUP, rise=150.0, aim=25.0))

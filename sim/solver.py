@@ -237,7 +237,8 @@ class Simulation:
                                      velocity=host["velocity"], lattice=host["lattice"], dx=dx,
                                      dt_max=self.limits.dt, device=dev, angular_velocity=spins)
             # the particles start with the rigid motion's velocities (v = V + omega x r)
-            state.particle_v.assign(np.where(np.tile(free_body, W)[:, None] >= 0, self.rigid.initial_particle_velocity(),
+            free = np.tile(free_body, W)[:, None] >= 0
+            state.particle_v.assign(np.where(free, self.rigid.initial_particle_velocity(),
                                              state.particle_v.numpy()).astype(np.float32))
         self._update_phase()
         self._kappa = em.surface_area_calibration(dx, h) if cfg.air_model == "surface_flux" else 1.0
@@ -753,7 +754,7 @@ class Simulation:
     def _split_bodies(self) -> None:
         """After a step: pieces that melting cut off a free body become bodies of their own (host side)."""
         perm = None if self._perm is None else self._perm.numpy()
-        self.rigid.split(self._as_built(self.state.particle_x).astype(np.float64),
+        self.rigid.split(lambda: self._as_built(self.state.particle_x).astype(np.float64),
                          self._as_built(self.state.particle_medium), perm)
 
     def rigid_bodies_of_particles(self) -> np.ndarray:

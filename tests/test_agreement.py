@@ -107,8 +107,10 @@ def test_episode_quantities_agree_with_the_cpu_reference(device, preset):
     ref = _reference()
     got = episode(device, preset, EPISODES[preset])
     assert float(ref[f"{preset}_melted_mass"]) > 0
-    rel = {k: abs(got[k] - float(ref[f"{preset}_{k}"])) / abs(float(ref[f"{preset}_{k}"])) for k in EPISODE_TOL[preset]}
-    print(f"{preset} on {device}: relative difference from the CPU " + ", ".join(f"{k} {v:.2e}" for k, v in rel.items()))
+    rel = {k: abs(got[k] - float(ref[f"{preset}_{k}"])) / abs(float(ref[f"{preset}_{k}"]))
+           for k in EPISODE_TOL[preset]}
+    diffs = ", ".join(f"{k} {v:.2e}" for k, v in rel.items())
+    print(f"{preset} on {device}: relative difference from the CPU {diffs}")
     for k, tol in EPISODE_TOL[preset].items():
         r = float(ref[f"{preset}_{k}"])
         assert rel[k] <= (tol if _is_cuda(device) else 1e-6), f"{preset} {k}: {got[k]} vs cpu {r}"

@@ -170,7 +170,8 @@ def test_fig13_icicles_melt_one_after_another_and_drops_are_blown_away(device):
         m = r["melted"]
         print(f"\nFig 13 seed {seed}: melted share per icicle along the stream {np.round(m, 4).tolist()}; warm air "
               f"off axis {r['warm_spread_before_mm']:.1f} mm before / {r['warm_spread_after_mm']:.1f} mm after the "
-              f"first icicle; {r['n_drops']} drops, {r['drop_dx_mm']:.2f} mm downstream, {r['drop_dy_mm']:.2f} sideways")
+              f"first icicle; {r['n_drops']} drops, {r['drop_dx_mm']:.2f} mm downstream, "
+              f"{r['drop_dy_mm']:.2f} sideways")
         assert m[0] > 0.3, m
         assert m[0] > m[1] > m[2] >= m[3], m
         assert r["n_drops"] >= 5 and r["drop_dx_mm"] > 0.0, r
