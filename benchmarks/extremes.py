@@ -73,9 +73,12 @@ def random_actions(rng, n):
     return rng.uniform(-1, 1, n).astype(np.float32)
 
 
-def vector_case(device, preset: str, steps: int, **kw) -> dict:
+def vector_case(device, preset: str, steps: int, max_seconds: float | None = None, **kw) -> dict:
     """An SPH level on a small block as 4 worlds of one batched env: full power still, full power sweeping, and
-    two random-action sequences. Every world must stay finite, in the tank and balanced."""
+    two random-action sequences. Every world must stay finite, in the tank and balanced.
+
+    ``max_seconds`` stops the episode early (a device call has a time limit); the row then records how many of
+    the steps were run."""
     from icecarve_env.vector import IceCarveVectorEnv
 
     env = IceCarveVectorEnv(4, preset=preset, device=device, target="O", block_size=(0.03, 0.03, 0.01),
@@ -83,7 +86,11 @@ def vector_case(device, preset: str, steps: int, **kw) -> dict:
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     unstable = np.zeros(4, dtype=bool)
+    t0 = time.perf_counter()
+    done = 0
     for k in range(steps):
+        if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+            break
         a = rng.uniform(-1, 1, (4, 3)).astype(np.float32)
         a[0] = (0.0, 0.0, 1.0)
         a[1] = (np.cos(0.2 * k), np.sin(0.2 * k), 1.0)
@@ -91,6 +98,7 @@ def vector_case(device, preset: str, steps: int, **kw) -> dict:
         if not (np.isfinite(r).all() and all(np.isfinite(v).all() for v in obs.values())):
             raise AssertionError("NaN in observation or reward")
         unstable |= info["unstable"]
+        done = k + 1
     s = env.sim
     x = s.positions()
     lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
@@ -99,7 +107,8 @@ def vector_case(device, preset: str, steps: int, **kw) -> dict:
     led = s.ledger_arrays()
     moved = np.abs(led["heat_emitter"]) + np.abs(led["heat_wall"]) + np.abs(led["heat_ambient"])
     bal = max(relative_balance(abs(e), m) for e, m in zip(led["balance_error"], moved, strict=True))
-    return dict(steps=steps, finite_in_tank=ok, balance=bal, score=float("nan"),
+    return dict(steps=done if done == steps else f"{done} of {steps} (time limit {max_seconds:.0f} s)",
+                finite_in_tank=ok, balance=bal, score=float("nan"),
                 melted_g=1000 * float(np.maximum(led["melted_mass"], led["drained_mass"]).max()))
 
 
@@ -150,6 +159,8 @@ def main() -> None:
     ap.add_argument("--device", default=None)
     ap.add_argument("--sph-steps", type=int, default=40,
                     help="env steps of the batched SPH-level cases (3 cm block; 1000 needs a GPU)")
+    ap.add_argument("--max-seconds", type=float, default=None,
+                    help="wall-clock budget of each 4-world SPH case; a row cut short says how many steps it ran")
     ap.add_argument("--only", nargs="*", default=None, help="run only cases whose name contains one of these")
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
     ap.add_argument("--out", default=str(RESULTS), help="output folder (extremes.csv and .md, merged by case)")
@@ -178,15 +189,17 @@ def main() -> None:
         "paper preset at cfl 0.5, 2000 substeps": lambda: sim_case(args.device, "paper", 2000, cfl=0.5,
                                                                    thermal_factor=100.0),
         **{f"{lv}: 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":
-           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps)) for lv in ("sph_air", "sph_air_convection",
-                                                                                   "paper")},
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds))
+           for lv in ("sph_air", "sph_air_convection", "paper")},
         **{f"{lv}: emitters touching the ice (2 mm), 4 worlds, {args.sph_steps} steps":
-           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, emitter_height=0.002))
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, emitter_height=0.002))
            for lv in ("sph_air", "sph_air_convection", "paper")},
         **{f"{lv}: free rigid ice, 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":
-           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, free_ice=True)) for lv in ("sph_air", "paper")},
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, free_ice=True))
+           for lv in ("sph_air", "paper")},
         f"paper: free rigid ice, emitters touching (2 mm), 4 worlds, {args.sph_steps} steps":
-            lambda: vector_case(args.device, "paper", args.sph_steps, emitter_height=0.002, free_ice=True),
+            lambda: vector_case(args.device, "paper", args.sph_steps, args.max_seconds, emitter_height=0.002,
+                                free_ice=True),
         "paper: free ice dropped into water under full power, cfl 0.5, 3000 substeps":
             lambda: free_ice_case(args.device, "paper", 3000, drop=True, cfl=0.5, thermal_factor=100.0),
         "sph_air: free ice as wide as the tank spun at 30 rad/s against the walls, 3000 substeps":
@@ -223,8 +236,8 @@ def main() -> None:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    md = ["| case | outcome | detail | wall [s] |", "|---|---|---|---|"]
-    md += [f"| {r['case']} | {r['outcome']} | {r['detail']} | {r['wall_s']} |" for r in rows]
+    md = ["| case | outcome | detail | wall [s] | machine |", "|---|---|---|---|---|"]
+    md += [f"| {r['case']} | {r['outcome']} | {r['detail']} | {r['wall_s']} | {r['machine']} |" for r in rows]
     machines = sorted({(r["machine"], r["date"]) for r in rows})
     (results / "extremes.md").write_text("\n".join(md) + "\n\nMachines: " + ", ".join(f"{m} ({d})" for m, d in machines)
                                          + ".\n")

@@ -5,6 +5,7 @@
 #   bash benchmarks/gpu_session.sh part1   # CUDA tests (incl. CPU/GPU agreement, batched env), the ladder + reference
 #   bash benchmarks/gpu_session.sh part2   # gpu_throughput (vs Warp's example_sph), env_throughput N = 1..256
 #   bash benchmarks/gpu_session.sh v2      # one call (< 9.5 min): tests, throughput + neighbour variants, env, ladder
+#   bash benchmarks/gpu_session.sh v6a|v6b|v6c   # fused pass: tests + throughput + env | long SPH episodes | paper
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -18,6 +19,32 @@ R="$OUT/r"
 case "${1:-part1}" in v*) mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/" ;; esac
 pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
 case "${1:-part1}" in
+v6a)  # the fused density+heat pass: CUDA tests, default-config throughput vs the example, env rates (~8 min)
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_rigid.py tests/test_sph_basics.py tests/test_agreement.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  timeout 150 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    > "$R/gpu_throughput.log" 2>&1; pack throughput
+  timeout 170 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets surface_flux paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$R/env_throughput.log" 2>&1
+  pack env
+  grep -h -E "PASS|FAIL|passed|failed|env-steps" "$R"/*.log "$R"/*.md | head -40
+  exit 0
+  ;;
+v6b)  # long (1000 env-step) episodes of the SPH levels as 4 batched worlds, each within a wall budget (~9 min)
+  for lv in "sph_air:" "sph_air_convection:"; do
+    timeout 280 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+      --sph-steps 1000 --max-seconds 240 --only "$lv 4 worlds" >> "$R/extremes_sph.log" 2>&1; pack "extremes $lv"
+  done
+  grep -h -E "stable|FAILED|refused" "$R"/*.log | head -20
+  exit 0
+  ;;
+v6c)  # the paper level's long episode, as far as one call goes (~9.5 min)
+  timeout 560 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 1000 --max-seconds 500 --only "paper: 4 worlds" > "$R/extremes_paper.log" 2>&1; pack extremes_paper
+  grep -h -E "stable|FAILED|refused" "$R"/*.log | head -20
+  exit 0
+  ;;
 v5)  # the CUDA rigid-body tests and the default-config throughput only (~2 min)
   ICECARVE_TEST_DEVICE=cuda:0 timeout 75 python3 -m pytest -q -s -p no:cacheprovider \
     tests/test_rigid.py tests/test_sph_basics.py > "$R/gpu_tests.log" 2>&1

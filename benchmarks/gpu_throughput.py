@@ -86,7 +86,8 @@ ICE_PASSES = {
     "compute_cell_keys": "neighbors", "find_cell_ranges": "neighbors", "build_neighbor_list": "neighbors",
     "gather_sorted_positions": "neighbors", "clear_cells": "neighbors", "count_build": "neighbors",
     "flag_displacement": "neighbors", "flush_heat_log": "ledger_sums",
-    "compute_density_pressure": "density_pressure", "conduct_heat": "heat", "emit_into_air": "emitters",
+    "compute_density_pressure": "density_pressure", "conduct_heat": "heat",
+    "density_pressure_heat": "density_pressure+heat (fused)", "emit_into_air": "emitters",
     "surface_flux_heat": "emitters", "update_phase": "phase_change", "compute_accelerations": "forces",
     "integrate_leapfrog": "integrate", "check_finite": "step_checks (once per step call)",
 }

@@ -47,6 +47,7 @@ from __future__ import annotations
 import warp as wp
 
 from .air import air_pair_pressure_acceleration, air_rest_density, buoyancy_acceleration, density_weight
+from .heat import WALL_BODY, finish_heat, pair_heat_flow
 from .kernels import cohesion_c, cubic_grad, cubic_w, viscosity_laplacian
 from .materials import Material
 from .neighbors import min_image
@@ -157,60 +158,103 @@ def compute_boundary_volume(
 
 
 @wp.kernel
-def compute_density_pressure(
+def density_pressure_heat(
     # Model:
     mass: wp.array[float],
     mat_rest_density: wp.array[float],
     mat_stiffness: wp.array[float],
+    mat_conductivity: wp.array[float],
+    body: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    fixed: wp.array[wp.int32],
+    fixed_enthalpy: wp.array[float],
+    boundary_volume: wp.array[float],
     convection: int,
     theta: float,
     eq6: int,
     h: float,
+    heat_form: int,
+    h_heat: float,
+    wall_coeff: float,
+    t_amb: float,
+    tank_lo: wp.vec3,
+    tank_hi: wp.vec3,
     length: wp.vec3,
     periodic: wp.vec3,
+    dt: float,
     nbr_count: wp.array[wp.int32],
     nbr_index: wp.array2d[wp.int32],
     # State in:
     x: wp.array[wp.vec3],
     temperature: wp.array[float],
+    volume: wp.array[float],
     medium: wp.array[wp.int32],
     active: wp.array[wp.int32],
-    volume: wp.array[float],
-    # State out:
+    # State out (own slot):
     density: wp.array[float],
     pressure: wp.array[float],
     interface: wp.array[wp.int32],
+    enthalpy: wp.array[float],
+    heat_log: wp.array2d[wp.float64],
+    error_flags: wp.array2d[wp.int32],
 ):
-    """Summation density over all neighbours, interface flag, and pressure (Eq 3; Eq 6 at interfaces and for
-    all water, which has no tension at a free surface: see the module docstring)."""
+    """One neighbour pass for two things that read the same inputs: summation density, interface flag and
+    pressure (Eq 3; Eq 6 at interfaces and for all water, which has no tension at a free surface: see the
+    module docstring), and heat transfer between all media (Eq 1, :func:`sim.heat.pair_heat_flow`) with wall
+    cooling and held particles (:func:`sim.heat.finish_heat`).
+
+    Neither half reads what the other writes (density reads positions, temperatures and boundary volumes;
+    heat reads temperatures and particle volumes), so fusing them is exact: each result is what the two
+    separate passes gave. It halves the reads of the neighbour list and of x_j, the cost of both passes.
+    Writes only i's own slots (no atomics; the heat log is flushed once per step).
+    """
     i = wp.tid()
     mi = medium[i]
-    if active[i] == 0 or mi == SOLID:
+    if active[i] == 0:
+        return
+    do_rho = mi != SOLID
+    do_heat = body[i] != WALL_BODY
+    if not do_rho and not do_heat:
         return
     xi = x[i]
-    rho0 = rest_density(mi, temperature[i], mat_rest_density, convection, theta)
+    ti = temperature[i]
+    vi = volume[i]
+    ki = mat_conductivity[mi]
+    rho0 = rest_density(mi, ti, mat_rest_density, convection, theta)
     rho = mass[i] * cubic_w(0.0, h)
     on_interface = int(0)
+    q = float(0.0)
     for n in range(nbr_count[i]):
         j = nbr_index[n, i]
-        r = wp.length(min_image(xi - x[j], length, periodic))
-        if r >= h or active[j] == 0:  # lists with a Verlet skin hold pairs up to h (1 + skin)
+        if active[j] == 0:
             continue
+        d = min_image(xi - x[j], length, periodic)
+        r = wp.length(d)
         mj = medium[j]
-        if mj == SOLID:
-            rho += rho0 * volume[j] * cubic_w(r, h)
+        if do_heat and body[j] != WALL_BODY:
+            q += pair_heat_flow(d, r, heat_form, h_heat, vi, volume[j], ki, mat_conductivity[mj], ti,
+                                temperature[j])
+        if do_rho:
+            if r >= h:  # lists with a Verlet skin hold pairs up to h (1 + skin)
+                continue
+            if mj == SOLID:
+                rho += rho0 * boundary_volume[j] * cubic_w(r, h)
+            else:
+                # Air sums a number density (sim/air.py): heavy neighbours do not inflate it.
+                rho += density_weight(mi, mass[i], mass[j]) * cubic_w(r, h)
+                if mj != mi:
+                    on_interface = 1
+    if do_rho:
+        density[i] = rho
+        interface[i] = on_interface
+        k = mat_stiffness[mi]
+        if (on_interface != 0 and eq6 != 0) or mi == WATER:
+            pressure[i] = interface_pressure(rho, rho0, k)
         else:
-            # Air sums a number density (sim/air.py): heavy neighbours do not inflate it.
-            rho += density_weight(mi, mass[i], mass[j]) * cubic_w(r, h)
-            if mj != mi:
-                on_interface = 1
-    density[i] = rho
-    interface[i] = on_interface
-    k = mat_stiffness[mi]
-    if (on_interface != 0 and eq6 != 0) or mi == WATER:
-        pressure[i] = interface_pressure(rho, rho0, k)
-    else:
-        pressure[i] = eos_pressure(rho, rho0, k)
+            pressure[i] = eos_pressure(rho, rho0, k)
+    if do_heat:
+        finish_heat(i, q, xi, vi, ti, mi, world[i], dt, h, wall_coeff, t_amb, tank_lo, tank_hi, periodic, fixed,
+                    fixed_enthalpy, enthalpy, heat_log, error_flags)
 
 
 @wp.kernel

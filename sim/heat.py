@@ -75,6 +75,43 @@ def wall_cooling(x: wp.vec3, vol: float, t: float, t_amb: float, coeff: float, h
     return q
 
 
+@wp.func
+def pair_heat_flow(d: wp.vec3, r: float, heat_form: int, h_heat: float, vi: float, vj: float, ki: float,
+                   kj: float, ti: float, tj: float):
+    """Eq 1 for one listed neighbour at d = x_i - x_j (minimum image), r = |d|: heat flow into i from j [W] in
+    the configured form, 0 beyond h_H.
+
+    The caller skips wall particles and drained neighbours; shared by :func:`conduct_heat` and the fused
+    density-and-heat pass of the fluid scenes (sim/fluid.py density_pressure_heat), so both use one formula."""
+    if r >= h_heat:
+        return 0.0
+    if heat_form == 0:
+        return heat_flux_gradient(d, vi, vj, ki, kj, ti, tj, h_heat)
+    if kj > 0.0:
+        return heat_flux_laplacian(r, vi, vj, ki, ti, tj, h_heat)
+    return 0.0
+
+
+@wp.func
+def finish_heat(i: int, q: float, xi: wp.vec3, vi: float, ti: float, mi: int, w: int, dt: float, h_wall: float,
+                wall_coeff: float, t_amb: float, tank_lo: wp.vec3, tank_hi: wp.vec3, periodic: wp.vec3,
+                fixed: wp.array[wp.int32], fixed_enthalpy: wp.array[float], enthalpy: wp.array[float],
+                heat_log: wp.array2d[wp.float64], error_flags: wp.array2d[wp.int32]):
+    """E_i += dt (q + wall cooling); held particles reset to their fixed enthalpy; both booked in i's own
+    heat-log column (flushed into the world ledger once per step, so no atomics)."""
+    if wall_coeff > 0.0 and mi != SOLID:
+        qw = wall_cooling(xi, vi, ti, t_amb, wall_coeff, h_wall, tank_lo, tank_hi, periodic)
+        q += qw
+        heat_log[L_WALL, i] = heat_log[L_WALL, i] + wp.float64(qw * dt)
+    e = enthalpy[i] + q * dt
+    if fixed[i] != 0:
+        heat_log[L_FIXED, i] = heat_log[L_FIXED, i] + wp.float64(fixed_enthalpy[i] - e)
+        e = fixed_enthalpy[i]
+    if not wp.isfinite(e):
+        error_flags[w, F_NONFINITE] = 1
+    enthalpy[i] = e
+
+
 @wp.kernel
 def conduct_heat(
     # Model:
@@ -108,8 +145,9 @@ def conduct_heat(
 ):
     """E_i += dt * (Eq 1 over neighbours + wall cooling); held particles reset to their fixed enthalpy.
 
-    Reads temperatures only (written by update_phase), writes only its own enthalpy and heat-log column: safe
-    in place, and no atomics (heat_log is flushed into the world ledger once per step).
+    The heat pass of scenes without fluid dynamics (fluid scenes run it fused with the density pass:
+    sim/fluid.py density_pressure_heat). Reads temperatures only (written by update_phase), writes only its
+    own enthalpy and heat-log column: safe in place, and no atomics.
     """
     i = wp.tid()
     if active[i] == 0 or body[i] == WALL_BODY:
@@ -117,30 +155,15 @@ def conduct_heat(
     xi = x[i]
     ti = temperature[i]
     vi = volume[i]
-    ki = mat_conductivity[medium[i]]
+    mi = medium[i]
+    ki = mat_conductivity[mi]
     q = float(0.0)
     for n in range(nbr_count[i]):
         j = nbr_index[n, i]
         if body[j] == WALL_BODY or active[j] == 0:  # lists of static scenes may still hold drained particles
             continue
         d = min_image(xi - x[j], length, periodic)
-        r = wp.length(d)
-        if r >= h_heat:
-            continue
-        kj = mat_conductivity[medium[j]]
-        if heat_form == 0:
-            q += heat_flux_gradient(d, vi, volume[j], ki, kj, ti, temperature[j], h_heat)
-        elif kj > 0.0:
-            q += heat_flux_laplacian(r, vi, volume[j], ki, ti, temperature[j], h_heat)
-    w = world[i]
-    if wall_coeff > 0.0 and medium[i] != SOLID:
-        qw = wall_cooling(xi, vi, ti, t_amb, wall_coeff, h_wall, tank_lo, tank_hi, periodic)
-        q += qw
-        heat_log[L_WALL, i] = heat_log[L_WALL, i] + wp.float64(qw * dt)
-    e = enthalpy[i] + q * dt
-    if fixed[i] != 0:
-        heat_log[L_FIXED, i] = heat_log[L_FIXED, i] + wp.float64(fixed_enthalpy[i] - e)
-        e = fixed_enthalpy[i]
-    if not wp.isfinite(e):
-        error_flags[w, F_NONFINITE] = 1
-    enthalpy[i] = e
+        q += pair_heat_flow(d, wp.length(d), heat_form, h_heat, vi, volume[j], ki, mat_conductivity[medium[j]], ti,
+                            temperature[j])
+    finish_heat(i, q, xi, vi, ti, mi, world[i], dt, h_wall, wall_coeff, t_amb, tank_lo, tank_hi, periodic,
+                fixed, fixed_enthalpy, enthalpy, heat_log, error_flags)

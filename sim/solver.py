@@ -657,25 +657,31 @@ class Simulation:
                 g.sort(m.particle_world, s.particle_x, s.particle_active)
                 self._reorder()
             g.update(m.particle_world, s.particle_x, s.particle_active, s.error_flags, FLAG_NEIGHBOR_OVERFLOW)
-        # 2. Density and pressure (Eq 3, 6, 7): only when something moves.
+        # 2-3. Density and pressure (Eq 3, 6, 7), only when something moves, and heat transfer between all media
+        # (Eq 1), tank walls, held solids. Fluid scenes run both in one neighbour pass (they read the same inputs
+        # and neither reads what the other writes: exact); heat-only scenes run the heat pass alone.
+        heat_form = 0 if cfg.heat_form == "gradient" else 1
         if cfg.fluid_dynamics:
-            stages.append("density_pressure")
-            wp.launch(fluid.compute_density_pressure, n,
-                      inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, int(cfg.convection),
-                              cfg.convection_theta, int(cfg.interface_pressure), h, self._length, self._periodic,
-                              g.count, g.index, s.particle_x, s.particle_temperature, s.particle_medium,
-                              s.particle_active, m.particle_boundary_volume],
-                      outputs=[s.particle_density, s.particle_pressure, s.particle_interface], device=dev)
-        # 3. Heat transfer between all media (Eq 1), tank walls, held solids.
-        stages.append("conduct_heat")
-        wp.launch(heat.conduct_heat, n,
-                  inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
-                          m.particle_fixed_enthalpy, 0 if cfg.heat_form == "gradient" else 1,
-                          cfg.heat_support_radius, h, cfg.wall_heat_transfer, cfg.ambient_temperature,
-                          self._tank_lo, self._tank_hi, self._length, self._periodic, dt, g.count, g.index,
-                          s.particle_x, s.particle_temperature, s.particle_volume, s.particle_medium,
-                          s.particle_active],
-                  outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=dev)
+            stages += ["density_pressure", "conduct_heat"]
+            wp.launch(fluid.density_pressure_heat, n,
+                      inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity,
+                              m.particle_body, m.particle_world, m.particle_fixed, m.particle_fixed_enthalpy,
+                              m.particle_boundary_volume, int(cfg.convection), cfg.convection_theta,
+                              int(cfg.interface_pressure), h, heat_form, cfg.heat_support_radius,
+                              cfg.wall_heat_transfer, cfg.ambient_temperature, self._tank_lo, self._tank_hi,
+                              self._length, self._periodic, dt, g.count, g.index, s.particle_x,
+                              s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
+                      outputs=[s.particle_density, s.particle_pressure, s.particle_interface, s.particle_enthalpy,
+                               s.particle_heat_log, s.error_flags], device=dev)
+        else:
+            stages.append("conduct_heat")
+            wp.launch(heat.conduct_heat, n,
+                      inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
+                              m.particle_fixed_enthalpy, heat_form, cfg.heat_support_radius, h,
+                              cfg.wall_heat_transfer, cfg.ambient_temperature, self._tank_lo, self._tank_hi,
+                              self._length, self._periodic, dt, g.count, g.index, s.particle_x,
+                              s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
+                      outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=dev)
         # 4. Emitters (Sec 7): into SPH air, or as a surface flux on exposed ice.
         e = cfg.emitter
         tan_a = math.tan(math.radians(e.cone_angle))
