@@ -25,6 +25,9 @@ v6a)  # the fused density+heat pass: CUDA tests, default-config throughput vs th
   tail -n 3 "$R/gpu_tests.log"; pack tests
   timeout 150 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     > "$R/gpu_throughput.log" 2>&1; pack throughput
+  # per-pass times at the env's paper-tank size (~23k particles), where the paper preset is launch-bound
+  timeout 40 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/small" \
+    --particles 23000 --skip-example > "$R/gpu_throughput_small.log" 2>&1; pack small
   timeout 170 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets surface_flux paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$R/env_throughput.log" 2>&1
   pack env
