@@ -35,9 +35,11 @@ v6a)  # the fused density+heat pass: CUDA tests, default-config throughput vs th
   exit 0
   ;;
 v6b)  # long (1000 env-step) episodes of the SPH levels as 4 batched worlds, each within a wall budget (~9 min)
-  for lv in "sph_air:" "sph_air_convection:"; do
-    timeout 280 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-      --sph-steps 1000 --max-seconds 240 --only "$lv 4 worlds" >> "$R/extremes_sph.log" 2>&1; pack "extremes $lv"
+  # usage: v6b [levels, default "sph_air sph_air_convection"] [seconds per level, default 240]
+  for lv in ${2:-sph_air sph_air_convection}; do
+    timeout $(( ${3:-240} + 50 )) python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
+      --out "$R" --sph-steps 1000 --max-seconds "${3:-240}" --only "$lv: 4 worlds" >> "$R/extremes_sph.log" 2>&1
+    pack "extremes $lv"
   done
   grep -h -E "stable|FAILED|refused" "$R"/*.log | head -20
   exit 0
