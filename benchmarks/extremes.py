@@ -161,11 +161,17 @@ def main() -> None:
                     help="env steps of the batched SPH-level cases (3 cm block; 1000 needs a GPU)")
     ap.add_argument("--max-seconds", type=float, default=None,
                     help="wall-clock budget of each 4-world SPH case; a row cut short says how many steps it ran")
+    ap.add_argument("--import-results", metavar="DIR", default=None,
+                    help="run nothing: merge the extremes.csv a run elsewhere (a GPU) wrote into DIR into --out")
     ap.add_argument("--only", nargs="*", default=None, help="run only cases whose name contains one of these")
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
     ap.add_argument("--out", default=str(RESULTS), help="output folder (extremes.csv and .md, merged by case)")
     args = ap.parse_args()
     results = Path(args.out)
+    if args.import_results:
+        with (Path(args.import_results) / "extremes.csv").open() as f:
+            write_results(results, list(csv.DictReader(f)))
+        return
     n = args.steps
     cases = {
         f"full power, 2 emitters, {n} steps": lambda: episode(n, args.device, full_power, n_emitters=2, target="A"),
@@ -226,6 +232,11 @@ def main() -> None:
         rows.append(dict(case=name, outcome=outcome, detail=detail, wall_s=f"{time.perf_counter() - t0:.1f}",
                          machine=args.machine, date=dt.date.today().isoformat()))
         print(f"{outcome:8s} {name}: {detail}")
+    write_results(results, rows)
+
+
+def write_results(results: Path, rows: list[dict]) -> None:
+    """Merge ``rows`` into results/extremes.csv by case (other cases are kept) and rewrite extremes.md."""
     results.mkdir(parents=True, exist_ok=True)
     path = results / "extremes.csv"
     if path.exists():  # keep the cases not rerun this time

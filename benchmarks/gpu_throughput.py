@@ -438,7 +438,8 @@ def measure_example(target: int, args, cuda: bool) -> tuple[dict, dict | None, d
 
 # Output ----------------------------------------------------------------------------------------------
 def _merge(path: Path, fields: list[str], new: list[dict]) -> list[dict]:
-    """Rows of ``path`` whose (implementation, particles, machine) are not in ``new``, then ``new``."""
+    """Rows of ``path`` whose (implementation, particles, machine) are not in ``new``, then ``new``, sorted by
+    machine, implementation and size (a stable sort: pass rows keep their slowest-first order)."""
     key = lambda r: (r["implementation"], str(r["particles"]), r["machine"])  # noqa: E731
     keys = {key(r) for r in new}
     old = []
@@ -506,18 +507,43 @@ def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine:
             if a and b:
                 md.append(f"  - ratio at {a['particles']} / {b['particles']} particles: "
                           f"{float(a['particle_steps_per_s']) / float(b['particle_steps_per_s']):.2f}x")
-    sel = [r for r in pass_rows if r["machine"] == machine]
-    if sel:
-        md += ["", f"## Per-pass times on {machine} (ms per substep)", "",
+    for m in sorted({r["machine"] for r in pass_rows}, key=lambda m: (m != machine, m)):
+        sel = [r for r in pass_rows if r["machine"] == m]
+        md += ["", f"## Per-pass times on {m} (ms per substep)", "",
                "Warp activity timing on CUDA (events around each launch, own window); CPU: wall time per "
                "example stage. The 'untimed' line is the window's wall time not covered by timed activities "
                "(CUB radix sort, launch gaps).", "",
-               "| implementation | particles | pass | ms / substep |", "|---|---|---|---|"]
-        md += [f"| {r['implementation']} | {r['particles']} | {r['pass']} | {r['ms_per_substep']} |" for r in sel]
-    md += ["", f"## Notes of the last run ({machine}, device {args.device}, {args.substeps} timed substeps per "
-           f"size, example dt mode '{args.example_dt}')", ""]
-    md += [f"- {n}" for n in notes]
+               "| implementation | particles | pass | ms / substep | date |", "|---|---|---|---|---|"]
+        md += [f"| {r['implementation']} | {r['particles']} | {r['pass']} | {r['ms_per_substep']} | {r['date']} |"
+               for r in sel]
+    if args is not None:
+        md += ["", f"## Notes of the last run ({machine}, device {args.device}, {args.substeps} timed substeps per "
+               f"size, example dt mode '{args.example_dt}')", ""]
+        md += [f"- {n}" for n in notes]
+    else:  # imported runs: their own notes sections, as written on the device
+        md += notes
     path.write_text("\n".join(md) + "\n")
+
+
+def import_results(folders: list[str], out: Path) -> None:
+    """Merge the CSVs that runs on another machine wrote into ``folders`` into ``out`` and rewrite the Markdown
+    (per-pass tables of every machine; the imported runs' notes sections kept as they were written)."""
+    rows, pass_rows, notes, machine = [], [], [], None
+    for folder in map(Path, folders):
+        with (folder / "gpu_throughput.csv").open() as f:
+            new = list(csv.DictReader(f))
+        rows += new
+        machine = machine or new[-1]["machine"]
+        if (folder / "gpu_throughput_passes.csv").exists():
+            with (folder / "gpu_throughput_passes.csv").open() as f:
+                pass_rows += list(csv.DictReader(f))
+        text = (folder / "gpu_throughput.md").read_text() if (folder / "gpu_throughput.md").exists() else ""
+        if "## Notes of the last run" in text:
+            notes += ["", "## Notes of the last run" + text.split("## Notes of the last run", 1)[1].rstrip()]
+    all_rows = _merge(out / "gpu_throughput.csv", FIELDS, rows)
+    all_pass = _merge(out / "gpu_throughput_passes.csv", PASS_FIELDS, pass_rows)
+    write_markdown(out / "gpu_throughput.md", all_rows, all_pass, machine, notes, None)
+    print(f"merged {len(rows)} rows and {len(pass_rows)} pass rows from {', '.join(folders)} into {out}")
 
 
 def default_machine(device: str) -> str:
@@ -553,7 +579,12 @@ def main() -> None:
                     help="icecarve: Verlet skin of the neighbour list, fraction of h (SimConfig.neighbor_skin; "
                          "default: the config's, 0.1 on CUDA)")
     ap.add_argument("--skip-icecarve", action="store_true", help="do not run the icecarve substep")
+    ap.add_argument("--import-results", nargs="+", metavar="DIR", default=None,
+                    help="measure nothing: merge the CSVs a run elsewhere wrote into DIR(s) into --out, rewrite the md")
     args = ap.parse_args()
+    if args.import_results:
+        import_results(args.import_results, Path(args.out))
+        return
     device = wp.get_device(args.device)
     args.device = str(device)
     cuda = device.is_cuda
