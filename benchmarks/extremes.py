@@ -73,27 +73,28 @@ def random_actions(rng, n):
     return rng.uniform(-1, 1, n).astype(np.float32)
 
 
-def vector_case(device, preset: str, steps: int, max_seconds: float | None = None, **kw) -> dict:
-    """An SPH level on a small block as 4 worlds of one batched env: full power still, full power sweeping, and
-    two random-action sequences. Every world must stay finite, in the tank and balanced.
+def vector_case(device, preset: str, steps: int, max_seconds: float | None = None, worlds: int = 4, **kw) -> dict:
+    """An SPH level on a small block as the worlds of one batched env: full power still, full power sweeping, then
+    random-action sequences (4 worlds: two). Every world must stay finite, in the tank and balanced.
 
     ``max_seconds`` stops the episode early (a device call has a time limit); the row then records how many of
     the steps were run."""
     from icecarve_env.vector import IceCarveVectorEnv
 
-    env = IceCarveVectorEnv(4, preset=preset, device=device, target="O", block_size=(0.03, 0.03, 0.01),
+    env = IceCarveVectorEnv(worlds, preset=preset, device=device, target="O", block_size=(0.03, 0.03, 0.01),
                             target_min_stroke=0.006, max_episode_steps=None, **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    unstable = np.zeros(4, dtype=bool)
+    unstable = np.zeros(worlds, dtype=bool)
     t0 = time.perf_counter()
     done = 0
     for k in range(steps):
         if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
             break
-        a = rng.uniform(-1, 1, (4, 3)).astype(np.float32)
+        a = rng.uniform(-1, 1, (worlds, 3)).astype(np.float32)
         a[0] = (0.0, 0.0, 1.0)
-        a[1] = (np.cos(0.2 * k), np.sin(0.2 * k), 1.0)
+        if worlds > 1:
+            a[1] = (np.cos(0.2 * k), np.sin(0.2 * k), 1.0)
         obs, r, term, trunc, info = env.step(a)
         if not (np.isfinite(r).all() and all(np.isfinite(v).all() for v in obs.values())):
             raise AssertionError("NaN in observation or reward")
@@ -196,6 +197,10 @@ def main() -> None:
                                                                    thermal_factor=100.0),
         **{f"{lv}: 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":
            (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds))
+           for lv in ("sph_air", "sph_air_convection", "paper")},
+        # one world (full power held still) for a long episode where four would take too long (a CPU)
+        **{f"{lv}: 1 world (full power still), {args.sph_steps} steps":
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, worlds=1))
            for lv in ("sph_air", "sph_air_convection", "paper")},
         **{f"{lv}: emitters touching the ice (2 mm), 4 worlds, {args.sph_steps} steps":
            (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, emitter_height=0.002))
