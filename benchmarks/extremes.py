@@ -130,6 +130,28 @@ def sim_case(device, preset, steps, **cfg):
                 melted_g=1000 * s.energy_ledger()["melted_mass"])
 
 
+def melt_all_case(device) -> dict:
+    """The full model with every ice particle melted: a block standing in a 60 C water bath under hot air."""
+    c = sim.SimConfig.preset("paper", thermal_factor=1.0e4)
+    dx = c.spacing
+    L = 6 * dx
+    b = sim.SceneBuilder(c, ((0, 0, 0), (L, L, L)))
+    b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-1.0)
+    b.add_box("water", (0, 0, 0), (L, L, 2 * dx), temperature=60.0)
+    b.add_air(temperature=60.0)
+    b.add_emitter((L / 2, L / 2, 5 * dx), power=1.0)
+    s = b.build(device)
+    n = 0
+    while (s.media() == int(sim.Material.ICE)).any() and n < 10000:
+        s.step(100 * s.dt)
+        n += 100
+    s.step(2000 * s.dt)  # and on, with nothing left to melt
+    ok, bal = check(s)
+    ok = ok and not (s.media() == int(sim.Material.ICE)).any()
+    return dict(steps=n + 2000, finite_in_tank=ok, balance=bal, score=float("nan"),
+                melted_g=1000 * s.energy_ledger()["melted_mass"])
+
+
 def free_ice_case(device, preset: str, substeps: int, drop: bool, spin: float = 0.0, **cfg) -> dict:
     """A free rigid block (Sec 5.3) at an edge: dropped from the top of the tank into water under a full-power
     emitter (``drop``), or spun fast in air so that it strikes the walls; SPH levels."""
@@ -189,6 +211,11 @@ def main() -> None:
                                                              thermal_factor=1000.0),
         "largest spacing 5 cm, cfl 0.5": lambda: sim_case(args.device, "surface_flux", 300, spacing=0.05, cfl=0.5,
                                                           thermal_factor=1000.0),
+        **{f"{lv}: {name} spacing {sp * 1e3:g} mm, cfl {cfl:g}, F = 1e3": (
+            lambda lv=lv, sp=sp, cfl=cfl: sim_case(args.device, lv, 300, spacing=sp, cfl=cfl, thermal_factor=1000.0))
+           for lv in ("sph_air", "sph_air_convection", "paper") for name, sp in (("smallest", 5e-4), ("largest", 0.05))
+           for cfl in (1e-3, 0.5)},
+        "paper: all ice melted in a warm water bath (F = 1e4)": lambda: melt_all_case(args.device),
         "SPH air, 5x air viscosity, outlet 2 K under T_max": lambda: sim_case(
             args.device, "sph_air_convection", 2000, buoyancy_t_max=110.0,
             emitter=sim.EmitterConfig(max_temperature_rise=88.0),

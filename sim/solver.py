@@ -114,7 +114,10 @@ class Simulation:
         # Water can freeze into ice (and ice melt into water), so both bound the diffusion step if either exists.
         thermal_media = sorted(set(present) | ({Material.ICE, Material.WATER}
                                                if {Material.ICE, Material.WATER} & set(present) else set()))
-        self.limits = step_limits(cfg, mats, thermal_media, moving, speed_bound, accel_bound)
+        h = cfg.support_radius
+        faces = sum(0 if cfg.periodic[k] else (2 if builder.tank_hi[k] - builder.tank_lo[k] < 2 * h else 1)
+                    for k in range(3))
+        self.limits = step_limits(cfg, mats, thermal_media, moving, speed_bound, accel_bound, faces)
 
         # Device arrays: the scene tiled n_worlds times, world-major ---------------------------------------
         W = n_worlds

@@ -5,6 +5,7 @@ dt = cfl * min(dt_cfl, dt_visc, dt_diff, dt_force) with
     dt_visc  = 0.125 h^2 / nu_max                      explicit viscosity (Eq 4-5)
     dt_diff  = 0.125 h_H^2 / alpha_max                 explicit heat diffusion (Eq 1), alpha with F
     dt_force = sqrt(h / a_max)                         external accelerations (gravity, Eq 8)
+    dt_wall  = 2 h rho_c_min / (n_faces U F)           explicit Newton cooling at the tank walls (Sec 7)
 Each limit is divided by the same factor ``cfl`` in (0, CFL_MAX]; 0.5 is the largest value that the
 test suite shows stable for every limit.
 """
@@ -33,6 +34,7 @@ class StepLimits:
     viscous: float
     diffusion: float
     force: float
+    wall: float  #: Newton cooling at the tank walls (see :func:`wall_cooling_rate`)
     dt: float
     max_speed: float  #: runaway threshold [m/s]: beyond the speed of sound the model is invalid
 
@@ -54,8 +56,24 @@ def thermal_diffusivity_bound(present: list[Material], materials: dict[Material,
     return best * F
 
 
+def wall_cooling_rate(cfg: SimConfig, materials: dict[Material, MaterialProps], present: list[Material],
+                      faces: int) -> float:
+    """Largest relaxation rate [1/s] of a particle's temperature under the wall cooling of sim/heat.py.
+
+    A non-solid particle within h of ``faces`` tank faces loses U (V / h) (T - T_amb) through each (Sec 7,
+    Fig 6), so its temperature relaxes toward ambient at faces U F / (h rho c); explicit Euler overshoots once
+    dt times that rate passes 1 and diverges past 2, so the limit is 2 / rate (times cfl <= 0.5: no overshoot;
+    like the other limits, a stability bound divided by cfl). Without it a 5 cm SPH-air scene at F = 1e3 and
+    cfl 0.5 reached 1e26 K within 100 substeps, finite and unflagged (tests/test_stability.py runs it).
+    """
+    if cfg.wall_heat_transfer <= 0.0 or faces <= 0:
+        return 0.0
+    rho_c = min((materials[m].volumetric_heat_capacity for m in present if m != Material.SOLID), default=math.inf)
+    return faces * cfg.wall_heat_transfer * cfg.thermal_factor / (cfg.support_radius * rho_c)
+
+
 def step_limits(cfg: SimConfig, materials: dict[Material, MaterialProps], present: list[Material],
-                moving: list[Material], speed_bound: float, accel_bound: float) -> StepLimits:
+                moving: list[Material], speed_bound: float, accel_bound: float, wall_faces: int = 3) -> StepLimits:
     """Compute the substep and refuse configurations that cannot be stable.
 
     Args:
@@ -63,6 +81,8 @@ def step_limits(cfg: SimConfig, materials: dict[Material, MaterialProps], presen
         moving: media that move (fluids when fluid dynamics is on).
         speed_bound: a priori bound on flow speed [m/s] (emitter outlet speed, free fall over the tank).
         accel_bound: bound on external acceleration [m/s^2].
+        wall_faces: most tank faces a particle can be within h of (one per non-periodic axis, two where the
+            tank is narrower than 2 h).
 
     Raises:
         ValueError: naming the parameter that makes the configuration unstable.
@@ -93,7 +113,9 @@ def step_limits(cfg: SimConfig, materials: dict[Material, MaterialProps], presen
         max_speed = c_max
     alpha = thermal_diffusivity_bound(present, materials, cfg.thermal_factor)
     dt_diff = 0.125 * cfg.heat_support_radius**2 / alpha if alpha > 0 else inf
-    dt = cfg.cfl * min(dt_cfl, dt_visc, dt_diff, dt_force)
+    rate = wall_cooling_rate(cfg, materials, present, wall_faces)
+    dt_wall = 2.0 / rate if rate > 0 else inf
+    dt = cfg.cfl * min(dt_cfl, dt_visc, dt_diff, dt_force, dt_wall)
     if not math.isfinite(dt):
         dt = cfg.cfl * 1.0
-    return StepLimits(dt_cfl, dt_visc, dt_diff, dt_force, dt, max_speed)
+    return StepLimits(dt_cfl, dt_visc, dt_diff, dt_force, dt_wall, dt, max_speed)

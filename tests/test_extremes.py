@@ -20,7 +20,10 @@ def _assert_sane(env_or_sim):
     assert ((x[moving] >= lo) & (x[moving] <= hi)).all()
     led = s.energy_ledger()
     scale = max(abs(led["heat_emitter"]) + abs(led["heat_wall"]) + abs(led["heat_ambient"]), 1e-6)
-    assert abs(led["balance_error"]) <= 1e-3 * scale + 1e-6
+    # float32 enthalpies: the ledger closes no better than a few ulps of the stored heat (5 cm particles hold
+    # ~10 J each, so 50 substeps of rounding leave ~5e-6 J)
+    stored = float(np.abs(s.state.particle_enthalpy.numpy().astype(np.float64)).sum())
+    assert abs(led["balance_error"]) <= 1e-3 * scale + 1e-6 + 1e-6 * stored
 
 
 def test_full_power_whole_episode_with_emitters_touching_the_ice(device):
@@ -85,6 +88,56 @@ def test_spacing_and_cfl_extremes_heat_only(device, spacing, cfl):
     s.step(min(50, int(1 / cfl)) * s.dt)
     t = s.temperatures()
     assert t.max() <= cfg.ambient_temperature + cfg.emitter.max_temperature_rise + 1e-3 and t.min() >= -5.0 - 1e-3
+    _assert_sane(s)
+
+
+@pytest.mark.parametrize("preset", ["sph_air", "paper"])
+@pytest.mark.parametrize("spacing", SPACING_RANGE)
+@pytest.mark.parametrize("cfl", [1e-3, CFL_MAX])
+def test_spacing_and_cfl_extremes_sph(device, preset, spacing, cfl):
+    """The SPH levels (air; air + water + convection) at the smallest and largest accepted spacing and cfl, with a
+    full-power emitter, F = 1e3 and warm water around the ice, stay finite, in the tank and within their
+    temperature range."""
+    cfg = sim.SimConfig.preset(preset, spacing=spacing, cfl=cfl, thermal_factor=1000.0)
+    dx, L = spacing, 6 * spacing
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (L, L, L)))
+    b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-5.0)
+    if cfg.melt_water == "particles":
+        b.add_box("water", (0, 0, 0), (L, L, dx), temperature=30.0)
+    b.add_air()
+    b.add_emitter((L / 2, L / 2, 4 * dx), power=1.0)
+    s = b.build(device)
+    s.step(50 * s.dt)
+    t = s.temperatures()
+    assert t.min() >= -5.0 - 1e-3 and t.max() <= cfg.ambient_temperature + cfg.emitter.max_temperature_rise + 1e-3
+    assert np.abs(s.velocities()).max() < s.limits.max_speed
+    _assert_sane(s)
+
+
+def test_all_ice_melted_at_the_paper_level(device):
+    """At the full model, ice standing in a warm water bath melts away completely: every ice particle becomes
+    water, the melted mass is the block's mass, and the scene stays finite, in the tank and balanced."""
+    cfg = sim.SimConfig.preset("paper", thermal_factor=1.0e4)
+    dx = cfg.spacing
+    L = 6 * dx
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (L, L, L)))
+    b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-1.0)
+    b.add_box("water", (0, 0, 0), (L, L, 2 * dx), temperature=60.0)
+    b.add_air(temperature=60.0)
+    b.add_emitter((L / 2, L / 2, 5 * dx), power=1.0)
+    s = b.build(device)
+    ice = s.media() == int(sim.Material.ICE)
+    ice_mass = float(s.model.particle_mass.numpy()[ice].sum())
+    liquid_mass0 = float(s.model.particle_mass.numpy()[ice | (s.media() == int(sim.Material.WATER))].sum())
+    for _ in range(30):
+        s.step(100 * s.dt)
+        if not (s.media() == int(sim.Material.ICE)).any():
+            break
+    m = s.media()
+    assert not (m == int(sim.Material.ICE)).any()
+    assert s.energy_ledger()["melted_mass"] == pytest.approx(ice_mass, rel=1e-5)
+    assert float(s.model.particle_mass.numpy()[m == int(sim.Material.WATER)].sum()) == pytest.approx(liquid_mass0,
+                                                                                                    rel=1e-6)
     _assert_sane(s)
 
 

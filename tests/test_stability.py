@@ -43,6 +43,27 @@ def test_heat_only_at_the_limit_stays_bounded(device):
     assert t.min() >= -30.0 - 1e-3 and t.max() <= -1.0 + 1e-3  # maximum principle: no over- or undershoot
 
 
+def test_wall_cooling_bounds_the_step_and_keeps_air_within_its_range(device):
+    """Newton cooling at the tank walls is explicit: dt <= cfl * 2 h rho c / (faces U F). At 5 cm spacing and F = 1e3
+    the SPH air of a small tank is cooled hardest; without the limit it reached 1e26 K within 100 substeps."""
+    cfg = sim.SimConfig.preset("sph_air", spacing=0.05, cfl=CFL_MAX, thermal_factor=1000.0)
+    L = 6 * cfg.spacing
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (L, L, L)))
+    b.add_box("ice", (2 * cfg.spacing, 2 * cfg.spacing, 0), (4 * cfg.spacing, 4 * cfg.spacing, 2 * cfg.spacing),
+              temperature=-5.0)
+    b.add_air()
+    b.add_emitter((L / 2, L / 2, 3 * cfg.spacing), power=1.0)
+    s = b.build(device)
+    air = sim.DEFAULT_MATERIALS[sim.Material.AIR]
+    rate = 3 * cfg.wall_heat_transfer * cfg.thermal_factor / (cfg.support_radius * air.volumetric_heat_capacity)
+    assert s.limits.wall == pytest.approx(2.0 / rate, rel=1e-9)
+    assert s.dt <= CFL_MAX * s.limits.wall * (1 + 1e-9)
+    s.step(100 * s.dt)
+    t = s.temperatures()
+    t_out = cfg.ambient_temperature + cfg.emitter.max_temperature_rise
+    assert np.isfinite(t).all() and t.min() >= -5.0 - 1e-3 and t.max() <= t_out + 1e-3
+
+
 def test_too_large_dt_is_caught_by_the_guard(device):
     """Forcing a substep 30x past the limit blows up, and the guard raises instead of returning NaN."""
     s = _water_air_scene(device)
