@@ -216,6 +216,9 @@ def main() -> None:
            for lv in ("sph_air", "sph_air_convection", "paper") for name, sp in (("smallest", 5e-4), ("largest", 0.05))
            for cfl in (1e-3, 0.5)},
         "paper: all ice melted in a warm water bath (F = 1e4)": lambda: melt_all_case(args.device),
+        "surface_flux: 5 cm, F = 1e4, ambient transfer 1e5 W/m2K in a -20 C room, cfl 0.5": lambda: sim_case(
+            args.device, "surface_flux", 300, spacing=0.05, cfl=0.5, thermal_factor=1.0e4,
+            ambient_heat_transfer=1.0e5, ambient_temperature=-20.0),
         "SPH air, 5x air viscosity, outlet 2 K under T_max": lambda: sim_case(
             args.device, "sph_air_convection", 2000, buoyancy_t_max=110.0,
             emitter=sim.EmitterConfig(max_temperature_rise=88.0),

@@ -6,6 +6,7 @@ dt = cfl * min(dt_cfl, dt_visc, dt_diff, dt_force) with
     dt_diff  = 0.125 h_H^2 / alpha_max                 explicit heat diffusion (Eq 1), alpha with F
     dt_force = sqrt(h / a_max)                         external accelerations (gravity, Eq 8)
     dt_wall  = 2 h rho_c_min / (n_faces U F)           explicit Newton cooling at the tank walls (Sec 7)
+    dt_surf  = 2 dx rho_c_ice / (6 (h_jet + h_amb) F)  explicit surface-flux heating (surface_flux model)
 Each limit is divided by the same factor ``cfl`` in (0, CFL_MAX]; 0.5 is the largest value that the
 test suite shows stable for every limit.
 """
@@ -35,6 +36,7 @@ class StepLimits:
     diffusion: float
     force: float
     wall: float  #: Newton cooling at the tank walls (see :func:`wall_cooling_rate`)
+    surface: float  #: jet and ambient transfer of the surface-flux model (see :func:`surface_flux_rate`)
     dt: float
     max_speed: float  #: runaway threshold [m/s]: beyond the speed of sound the model is invalid
 
@@ -70,6 +72,22 @@ def wall_cooling_rate(cfg: SimConfig, materials: dict[Material, MaterialProps], 
         return 0.0
     rho_c = min((materials[m].volumetric_heat_capacity for m in present if m != Material.SOLID), default=math.inf)
     return faces * cfg.wall_heat_transfer * cfg.thermal_factor / (cfg.support_radius * rho_c)
+
+
+def surface_flux_rate(cfg: SimConfig, materials: dict[Material, MaterialProps], present: list[Material]) -> float:
+    """Largest relaxation rate [1/s] of an exposed particle's temperature under the surface-flux model (Sec 7).
+
+    An ice or water particle takes (h_jet + h_amb) A (T_target - T) through its exposed area A, at most the six
+    faces of its cell, A / V <= 6 / dx, into rho c V / F: rate <= 6 (h_jet + h_amb) F / (dx rho c). Like the
+    wall cooling it is explicit; without a limit an ice block at h_amb = 1e5, F = 1e4 and 5 cm spacing in a
+    -20 C room took up 1.4 MJ from the room and melted, the relaxation overshooting every substep.
+    """
+    if cfg.air_model != "surface_flux":
+        return 0.0
+    coeff = cfg.jet_heat_transfer + cfg.ambient_heat_transfer
+    rho_c = min((materials[m].volumetric_heat_capacity for m in present if m in (Material.ICE, Material.WATER)),
+                default=math.inf)
+    return 6.0 * coeff * cfg.thermal_factor / (cfg.spacing * rho_c)
 
 
 def step_limits(cfg: SimConfig, materials: dict[Material, MaterialProps], present: list[Material],
@@ -115,7 +133,9 @@ def step_limits(cfg: SimConfig, materials: dict[Material, MaterialProps], presen
     dt_diff = 0.125 * cfg.heat_support_radius**2 / alpha if alpha > 0 else inf
     rate = wall_cooling_rate(cfg, materials, present, wall_faces)
     dt_wall = 2.0 / rate if rate > 0 else inf
-    dt = cfg.cfl * min(dt_cfl, dt_visc, dt_diff, dt_force, dt_wall)
+    rate = surface_flux_rate(cfg, materials, present)
+    dt_surf = 2.0 / rate if rate > 0 else inf
+    dt = cfg.cfl * min(dt_cfl, dt_visc, dt_diff, dt_force, dt_wall, dt_surf)
     if not math.isfinite(dt):
         dt = cfg.cfl * 1.0
-    return StepLimits(dt_cfl, dt_visc, dt_diff, dt_force, dt_wall, dt, max_speed)
+    return StepLimits(dt_cfl, dt_visc, dt_diff, dt_force, dt_wall, dt_surf, dt, max_speed)

@@ -64,6 +64,27 @@ def test_wall_cooling_bounds_the_step_and_keeps_air_within_its_range(device):
     assert np.isfinite(t).all() and t.min() >= -5.0 - 1e-3 and t.max() <= t_out + 1e-3
 
 
+def test_surface_flux_transfer_bounds_the_step_and_keeps_the_maximum_principle(device):
+    """The surface-flux model's ambient transfer is explicit too: dt <= cfl * 2 dx rho c / (6 (h_jet + h_amb) F).
+    Ice at -5 C in a -20 C room at h_amb = 1e5, F = 1e4, 5 cm spacing must cool toward -20 C and no further;
+    without the limit the relaxation overshot every substep, took up 1.4 MJ from the cold room and melted."""
+    cfg = sim.SimConfig.preset("surface_flux", spacing=0.05, cfl=CFL_MAX, thermal_factor=1.0e4,
+                               ambient_heat_transfer=1.0e5, ambient_temperature=-20.0, wall_heat_transfer=0.0)
+    dx = cfg.spacing
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (6 * dx, 6 * dx, 6 * dx)))
+    b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-5.0)
+    s = b.build(device)
+    ice = sim.DEFAULT_MATERIALS[sim.Material.ICE]
+    rate = 6 * (cfg.jet_heat_transfer + cfg.ambient_heat_transfer) * cfg.thermal_factor / (
+        dx * ice.volumetric_heat_capacity)
+    assert s.limits.surface == pytest.approx(2.0 / rate, rel=1e-9)
+    s.step(200 * s.dt)
+    t = s.temperatures()
+    assert t.min() >= -20.0 - 1e-3 and t.max() <= -5.0 + 1e-3
+    assert t.min() < -6.0  # it did cool
+    assert s.energy_ledger()["heat_ambient"] < 0.0 and s.energy_ledger()["melted_mass"] == 0.0
+
+
 def test_too_large_dt_is_caught_by_the_guard(device):
     """Forcing a substep 30x past the limit blows up, and the guard raises instead of returning NaN."""
     s = _water_air_scene(device)
