@@ -64,6 +64,18 @@ def test_wall_cooling_bounds_the_step_and_keeps_air_within_its_range(device):
     assert np.isfinite(t).all() and t.min() >= -5.0 - 1e-3 and t.max() <= t_out + 1e-3
 
 
+def test_wall_cooling_limit_counts_the_faces_a_particle_can_touch(device):
+    """One face per walled axis; two where the tank is narrower than 2 h; none along periodic axes."""
+    def wall_limit(periodic, side):
+        cfg = sim.SimConfig.preset("sph_air", spacing=0.05, thermal_factor=1000.0, periodic=periodic)
+        b = sim.SceneBuilder(cfg, ((0, 0, 0), (side, side, 0.3)))
+        b.add_air()
+        return b.build(device).limits.wall
+    closed = wall_limit((False, False, False), 0.3)  # h = 0.1 m: 3 faces
+    assert wall_limit((True, True, False), 0.3) == pytest.approx(3 * closed)  # z walls only: 1 face
+    assert wall_limit((False, False, False), 0.15) == pytest.approx(3 / 5 * closed)  # x, y under 2 h: 2 + 2 + 1
+
+
 def test_surface_flux_transfer_bounds_the_step_and_keeps_the_maximum_principle(device):
     """The surface-flux model's ambient transfer is explicit too: dt <= cfl * 2 dx rho c / (6 (h_jet + h_amb) F).
     Ice at -5 C in a -20 C room at h_amb = 1e5, F = 1e4, 5 cm spacing must cool toward -20 C and no further;
