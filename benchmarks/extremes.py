@@ -22,6 +22,7 @@ import numpy as np
 
 import icecarve_env  # noqa: F401
 import sim
+from sim.scenes import warm_bath_block
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -132,15 +133,7 @@ def sim_case(device, preset, steps, **cfg):
 
 def melt_all_case(device) -> dict:
     """The full model with every ice particle melted: a block standing in a 60 C water bath under hot air."""
-    c = sim.SimConfig.preset("paper", thermal_factor=1.0e4)
-    dx = c.spacing
-    L = 6 * dx
-    b = sim.SceneBuilder(c, ((0, 0, 0), (L, L, L)))
-    b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-1.0)
-    b.add_box("water", (0, 0, 0), (L, L, 2 * dx), temperature=60.0)
-    b.add_air(temperature=60.0)
-    b.add_emitter((L / 2, L / 2, 5 * dx), power=1.0)
-    s = b.build(device)
+    s = warm_bath_block(device)
     n = 0
     while (s.media() == int(sim.Material.ICE)).any() and n < 10000:
         s.step(100 * s.dt)

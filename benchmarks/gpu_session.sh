@@ -5,6 +5,7 @@
 #   bash benchmarks/gpu_session.sh part1   # CUDA tests (incl. CPU/GPU agreement, batched env), the ladder + reference
 #   bash benchmarks/gpu_session.sh part2   # gpu_throughput (vs Warp's example_sph), env_throughput N = 1..256
 #   bash benchmarks/gpu_session.sh v2      # one call (< 9.5 min): tests, throughput + neighbour variants, env, ladder
+#   bash benchmarks/gpu_session.sh v3      # CUDA tests incl. free ice, throughput, env, SPH and free-ice extremes
 #   bash benchmarks/gpu_session.sh v6a|v6b|v6c   # fused pass: tests + throughput + env | long SPH episodes | paper
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
@@ -14,7 +15,7 @@ export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # the benchmarks import sim
 gpu="$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr ' ' '-')"
 export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
-# Modes v2-v5 write under $OUT/r and pack it into $OUT/results.tgz after every stage.
+# The v modes write under $OUT/r and pack it into $OUT/results.tgz after every stage.
 R="$OUT/r"
 case "${1:-part1}" in v*) mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/" ;; esac
 pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
@@ -48,31 +49,6 @@ v6c)  # the paper level's long episode, as far as one call goes (~9.5 min)
   timeout 560 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --sph-steps 1000 --max-seconds 500 --only "paper: 4 worlds" > "$R/extremes_paper.log" 2>&1; pack extremes_paper
   grep -h -E "stable|FAILED|refused" "$R"/*.log | head -20
-  exit 0
-  ;;
-v5)  # the CUDA rigid-body tests and the default-config throughput only (~2 min)
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 75 python3 -m pytest -q -s -p no:cacheprovider \
-    tests/test_rigid.py tests/test_sph_basics.py > "$R/gpu_tests.log" 2>&1
-  tail -n 3 "$R/gpu_tests.log"; pack tests
-  timeout 45 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 262144 1048576 --pass-substeps 0 > "$R/gpu_throughput.log" 2>&1; pack throughput
-  grep -h -E "PASS|FAIL|passed|failed" "$R"/*.log "$R"/*.md | head -20
-  exit 0
-  ;;
-v4)  # v3 cut to ~4 min of device time
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 80 python3 -m pytest -q -s -p no:cacheprovider \
-    tests/test_rigid.py tests/test_sph_basics.py \
-    tests/test_extremes.py::test_random_actions_with_free_rigid_ice_stay_finite > "$R/gpu_tests.log" 2>&1
-  tail -n 3 "$R/gpu_tests.log"; pack tests
-  timeout 50 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 262144 1048576 --pass-substeps 0 > "$R/gpu_throughput.log" 2>&1; pack throughput
-  timeout 25 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --presets surface_flux --n-envs 256 --steps 30 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack env
-  timeout 80 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --sph-steps 300 --only "sph_air: 4 worlds" > "$R/extremes_sph.log" 2>&1; pack extremes_sph_air
-  timeout 45 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --sph-steps 50 --only "paper: free rigid ice, 4 worlds" > "$R/extremes_free.log" 2>&1; pack extremes_free
-  grep -h -E "PASS|FAIL|passed|failed|env-steps|stable|refused" "$R"/*.log "$R"/*.md | head -40
   exit 0
   ;;
 v3)  # after the rigid bodies and the CUDA skin default: CUDA tests, default-config throughput, SPH extremes

@@ -15,6 +15,7 @@ import numpy as np
 
 from .config import SimConfig
 from .materials import Material, MaterialProps, parse_material, resolve_materials
+from .types import TANK_WALL_BODY
 
 
 @dataclass
@@ -286,7 +287,7 @@ class SceneBuilder:
             x.append(lo + (walls + 0.5) * dx)
             medium.append(np.full(n, int(Material.SOLID)))
             temp.append(np.full(n, cfg.ambient_temperature))
-            body.append(np.full(n, -1))
+            body.append(np.full(n, TANK_WALL_BODY))
             fixed.append(np.zeros(n, dtype=int))
             vel.append(np.zeros((n, 3)))
             lattice.append(walls)

@@ -20,9 +20,9 @@ import warp as wp
 from .kernels import cubic_grad, viscosity_laplacian
 from .materials import Material
 from .neighbors import min_image
-from .types import FLAG_NONFINITE, LEDGER_FIXED, LEDGER_WALL
+from .types import FLAG_NONFINITE, LEDGER_FIXED, LEDGER_WALL, TANK_WALL_BODY
 
-WALL_BODY = wp.constant(-1)
+WALL_BODY = wp.constant(TANK_WALL_BODY)
 SOLID = wp.constant(int(Material.SOLID))
 L_WALL = wp.constant(LEDGER_WALL)
 L_FIXED = wp.constant(LEDGER_FIXED)

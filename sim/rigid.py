@@ -33,6 +33,7 @@ import numpy as np
 import warp as wp
 
 from .fluid import artificial_viscosity_term, pair_pressure_acceleration, viscous_acceleration
+from .heat import WALL_BODY
 from .materials import Material
 from .neighbors import min_image
 
@@ -40,7 +41,6 @@ AIR = wp.constant(int(Material.AIR))
 WATER = wp.constant(int(Material.WATER))
 ICE = wp.constant(int(Material.ICE))
 SOLID = wp.constant(int(Material.SOLID))
-TANK_WALL = wp.constant(-1)  # body id of the tank's boundary particles (SceneBuilder._wall_indices)
 
 #: contact spring: omega_c dt_max = this (explicit spring integration is stable for omega dt < 2; a body resting
 #: on its bottom layer then sinks (n_layers g / omega_c^2) into it, 0.3 % of a spacing for a 10-layer block)
@@ -143,7 +143,7 @@ def rigid_particle_forces(
             continue
         mj = medium[j]
         if mj == SOLID:
-            if body[j] != TANK_WALL:
+            if body[j] != WALL_BODY:
                 a += contact_acceleration(d, vi - wall_velocity[j], d0, omega, zeta, mu)
             continue
         if mj == ICE:

@@ -201,6 +201,21 @@ def coldest_air_height(sim: Simulation, share: float = 0.1) -> tuple[float, floa
     return float(z[order].mean()), float(t[order].mean())
 
 
+def warm_bath_block(device: str | None = None, thermal_factor: float = 1.0e4) -> Simulation:
+    """Not a figure: the smallest all-media scene in which every ice particle melts (the "all ice melted" extreme
+    of tests/test_extremes.py and benchmarks/extremes.py at the full model). A 2 x 2 x 2-particle block stands in
+    a 60 C water bath two spacings deep, under 60 C air and a full-power emitter, in a 6-spacing cubic tank."""
+    cfg = SimConfig.preset("paper", thermal_factor=thermal_factor)
+    dx = cfg.spacing
+    L = 6 * dx
+    b = SceneBuilder(cfg, ((0, 0, 0), (L, L, L)))
+    b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-1.0)
+    b.add_box("water", (0, 0, 0), (L, L, 2 * dx), temperature=60.0)
+    b.add_air(temperature=60.0)
+    b.add_emitter((L / 2, L / 2, 5 * dx), power=1.0)
+    return b.build(device)
+
+
 def _meta(name: str, size: str, seed: int, sim: Simulation, tank, **extra) -> dict:
     x0 = sim.positions()
     meta = dict(name=name, figure=SCENES[name].figure if name in SCENES else "", size=size, seed=int(seed),

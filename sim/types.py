@@ -15,6 +15,9 @@ from .config import SimConfig
 from .materials import Material, MaterialProps
 
 # Sticky error flags, one int32 slot each in State.error_flags (set on the device, read once per step).
+#: particle_body of the tank-wall particles the builder adds (boxes get their index, 0, 1, ...)
+TANK_WALL_BODY = -1
+
 FLAG_NONFINITE = 0
 FLAG_RUNAWAY = 1
 FLAG_NEIGHBOR_OVERFLOW = 2
@@ -53,7 +56,7 @@ class Model:
     particle_wall_velocity: wp.array = None
     #: Akinci et al. 2012 boundary volume V_b of static solid particles [m^3] (0 for others); fluid kernels only
     particle_boundary_volume: wp.array = None
-    #: id of the body a particle was built in (box index); -1 for tank walls
+    #: id of the body a particle was built in (box index); TANK_WALL_BODY (-1) for tank walls
     particle_body: wp.array = None
     #: world (scene) index; reductions and neighbour search are per world
     particle_world: wp.array = None

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 import icecarve_env  # noqa: F401
 import sim
 from sim.config import CFL_MAX, SPACING_RANGE
+from sim.scenes import warm_bath_block
 
 
 def _assert_sane(env_or_sim):
@@ -117,15 +118,7 @@ def test_spacing_and_cfl_extremes_sph(device, preset, spacing, cfl):
 def test_all_ice_melted_at_the_paper_level(device):
     """At the full model, ice standing in a warm water bath melts away completely: every ice particle becomes
     water, the melted mass is the block's mass, and the scene stays finite, in the tank and balanced."""
-    cfg = sim.SimConfig.preset("paper", thermal_factor=1.0e4)
-    dx = cfg.spacing
-    L = 6 * dx
-    b = sim.SceneBuilder(cfg, ((0, 0, 0), (L, L, L)))
-    b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-1.0)
-    b.add_box("water", (0, 0, 0), (L, L, 2 * dx), temperature=60.0)
-    b.add_air(temperature=60.0)
-    b.add_emitter((L / 2, L / 2, 5 * dx), power=1.0)
-    s = b.build(device)
+    s = warm_bath_block(device)
     ice = s.media() == int(sim.Material.ICE)
     ice_mass = float(s.model.particle_mass.numpy()[ice].sum())
     liquid_mass0 = float(s.model.particle_mass.numpy()[ice | (s.media() == int(sim.Material.WATER))].sum())
