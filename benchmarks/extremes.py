@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as dt
+import json
 import os
 import time
 import traceback
@@ -74,12 +75,15 @@ def random_actions(rng, n):
     return rng.uniform(-1, 1, n).astype(np.float32)
 
 
-def vector_case(device, preset: str, steps: int, max_seconds: float | None = None, worlds: int = 4, **kw) -> dict:
+def vector_case(device, preset: str, steps: int, max_seconds: float | None = None, worlds: int = 4,
+                checkpoint: Path | None = None, **kw) -> dict:
     """An SPH level on a small block as the worlds of one batched env: full power still, full power sweeping, then
     random-action sequences (4 worlds: two). Every world must stay finite, in the tank and balanced.
 
     ``max_seconds`` stops the episode early (a device call has a time limit); the row then records how many of
-    the steps were run."""
+    the steps were run. With ``checkpoint`` (an .npz path) a run cut short saves the env's snapshot, the action
+    generator and the step count there, and the next run of the case goes on from it (the same episode, as if
+    it had not stopped: tests/test_api.py checks that a restored simulation continues exactly)."""
     from icecarve_env.vector import IceCarveVectorEnv
 
     env = IceCarveVectorEnv(worlds, preset=preset, device=device, target="O", block_size=(0.03, 0.03, 0.01),
@@ -87,9 +91,16 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     unstable = np.zeros(worlds, dtype=bool)
+    k0, wall0, resumed = 0, 0.0, 0
+    if checkpoint is not None and Path(checkpoint).exists():
+        z = np.load(checkpoint)
+        env.restore(z)
+        rng.bit_generator.state = json.loads(str(z["rng"]))
+        unstable, k0, wall0, resumed = z["unstable"].copy(), int(z["step"]), float(z["wall"]), int(z["resumed"]) + 1
+        print(f"  resumed {checkpoint} at step {k0} ({wall0:.0f} s of stepping before)", flush=True)
     t0 = time.perf_counter()
-    done = 0
-    for k in range(steps):
+    done = k0
+    for k in range(k0, steps):
         if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
             break
         a = rng.uniform(-1, 1, (worlds, 3)).astype(np.float32)
@@ -101,6 +112,11 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
             raise AssertionError("NaN in observation or reward")
         unstable |= info["unstable"]
         done = k + 1
+    wall = wall0 + time.perf_counter() - t0
+    if checkpoint is not None and done < steps:
+        Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
+        np.savez(checkpoint, **env.snapshot(), rng=json.dumps(rng.bit_generator.state), unstable=unstable,
+                 step=done, wall=wall, resumed=resumed)
     s = env.sim
     x = s.positions()
     lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
@@ -109,9 +125,14 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
     led = s.ledger_arrays()
     moved = np.abs(led["heat_emitter"]) + np.abs(led["heat_wall"]) + np.abs(led["heat_ambient"])
     bal = max(relative_balance(abs(e), m) for e, m in zip(led["balance_error"], moved, strict=True))
-    return dict(steps=done if done == steps else f"{done} of {steps} (time limit {max_seconds:.0f} s)",
-                finite_in_tank=ok, balance=bal, score=float("nan"),
-                melted_g=1000 * float(np.maximum(led["melted_mass"], led["drained_mass"]).max()))
+    elif checkpoint is not None and Path(checkpoint).exists():
+        Path(checkpoint).unlink()  # finished: a rerun starts the episode afresh
+    cut = "" if done == steps else f" of {steps}"
+    calls = f" in {resumed + 1} runs ({wall:.0f} s of stepping)" if resumed else ""
+    limit = "" if done == steps else f" (time limit {max_seconds:.0f} s" + (
+        ", checkpoint saved)" if checkpoint is not None else ")")
+    return dict(steps=f"{done}{cut} steps{calls}{limit}" if cut or calls else done, finite_in_tank=ok, balance=bal,
+                score=float("nan"), melted_g=1000 * float(np.maximum(led["melted_mass"], led["drained_mass"]).max()))
 
 
 def sim_case(device, preset, steps, **cfg):
@@ -177,6 +198,9 @@ def main() -> None:
                     help="env steps of the batched SPH-level cases (3 cm block; 1000 needs a GPU)")
     ap.add_argument("--max-seconds", type=float, default=None,
                     help="wall-clock budget of each 4-world SPH case; a row cut short says how many steps it ran")
+    ap.add_argument("--checkpoint-dir", default=None,
+                    help="long batched cases cut by --max-seconds save a checkpoint here and resume from it when run "
+                         "again (across device calls)")
     ap.add_argument("--import-results", metavar="DIR", default=None,
                     help="run nothing: merge the extremes.csv a run elsewhere (a GPU) wrote into DIR into --out")
     ap.add_argument("--only", nargs="*", default=None, help="run only cases whose name contains one of these")
@@ -189,6 +213,11 @@ def main() -> None:
             write_results(results, list(csv.DictReader(f)))
         return
     n = args.steps
+
+    def ckpt(level: str, worlds: int) -> Path | None:
+        return (Path(args.checkpoint_dir) / f"{level}_{worlds}worlds_{args.sph_steps}steps.npz"
+                if args.checkpoint_dir else None)
+
     cases = {
         f"full power, 2 emitters, {n} steps": lambda: episode(n, args.device, full_power, n_emitters=2, target="A"),
         f"emitters touching the ice (2 mm), {n} steps": lambda: episode(n, args.device, full_power,
@@ -219,12 +248,13 @@ def main() -> None:
         "paper preset at cfl 0.5, 2000 substeps": lambda: sim_case(args.device, "paper", 2000, cfl=0.5,
                                                                    thermal_factor=100.0),
         **{f"{lv}: 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":
-           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds))
-           for lv in ("sph_air", "sph_air_convection", "paper")},
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, checkpoint=ckpt(lv, 4)))
+           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
         # one world (full power held still) for a long episode where four would take too long (a CPU)
         **{f"{lv}: 1 world (full power still), {args.sph_steps} steps":
-           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, worlds=1))
-           for lv in ("sph_air", "sph_air_convection", "paper")},
+           (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, worlds=1,
+                                      checkpoint=ckpt(lv, 1)))
+           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
         **{f"{lv}: emitters touching the ice (2 mm), 4 worlds, {args.sph_steps} steps":
            (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, emitter_height=0.002))
            for lv in ("sph_air", "sph_air_convection", "paper")},
@@ -250,7 +280,8 @@ def main() -> None:
         try:
             r = fn()
             outcome = "stable" if r["finite_in_tank"] and r["balance"] < 1e-3 else "FAILED"
-            detail = (f"{r['steps']} steps, energy closed to {r['balance']:.1e}, melted {r['melted_g']:.2f} g"
+            steps = r["steps"] if isinstance(r["steps"], str) else f"{r['steps']} steps"
+            detail = (f"{steps}, energy closed to {r['balance']:.1e}, melted {r['melted_g']:.2f} g"
                       + (f", score {r['score']:.2f}" if np.isfinite(r["score"]) else ""))
         except ValueError as exc:
             outcome, detail = "refused", str(exc).split(";")[0][:110]

@@ -7,6 +7,8 @@
 #   bash benchmarks/gpu_session.sh v2      # one call (< 9.5 min): tests, throughput + neighbour variants, env, ladder
 #   bash benchmarks/gpu_session.sh v3      # CUDA tests incl. free ice, throughput, env, SPH and free-ice extremes
 #   bash benchmarks/gpu_session.sh v6a|v6b|v6c   # fused pass: tests + throughput + env | long SPH episodes | paper
+#   bash benchmarks/gpu_session.sh v7      # split neighbour loops: CUDA tests, lanes sweep by size, env rates
+#   bash benchmarks/gpu_session.sh long LEVEL WORLDS [SECONDS]   # a 1000-step episode, resumable across calls
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -33,6 +35,35 @@ v6a)  # the fused density+heat pass: CUDA tests, default-config throughput vs th
     --presets surface_flux paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$R/env_throughput.log" 2>&1
   pack env
   grep -h -E "PASS|FAIL|passed|failed|env-steps" "$R"/*.log "$R"/*.md | head -40
+  exit 0
+  ;;
+v7)  # neighbour loops split over lanes: CUDA tests, graph-replay substep time by lanes and size, env (~8 min)
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_sph_basics.py tests/test_agreement.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  for L in 1 32 8 16 64; do
+    case $L in 1|32) sizes="4000 23000 65536 262144 1048576" ;; *) sizes="4000 23000 65536" ;; esac
+    timeout 80 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
+      --particles $sizes --skip-example --pass-substeps 0 --lanes $L >> "$R/gpu_lanes.log" 2>&1; pack "lanes $L"
+  done
+  # per-pass times at the env's paper-tank size with the default (automatic) lanes
+  timeout 40 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/small" \
+    --particles 23000 --skip-example > "$R/gpu_throughput_small.log" 2>&1; pack small
+  timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$R/env_throughput.log" 2>&1
+  pack env
+  grep -h -E "passed|failed|ms/substep|env-steps" "$R"/*.log | head -60
+  exit 0
+  ;;
+long)  # one 1000-env-step episode of LEVEL as WORLDS batched worlds, for SECONDS (default 520) of stepping; a cut
+  # run leaves its checkpoint in $R/ckpt (results.tgz): put it back under benchmarks/results/ckpt (git-ignored), the
+  # next call carries it and goes on
+  mkdir -p "$R/ckpt"; cp benchmarks/results/ckpt/*.npz "$R/ckpt/" 2>/dev/null
+  case "$3" in 1) which="$2: 1 world" ;; *) which="$2: 4 worlds" ;; esac
+  timeout $(( ${4:-520} + 60 )) python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
+    --out "$R" --sph-steps 1000 --max-seconds "${4:-520}" --checkpoint-dir "$R/ckpt" --only "$which" \
+    > "$R/extremes_long.log" 2>&1; pack "long $2 $3"
+  grep -h -E "resumed|stable|FAILED|refused" "$R"/*.log | head -20
   exit 0
   ;;
 v6b)  # long (1000 env-step) episodes of the SPH levels as 4 batched worlds, each within a wall budget (~9 min)

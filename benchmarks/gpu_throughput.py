@@ -161,7 +161,7 @@ def _lattice_total(a: int) -> int:
     return (a + 4) ** 2 * (nz + 4)
 
 
-def build_icecarve(target: int, device: str, preset: str, skin: float | None = None):
+def build_icecarve(target: int, device: str, preset: str, skin: float | None = None, lanes: int | None = None):
     """The all-media scene with about ``target`` particles (walls included); returns (sim, description)."""
     a0 = max(3, round((target / TANK_ASPECT) ** (1 / 3)))
     a = min(range(max(3, a0 - 12), a0 + 12), key=lambda a: abs(_lattice_total(a) - target))
@@ -171,7 +171,7 @@ def build_icecarve(target: int, device: str, preset: str, skin: float | None = N
     dx = min(max(TANK_SIDE / a, lo_dx * 1.0001), hi_dx * 0.9999)
     side = a * dx
     height = side * TANK_ASPECT
-    cfg = sim.SimConfig.preset(preset, spacing=dx, neighbor_skin=skin)
+    cfg = sim.SimConfig.preset(preset, spacing=dx, neighbor_skin=skin, neighbor_lanes=lanes)
     b = sim.SceneBuilder(cfg, tank=((0.0, 0.0, 0.0), (side, side, height)))
     ice_top = 0.6 * height
     # Ice at 0 C sits in the melting band, so the phase-change pass converts ice to water from the start.
@@ -186,7 +186,7 @@ def build_icecarve(target: int, device: str, preset: str, skin: float | None = N
     media = np.bincount(s.media(), minlength=4)
     desc = (f"{s.n_particles} particles (air {media[0]}, water {media[1]}, ice {media[2]}, walls {media[3]}), "
             f"spacing {1000 * dx:.3f} mm, tank {1000 * side:.1f} x {1000 * side:.1f} x {1000 * height:.1f} mm, "
-            f"dt {s.dt:.3g} s")
+            f"dt {s.dt:.3g} s, {s.neighbor_lanes} lane(s) per particle in the fluid passes")
     return s, desc
 
 
@@ -207,7 +207,7 @@ def icecarve_neighbors(s) -> float:
 def measure_icecarve(target: int, args, cuda: bool) -> tuple[dict, dict, list[str]]:
     """Returns (row values, passes, notes)."""
     t0 = time.perf_counter()
-    s, desc = build_icecarve(target, args.device, args.preset, args.skin)
+    s, desc = build_icecarve(target, args.device, args.preset, args.skin, args.lanes)
     if args.sort_interval:
         s.sort_interval = args.sort_interval  # reorder the arrays by cell every N substeps
     build_s = time.perf_counter() - t0
@@ -462,9 +462,11 @@ def _nearest(rows: list[dict], impl: str, machine: str, target: int) -> dict | N
 
 
 def icecarve_label(args) -> str:
-    """'icecarve' for the defaults, else e.g. 'icecarve_skin0.2_sort16' (the variant's own rows)."""
+    """'icecarve' for the defaults, else e.g. 'icecarve_skin0.2_sort16' or 'icecarve_lanes32' (the variant's own
+    rows)."""
     return ("icecarve" + (f"_skin{args.skin:g}" if args.skin is not None else "")
-            + (f"_sort{args.sort_interval}" if args.sort_interval else ""))
+            + (f"_sort{args.sort_interval}" if args.sort_interval else "")
+            + (f"_lanes{args.lanes}" if args.lanes is not None else ""))
 
 
 def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine: str, notes: list[str],
@@ -481,7 +483,8 @@ def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine:
         md.append(f"| {r['implementation']} | {r['particles']} | {r['mean_neighbors']} | {r['machine']} | "
                   f"{r['ms_per_substep']} | {1e3 / ms:.1f} | {float(r['particle_steps_per_s']):.4g} | {r['date']} |")
     md += ["", "## Targets", "", "Per icecarve variant ('icecarve' = the defaults of the commit that wrote the row; "
-           "'_skinS' = SimConfig.neighbor_skin S, '_sortN' = Simulation.sort_interval N).", ""]
+           "'_skinS' = SimConfig.neighbor_skin S, '_sortN' = Simulation.sort_interval N, "
+           "'_lanesL' = SimConfig.neighbor_lanes L).", ""]
     for m, impl in sorted({(r["machine"], r["implementation"]) for r in rows
                            if r["implementation"].startswith("icecarve")}):
         ice, ex_ = _nearest(rows, impl, m, RATIO_SIZE), _nearest(rows, "warp_example", m, RATIO_SIZE)
@@ -578,6 +581,9 @@ def main() -> None:
     ap.add_argument("--skin", type=float, default=None,
                     help="icecarve: Verlet skin of the neighbour list, fraction of h (SimConfig.neighbor_skin; "
                          "default: the config's, 0.1 on CUDA)")
+    ap.add_argument("--lanes", type=int, default=None,
+                    help="icecarve: threads per particle of the fluid passes (SimConfig.neighbor_lanes; default: the "
+                         "config's, by scene size on CUDA)")
     ap.add_argument("--skip-icecarve", action="store_true", help="do not run the icecarve substep")
     ap.add_argument("--import-results", nargs="+", metavar="DIR", default=None,
                     help="measure nothing: merge the CSVs a run elsewhere wrote into DIR(s) into --out, rewrite the md")

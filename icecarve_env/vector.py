@@ -188,6 +188,31 @@ class IceCarveVectorEnv(VectorEnv):
         self._last_obs = obs
         return self._copy(obs), reward.astype(np.float64), terminated, truncated, infos
 
+    #: the per-world episode bookkeeping a snapshot carries besides the simulation
+    _SNAPSHOT_FIELDS = ("_emitter_xy", "_power", "_carved", "_score", "_off", "_heat", "_melted", "_elapsed")
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """Everything that evolves during the episodes: the simulation's :meth:`sim.Simulation.snapshot` and each
+        world's emitter pose, power, carved map, score and step count, as host arrays (``np.savez`` stores them).
+        Targets and random generators are not in it: :meth:`restore` after ``reset`` with the same seed."""
+        if not self._ready:
+            raise RuntimeError("call reset() before snapshot()")
+        out = {f"sim.{k}": v for k, v in self.sim.snapshot().items()}
+        out.update({f"env.{k}": np.array(getattr(self, k)) for k in self._SNAPSHOT_FIELDS})
+        return out
+
+    def restore(self, snap: dict) -> None:
+        """Continue from a :meth:`snapshot` of an env made with the same arguments and reset with the same seed."""
+        if not self._ready:
+            raise RuntimeError("call reset() before restore()")
+        self.sim.restore({k[4:]: snap[k] for k in snap if k.startswith("sim.")})
+        for k in self._SNAPSHOT_FIELDS:
+            v = np.asarray(snap[f"env.{k}"])
+            if v.shape != np.shape(getattr(self, k)):
+                raise ValueError(f"snapshot field {k} has shape {v.shape}, this env {np.shape(getattr(self, k))}")
+            setattr(self, k, v.astype(np.asarray(getattr(self, k)).dtype))
+        self._last_obs = self._observation()
+
     def close(self, **kwargs) -> None:
         self.sim = None
 

@@ -22,6 +22,12 @@ SPACING_RANGE = (5.0e-4, 0.05)
 
 #: SimConfig.neighbor_skin when left None on a CUDA device (benchmarks/results/gpu_throughput.md)
 DEFAULT_CUDA_SKIN = 0.1
+#: Accepted SimConfig.neighbor_lanes (threads per particle in the fluid passes: one block per particle)
+NEIGHBOR_LANES = (1, 2, 4, 8, 16, 32, 64, 128)
+#: SimConfig.neighbor_lanes when left None on a CUDA device: LANES_CUDA for scenes of at most LANES_CUDA_MAX
+#: particles (all worlds), 1 above (benchmarks/results/gpu_throughput.md, "lanes")
+LANES_CUDA = 32
+LANES_CUDA_MAX = 131072
 
 @dataclass(frozen=True)
 class EmitterConfig:
@@ -87,6 +93,13 @@ class SimConfig:
             = 0.1 on CUDA devices, 0 on the CPU: measured in benchmarks/results/gpu_throughput.md, 0.1 made the
             paper-scale substep 1.22x faster on an H200 (0.2: 1.04x), while on one CPU core 0.25 was 1.2x
             slower (the passes loop over more list entries and the search is a smaller share there).
+        neighbor_lanes: threads that share one particle's neighbour loop in the fluid passes (density, pressure
+            and heat; forces), each summing every lanes-th neighbour, added up across the block at the end. Small
+            scenes on a GPU are latency-bound (a few thousand particles cannot fill the card, and each thread
+            walks its list alone), so splitting the loop gives them more threads; large scenes want 1. Same
+            physics at any value (sums in another order: float rounding only). None (default) = LANES_CUDA on
+            CUDA devices for scenes of at most LANES_CUDA_MAX particles, else 1; the CPU runs 1 unless
+            warp.config.enable_cpu_blocks is set (tests use it to check the split sums).
         ice_friction: Coulomb friction coefficient of free ice (Sec 5.3) on the tank, solids, anchored ice and
             other bodies (wet ice is slippery: 0.02-0.1 measured; sim/rigid.py).
     """
@@ -115,6 +128,7 @@ class SimConfig:
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
     neighbor_skin: float | None = None
+    neighbor_lanes: int | None = None
     ice_friction: float = 0.1
     emitter: EmitterConfig = field(default_factory=EmitterConfig)
 
@@ -145,6 +159,10 @@ class SimConfig:
         check_range("ice_friction", self.ice_friction, 0.0, 2.0)
         if self.neighbor_skin is not None:
             check_range("neighbor_skin", self.neighbor_skin, 0.0, 0.5)
+        if self.neighbor_lanes is not None and (type(self.neighbor_lanes) is not int
+                                                or self.neighbor_lanes not in NEIGHBOR_LANES):
+            raise ValueError(f"neighbor_lanes must be None (automatic) or one of {NEIGHBOR_LANES}, "
+                             f"got {self.neighbor_lanes!r}")
         if not isinstance(self.emitter, EmitterConfig):
             raise ValueError("emitter must be an EmitterConfig")
 
@@ -156,6 +174,15 @@ class SimConfig:
         if self.neighbor_skin is None:
             return DEFAULT_CUDA_SKIN if str(device).startswith("cuda") else 0.0
         return float(self.neighbor_skin)
+
+    def lanes_for(self, device: str, n_particles: int) -> int:
+        """Threads per particle of the fluid passes of a scene of ``n_particles`` on ``device`` (see
+        ``neighbor_lanes``)."""
+        if self.neighbor_lanes is not None:
+            return int(self.neighbor_lanes)
+        if str(device).startswith("cuda") and n_particles <= LANES_CUDA_MAX:
+            return LANES_CUDA
+        return 1
 
     @property
     def support_radius(self) -> float:

@@ -125,6 +125,18 @@ def rest_density(medium: int, t: float, mat_rest_density: wp.array[float], conve
     return rho0
 
 
+@wp.func
+def lane_sum(x: float):
+    """Sum of ``x`` over the threads of a block: the lanes that shared one particle's neighbour loop."""
+    return wp.tile_sum(wp.tile(x))[0]
+
+
+@wp.func
+def lane_sum_vec3(x: wp.vec3):
+    """:func:`lane_sum` of a vector."""
+    return wp.tile_sum(wp.tile(x, preserve_type=True))[0]
+
+
 @wp.kernel
 def compute_boundary_volume(
     # Model:
@@ -184,6 +196,7 @@ def density_pressure_heat(
     dt: float,
     nbr_count: wp.array[wp.int32],
     nbr_index: wp.array2d[wp.int32],
+    lanes: int,
     # State in:
     x: wp.array[wp.vec3],
     temperature: wp.array[float],
@@ -207,8 +220,11 @@ def density_pressure_heat(
     heat reads temperatures and particle volumes), so fusing them is exact: each result is what the two
     separate passes gave. It halves the reads of the neighbour list and of x_j, the cost of both passes.
     Writes only i's own slots (no atomics; the heat log is flushed once per step).
+
+    Launched over (particle, lane): ``lanes`` threads share one particle's neighbour loop (see
+    :func:`lane_sum`); with ``lanes`` = 1 it is the plain one-thread-per-particle loop.
     """
-    i = wp.tid()
+    i, lane = wp.tid()
     mi = medium[i]
     if active[i] == 0:
         return
@@ -221,10 +237,12 @@ def density_pressure_heat(
     vi = volume[i]
     ki = mat_conductivity[mi]
     rho0 = rest_density(mi, ti, mat_rest_density, convection, theta)
-    rho = mass[i] * cubic_w(0.0, h)
+    rho = float(0.0)
+    if lane == 0:  # the self term, carried by lane 0 (the plain loop's order of additions, bit for bit)
+        rho = mass[i] * cubic_w(0.0, h)
     on_interface = int(0)
     q = float(0.0)
-    for n in range(nbr_count[i]):
+    for n in range(lane, nbr_count[i], lanes):
         j = nbr_index[n, i]
         if active[j] == 0:
             continue
@@ -244,6 +262,12 @@ def density_pressure_heat(
                 rho += density_weight(mi, mass[i], mass[j]) * cubic_w(r, h)
                 if mj != mi:
                     on_interface = 1
+    if lanes > 1:
+        rho = lane_sum(rho)
+        q = lane_sum(q)
+        on_interface = wp.tile_max(wp.tile(on_interface))[0]
+        if lane != 0:
+            return
     if do_rho:
         density[i] = rho
         interface[i] = on_interface
@@ -287,15 +311,19 @@ def compute_accelerations(
     density: wp.array[float],
     pressure: wp.array[float],
     volume: wp.array[float],
+    lanes: int,
     # Out:
     accel: wp.array[wp.vec3],
 ):
     """Acceleration of fluid particles: pressure (Eq 2), viscosity (Eq 5), artificial viscosity
-    [Monaghan 1992], cohesion between water particles [Akinci 2013], gravity, buoyancy (Eq 8)."""
-    i = wp.tid()
+    [Monaghan 1992], cohesion between water particles [Akinci 2013], gravity, buoyancy (Eq 8).
+
+    Launched over (particle, lane) like :func:`density_pressure_heat`."""
+    i, lane = wp.tid()
     mi = medium[i]
-    accel[i] = wp.vec3(0.0)
     if active[i] == 0 or (mi != WATER and mi != AIR):
+        if lane == 0:
+            accel[i] = wp.vec3(0.0)
         return
     xi = x[i]
     vi = v[i]
@@ -305,8 +333,10 @@ def compute_accelerations(
     mu_i = mat_viscosity[mi]
     rho0_i = rest_density(mi, temperature[i], mat_rest_density, convection, theta)
     c_i = wp.sqrt(mat_stiffness[mi])
-    a = gravity
-    for n in range(nbr_count[i]):
+    a = wp.vec3(0.0)
+    if lane == 0:
+        a = gravity
+    for n in range(lane, nbr_count[i], lanes):
         j = nbr_index[n, i]
         d = min_image(xi - x[j], length, periodic)
         r = wp.length(d)
@@ -339,6 +369,10 @@ def compute_accelerations(
                 a -= d * (gamma * kij * m_j * cohesion_c(r, h) / r)
         if art_visc > 0.0:
             a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, c_j, rho_i, rho_j, m_j)
+    if lanes > 1:
+        a = lane_sum_vec3(a)
+        if lane != 0:
+            return
     if mi == AIR and convection != 0:
         a += wp.vec3(0.0, 0.0, buoyancy_acceleration(temperature[i], t_amb, t_max, sigma))
     accel[i] = a

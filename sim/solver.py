@@ -8,6 +8,7 @@ host round trip; error flags set on the device are read once per :meth:`Simulati
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -192,6 +193,11 @@ class Simulation:
         # Lists hold pairs within h (1 + skin); only scenes that move use a skin (static lists never go stale).
         #: the neighbour skin in use, a fraction of h (SimConfig.neighbor_skin resolved for this device)
         self.neighbor_skin = cfg.skin_for(self.device)
+        #: threads per particle of the fluid passes (SimConfig.neighbor_lanes resolved for this device and size)
+        self.neighbor_lanes = cfg.lanes_for(self.device, self.n_particles)
+        if self.neighbor_lanes > 1 and not str(self.device).startswith("cuda") and not wp.config.enable_cpu_blocks:
+            raise ValueError(f"neighbor_lanes={self.neighbor_lanes} needs thread blocks of that size: on the CPU set "
+                             "warp.config.enable_cpu_blocks = True first, or use neighbor_lanes=1")
         skin = self.neighbor_skin * cfg.support_radius
         h = cfg.support_radius + skin
         origin, cell, dims, length = [], [], [], []
@@ -347,6 +353,70 @@ class Simulation:
         self.world_time[sel] = 0.0
         self._last_emitter_heat[sel] = 0.0
         self._emitter_power[sel] = 0.0
+        self._last_out = None
+
+    # Snapshots --------------------------------------------------------------------------------------
+    #: model arrays that Simulation.sort_interval permutes with the state (saved only once particles are reordered)
+    _PERMUTED_MODEL = ("particle_mass", "particle_heat_capacity_lo", "particle_heat_capacity_hi", "particle_latent",
+                       "particle_fixed", "particle_fixed_enthalpy", "particle_wall_velocity", "particle_body",
+                       "particle_world", "particle_boundary_volume")
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The whole simulation state as host arrays: every State array (positions, velocities, enthalpies,
+        ledger, error flags, ...), the clocks and the emitters' poses and powers. :meth:`restore` puts it back
+        into this simulation or another built from the same scene and config; ``np.savez`` stores it, so a long
+        run can stop and go on later (benchmarks/extremes.py does this across device calls).
+
+        Free rigid ice is not covered (its bodies keep host-side bookkeeping): such scenes raise ValueError.
+        """
+        if self.rigid is not None:
+            raise ValueError("snapshot() does not cover free rigid ice (SimConfig free ice bodies); "
+                             "build the scene without free ice to checkpoint it")
+        self._flush_heat_log()
+        out = {f"state.{f.name}": getattr(self.state, f.name).numpy().copy() for f in dataclasses.fields(self.state)
+               if isinstance(getattr(self.state, f.name), wp.array)}
+        if self._perm is not None:  # particles were reordered by cell: the model's per-particle arrays moved too
+            out.update({f"model.{k}": getattr(self.model, k).numpy().copy() for k in self._PERMUTED_MODEL})
+            out["perm"] = self._perm.numpy().copy()
+        out.update(time=np.float64(self.time), world_time=self.world_time.copy(),
+                   n_substeps=np.int64(self.n_substeps), last_emitter_heat=self._last_emitter_heat.copy(),
+                   emitter_power=self._emitter_power.copy(), emit_pos=self._emit_pos.copy(),
+                   emit_dir=self._emit_dir.copy(), emit_pow=self._emit_pow.copy(),
+                   n_particles=np.int64(self.n_particles), n_worlds=np.int64(self.n_worlds))
+        return out
+
+    def restore(self, snap: dict) -> None:
+        """Load a :meth:`snapshot` (a dict, or the ``np.load`` of its ``np.savez`` file) into this simulation.
+
+        Raises ValueError if it was taken from a scene of another size or is missing arrays."""
+        if self.rigid is not None:
+            raise ValueError("restore() does not cover free rigid ice; build the scene without free ice")
+        n, w = int(snap.get("n_particles", -1)), int(snap.get("n_worlds", -1))
+        if (n, w) != (self.n_particles, self.n_worlds):
+            raise ValueError(f"snapshot of {n} particles in {w} worlds does not fit this simulation "
+                             f"({self.n_particles} particles in {self.n_worlds} worlds)")
+        if "perm" in snap and self._perm is None:
+            raise ValueError("snapshot of a reordered scene: set sort_interval on this simulation first")
+        for f in dataclasses.fields(self.state):
+            arr = getattr(self.state, f.name)
+            if isinstance(arr, wp.array):
+                if f"state.{f.name}" not in snap:
+                    raise ValueError(f"snapshot has no array {f.name!r}")
+                arr.assign(np.asarray(snap[f"state.{f.name}"]))
+        if "perm" in snap:
+            for k in self._PERMUTED_MODEL:
+                getattr(self.model, k).assign(np.asarray(snap[f"model.{k}"]))
+            self._perm.assign(np.asarray(snap["perm"]))
+        self.time = float(snap["time"])
+        self.world_time[:] = snap["world_time"]
+        self.n_substeps = int(snap["n_substeps"])
+        self._last_emitter_heat[:] = snap["last_emitter_heat"]
+        self._emitter_power[:] = snap["emitter_power"]
+        self._emit_pos[:], self._emit_dir[:], self._emit_pow[:] = snap["emit_pos"], snap["emit_dir"], snap["emit_pow"]
+        self._control_dirty = True
+        if self.config.fluid_dynamics:  # the list (and its skin reference positions) of the restored positions
+            self.grid.build(self.model.particle_world, self.state.particle_x, self.state.particle_active,
+                            self.state.error_flags, FLAG_NEIGHBOR_OVERFLOW)
         self._last_out = None
 
     # Validation helpers -------------------------------------------------------------------------
@@ -666,16 +736,7 @@ class Simulation:
         heat_form = 0 if cfg.heat_form == "gradient" else 1
         if cfg.fluid_dynamics:
             stages += ["density_pressure", "conduct_heat"]
-            wp.launch(fluid.density_pressure_heat, n,
-                      inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity,
-                              m.particle_body, m.particle_world, m.particle_fixed, m.particle_fixed_enthalpy,
-                              m.particle_boundary_volume, int(cfg.convection), cfg.convection_theta,
-                              int(cfg.interface_pressure), h, heat_form, cfg.heat_support_radius,
-                              cfg.wall_heat_transfer, cfg.ambient_temperature, self._tank_lo, self._tank_hi,
-                              self._length, self._periodic, dt, g.count, g.index, s.particle_x,
-                              s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
-                      outputs=[s.particle_density, s.particle_pressure, s.particle_interface, s.particle_enthalpy,
-                               s.particle_heat_log, s.error_flags], device=dev)
+            self._density_heat_pass(dt, self.neighbor_lanes)
         else:
             stages.append("conduct_heat")
             wp.launch(heat.conduct_heat, n,
@@ -713,15 +774,7 @@ class Simulation:
         # 6. Forces and leap-frog motion of water and air (Eq 2, 5, 8).
         if cfg.fluid_dynamics and (m.has_air or m.has_water):
             stages += ["accelerations", "integrate"]
-            wp.launch(fluid.compute_accelerations, n,
-                      inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness,
-                              m.particle_wall_velocity, self._gravity, int(cfg.convection), cfg.convection_theta,
-                              cfg.buoyancy_sigma, cfg.buoyancy_t_max, cfg.ambient_temperature,
-                              cfg.artificial_viscosity, cfg.surface_tension, h, self._length, self._periodic,
-                              g.count, g.index, s.particle_x, s.particle_v, s.particle_temperature,
-                              s.particle_medium, s.particle_active, s.particle_density, s.particle_pressure,
-                              m.particle_boundary_volume],
-                      outputs=[self._accel], device=dev)
+            self._forces_pass(self.neighbor_lanes)
             wp.launch(integrate.integrate_leapfrog, n,
                       inputs=[self._tank_lo, self._tank_hi, self._periodic, 0.25 * cfg.spacing,
                               self.limits.max_speed, dt, m.particle_world, self._accel, s.particle_medium,
@@ -733,6 +786,41 @@ class Simulation:
             self._rigid_substep(dt)
         #: the stages the last substep launched (a scene launches only what it needs; tests check it)
         self.last_stages = tuple(stages)
+
+    def _density_heat_pass(self, dt: float, lanes: int) -> None:
+        """Density, pressure and heat transfer of a fluid scene in one neighbour pass (sim/fluid.py), with
+        ``lanes`` threads per particle (one block per particle when the loop is split: its sums are block
+        reductions)."""
+        cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
+        n, h = m.n_particles, cfg.support_radius
+        heat_form = 0 if cfg.heat_form == "gradient" else 1
+        block = lanes if lanes > 1 else 256
+        wp.launch(fluid.density_pressure_heat, (n, lanes), block_dim=block,
+                  inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity,
+                          m.particle_body, m.particle_world, m.particle_fixed, m.particle_fixed_enthalpy,
+                          m.particle_boundary_volume, int(cfg.convection), cfg.convection_theta,
+                          int(cfg.interface_pressure), h, heat_form, cfg.heat_support_radius,
+                          cfg.wall_heat_transfer, cfg.ambient_temperature, self._tank_lo, self._tank_hi,
+                          self._length, self._periodic, dt, g.count, g.index, lanes, s.particle_x,
+                          s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
+                  outputs=[s.particle_density, s.particle_pressure, s.particle_interface, s.particle_enthalpy,
+                           s.particle_heat_log, s.error_flags], device=dev)
+
+    def _forces_pass(self, lanes: int) -> None:
+        """Accelerations of water and air (sim/fluid.py compute_accelerations) into ``_accel``, ``lanes`` threads
+        per particle like :meth:`_density_heat_pass`."""
+        cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
+        n, h = m.n_particles, cfg.support_radius
+        block = lanes if lanes > 1 else 256
+        wp.launch(fluid.compute_accelerations, (n, lanes), block_dim=block,
+                  inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness,
+                          m.particle_wall_velocity, self._gravity, int(cfg.convection), cfg.convection_theta,
+                          cfg.buoyancy_sigma, cfg.buoyancy_t_max, cfg.ambient_temperature,
+                          cfg.artificial_viscosity, cfg.surface_tension, h, self._length, self._periodic,
+                          g.count, g.index, s.particle_x, s.particle_v, s.particle_temperature,
+                          s.particle_medium, s.particle_active, s.particle_density, s.particle_pressure,
+                          m.particle_boundary_volume, lanes],
+                  outputs=[self._accel], device=dev)
 
     def _rigid_substep(self, dt: float) -> None:
         cfg, m, s, g, rb, dev = self.config, self.model, self.state, self.grid, self.rigid, self.device

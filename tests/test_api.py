@@ -136,3 +136,32 @@ def test_reset_restores_the_built_state(device):
     s.step(1.0)
     np.testing.assert_array_equal(s.depth_map(), d1)
     assert s.energy_ledger()["heat_emitter"] == led1["heat_emitter"]
+
+
+def test_snapshot_restore_continues_the_run_exactly(device, tmp_path):
+    """A snapshot saved with np.savez and restored into a freshly built simulation of the same scene continues
+    the run as if it had never stopped: state, ledger and depth map equal to the uninterrupted run's (SPH air
+    and melt water with convection, an emitter moved mid-run). Scenes of another size are refused."""
+    s = _carving_scene(device, "paper", thermal_factor=200.0, spacing=0.0025)
+    s.step(5 * s.dt)
+    s.set_emitter(0, position=(0.02, 0.025, 0.035), power=0.7)
+    s.step(3 * s.dt)
+    np.savez(tmp_path / "ckpt.npz", **s.snapshot())
+    s.step(6 * s.dt)
+    s.set_emitter(0, power=1.0)
+    s.step(6 * s.dt)
+    s2 = _carving_scene(device, "paper", thermal_factor=200.0, spacing=0.0025)
+    s2.restore(np.load(tmp_path / "ckpt.npz"))
+    assert s2.time == pytest.approx(8 * s.dt) and s2.emitter_state()["power"][0] == pytest.approx(0.7)
+    s2.step(6 * s2.dt)
+    s2.set_emitter(0, power=1.0)
+    s2.step(6 * s2.dt)
+    tol = 0 if device == "cpu" else 1e-4  # the GPU's float sums are not ordered: rounding only
+    np.testing.assert_allclose(s2.positions(), s.positions(), rtol=0, atol=tol * 0.05)
+    np.testing.assert_allclose(s2.temperatures(), s.temperatures(), rtol=tol, atol=tol)
+    np.testing.assert_allclose(s2.depth_map(), s.depth_map(), rtol=tol, atol=tol * 1e-3)
+    for k, v in s.energy_ledger().items():
+        assert s2.energy_ledger()[k] == pytest.approx(v, rel=tol + 1e-12, abs=1e-12), k
+    small = _carving_scene(device, "paper", thermal_factor=200.0)
+    with pytest.raises(ValueError, match="does not fit this simulation"):
+        small.restore(s.snapshot())

@@ -153,3 +153,77 @@ def test_neighbor_skin_default_and_errors():
     for bad in (-0.1, 0.6, float("nan"), "0.1"):
         with pytest.raises(ValueError, match="neighbor_skin"):
             sim.SimConfig(neighbor_skin=bad)
+
+
+def test_neighbor_lanes_default_and_errors():
+    """None means LANES_CUDA lanes for small CUDA scenes, 1 for large ones and on the CPU; bad values name the
+    field; more than one lane on the CPU needs Warp's CPU thread blocks and says so."""
+    from sim.config import LANES_CUDA, LANES_CUDA_MAX
+
+    cfg = sim.SimConfig()
+    assert cfg.lanes_for("cuda:0", 4000) == LANES_CUDA and cfg.lanes_for("cuda:0", LANES_CUDA_MAX + 1) == 1
+    assert cfg.lanes_for("cpu", 4000) == 1 and sim.SimConfig(neighbor_lanes=8).lanes_for("cuda:0", 10**7) == 8
+    for bad in (0, 3, 256, True, 2.0, "32"):
+        with pytest.raises(ValueError, match="neighbor_lanes"):
+            sim.SimConfig(neighbor_lanes=bad)
+    if not wp.config.enable_cpu_blocks:
+        b = sim.SceneBuilder(sim.SimConfig(neighbor_lanes=4), ((0, 0, 0), (0.03, 0.03, 0.03)))
+        b.add_box("water", (0, 0, 0), (0.03, 0.03, 0.01), temperature=20.0)
+        with pytest.raises(ValueError, match="neighbor_lanes=4 needs thread blocks.*enable_cpu_blocks"):
+            b.build("cpu")
+
+
+@pytest.mark.parametrize("lanes", [8, 32])
+def test_split_neighbour_loops_match_the_plain_loop(device, lanes):
+    """The fluid passes with each particle's neighbour loop split over ``lanes`` threads (block sums) give the
+    plain loop's density, pressure, interface flags, enthalpy and accelerations to float32 rounding, in an
+    all-media scene (ice, melt water, air, walls; an emitter has been blowing for 3 substeps). On the CPU this
+    runs Warp's cooperative CPU blocks, so CI checks the reductions the GPU uses."""
+
+    cfg = sim.SimConfig.preset("paper", neighbor_lanes=1)
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.035, 0.035, 0.035)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.025, 0.025, 0.015), temperature=-0.2)
+    b.add_box("water", (0.0, 0.0, 0.0), (0.035, 0.01, 0.005), temperature=2.0)
+    b.add_air(temperature=30.0)
+    b.add_emitter((0.0175, 0.0175, 0.028), power=1.0)
+    s = b.build(device, use_graph=False)
+    for _ in range(3):
+        s.step(s.dt)
+    st = s.state
+    fields = ("particle_density", "particle_pressure", "particle_interface", "particle_enthalpy",
+              "particle_heat_log")
+    before = {f: getattr(st, f).numpy().copy() for f in fields}
+
+    def run(k: int) -> dict[str, np.ndarray]:
+        for f in fields:
+            getattr(st, f).assign(before[f])
+        s._density_heat_pass(s.dt, k)
+        s._forces_pass(k)
+        out = {f: getattr(st, f).numpy().copy() for f in fields}
+        out["accel"] = s._accel.numpy().copy()
+        return out
+
+    plain = run(1)
+    old = wp.config.enable_cpu_blocks
+    wp.config.enable_cpu_blocks = True
+    try:
+        split = run(lanes)
+    finally:
+        wp.config.enable_cpu_blocks = old
+    assert (split["particle_interface"] == plain["particle_interface"]).all()
+    assert plain["particle_interface"].any() and not plain["particle_interface"].all()
+    # a bug (a lane's share lost or counted twice) is an O(1) error; rounding is ~1e-6 of the density and, as
+    # opposing pressure and wall terms cancel in the acceleration, ~1e-5 of its largest value (2e-5 measured)
+    for f, tol in (("particle_density", 1e-5), ("accel", 1e-4)):
+        scale = np.abs(plain[f]).max()
+        assert scale > 0 and np.abs(split[f] - plain[f]).max() <= tol * scale, f
+    # p = k (rho - rho0) cancels: its rounding is k times the density's
+    k = s.model.mat_stiffness.numpy().max()
+    dp = np.abs(split["particle_pressure"] - plain["particle_pressure"]).max()
+    assert dp <= k * 1e-5 * np.abs(plain["particle_density"]).max(), dp
+    # the enthalpy change of the pass (heat flow and wall cooling), not the enthalpy itself
+    d_plain = plain["particle_enthalpy"] - before["particle_enthalpy"]
+    d_split = split["particle_enthalpy"] - before["particle_enthalpy"]
+    assert np.abs(d_plain).max() > 0 and np.abs(d_split - d_plain).max() <= 1e-3 * np.abs(d_plain).max()
+    np.testing.assert_allclose(split["particle_heat_log"], plain["particle_heat_log"], rtol=1e-5,
+                               atol=1e-6 * np.abs(plain["particle_heat_log"]).max())
