@@ -252,3 +252,28 @@ def test_sorting_particles_by_cell_changes_storage_not_results(device):
     np.testing.assert_array_equal(srt.positions(), _scene("paper", device, 2).positions())
     with pytest.raises(ValueError, match="sort_interval"):
         srt.sort_interval = -1
+
+
+def test_vector_env_snapshot_restore_continues_the_episodes(device, tmp_path):
+    """An env restored from a snapshot (after reset with the same seed) steps on exactly like the original:
+    same observations, rewards and scores (benchmarks/extremes.py resumes long episodes this way)."""
+    venv = IceCarveVectorEnv(N, preset="surface_flux", device=device, max_episode_steps=None, **TASK)
+    venv.reset(seed=5)
+    rng = np.random.default_rng(1)
+    actions = [rng.uniform(-1, 1, venv.action_space.shape).astype(np.float32) for _ in range(6)]
+    for a in actions[:3]:
+        venv.step(a)
+    np.savez(tmp_path / "env.npz", **venv.snapshot())
+    ref = [venv.step(a) for a in actions[3:]]
+    other = IceCarveVectorEnv(N, preset="surface_flux", device=device, max_episode_steps=None, **TASK)
+    with pytest.raises(RuntimeError, match="reset"):
+        other.restore(np.load(tmp_path / "env.npz"))
+    other.reset(seed=5)
+    other.restore(np.load(tmp_path / "env.npz"))
+    tol = 0 if device == "cpu" else 1e-5
+    for a, (obs, rew, _, _, info) in zip(actions[3:], ref, strict=True):
+        o, r, _, _, inf = other.step(a)
+        np.testing.assert_allclose(r, rew, rtol=tol, atol=tol * 1e-3)
+        np.testing.assert_allclose(inf["score"], info["score"], rtol=tol, atol=tol * 1e-3)
+        for k in obs:
+            np.testing.assert_allclose(o[k], obs[k], rtol=tol, atol=tol)
