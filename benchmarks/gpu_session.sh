@@ -37,21 +37,22 @@ v6a)  # the fused density+heat pass: CUDA tests, default-config throughput vs th
   grep -h -E "PASS|FAIL|passed|failed|env-steps" "$R"/*.log "$R"/*.md | head -40
   exit 0
   ;;
-v7)  # neighbour loops split over lanes: CUDA tests, graph-replay substep time by lanes and size, env (~8 min)
+v7)  # neighbour loops split over lanes: CUDA tests, graph-replay substep time by lanes and size, env (~6 min)
+  # usage: v7 [noenv]
   ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
     tests/test_sph_basics.py tests/test_agreement.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
   for L in 1 32 8 16 64; do
-    case $L in 1|32) sizes="4000 23000 65536 262144 1048576" ;; *) sizes="4000 23000 65536" ;; esac
+    case $L in 1|32) sizes="4000 23000 65536 262144 1048576" ;; *) sizes="4000 23000" ;; esac
     timeout 80 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
       --particles $sizes --skip-example --pass-substeps 0 --lanes $L >> "$R/gpu_lanes.log" 2>&1; pack "lanes $L"
   done
   # per-pass times at the env's paper-tank size with the default (automatic) lanes
   timeout 40 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/small" \
-    --particles 23000 --skip-example > "$R/gpu_throughput_small.log" 2>&1; pack small
-  timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --presets paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$R/env_throughput.log" 2>&1
-  pack env
+    --particles 23000 --skip-example --substeps 128 > "$R/gpu_throughput_small.log" 2>&1; pack small
+  [ "${2:-}" = "noenv" ] || { timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 \
+    --machine "$ICECARVE_MACHINE" --out "$R" --presets paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 \
+    > "$R/env_throughput.log" 2>&1; pack env; }
   grep -h -E "passed|failed|ms/substep|env-steps" "$R"/*.log | head -60
   exit 0
   ;;
