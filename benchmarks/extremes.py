@@ -117,6 +117,8 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
         Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
         np.savez(checkpoint, **env.snapshot(), rng=json.dumps(rng.bit_generator.state), unstable=unstable,
                  step=done, wall=wall, resumed=resumed)
+    elif checkpoint is not None and Path(checkpoint).exists():
+        Path(checkpoint).unlink()  # finished: a rerun starts the episode afresh
     s = env.sim
     x = s.positions()
     lo, hi = np.array(s.model.tank_lo), np.array(s.model.tank_hi)
@@ -125,8 +127,6 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
     led = s.ledger_arrays()
     moved = np.abs(led["heat_emitter"]) + np.abs(led["heat_wall"]) + np.abs(led["heat_ambient"])
     bal = max(relative_balance(abs(e), m) for e, m in zip(led["balance_error"], moved, strict=True))
-    elif checkpoint is not None and Path(checkpoint).exists():
-        Path(checkpoint).unlink()  # finished: a rerun starts the episode afresh
     cut = "" if done == steps else f" of {steps}"
     calls = f" in {resumed + 1} runs ({wall:.0f} s of stepping)" if resumed else ""
     limit = "" if done == steps else f" (time limit {max_seconds:.0f} s" + (
