@@ -26,6 +26,8 @@ import sim
 from sim.scenes import warm_bath_block
 
 RESULTS = Path(__file__).resolve().parent / "results"
+#: seconds between the checkpoints a long batched case writes along the way (with --checkpoint-dir)
+CHECKPOINT_EVERY_S = 600.0
 
 
 def check(s: sim.Simulation) -> tuple[bool, float]:
@@ -98,11 +100,22 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
         rng.bit_generator.state = json.loads(str(z["rng"]))
         unstable, k0, wall0, resumed = z["unstable"].copy(), int(z["step"]), float(z["wall"]), int(z["resumed"]) + 1
         print(f"  resumed {checkpoint} at step {k0} ({wall0:.0f} s of stepping before)", flush=True)
+    def save(done: int) -> None:
+        Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(checkpoint).with_suffix(".tmp.npz")  # written whole, then renamed: a kill never leaves half
+        np.savez(tmp, **env.snapshot(), rng=json.dumps(rng.bit_generator.state), unstable=unstable, step=done,
+                 wall=wall0 + time.perf_counter() - t0, resumed=resumed)
+        tmp.replace(checkpoint)
+
     t0 = time.perf_counter()
+    saved = t0
     done = k0
     for k in range(k0, steps):
         if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
             break
+        if checkpoint is not None and time.perf_counter() - saved > CHECKPOINT_EVERY_S:
+            save(done)  # also along the way, for a run that is killed before its time limit
+            saved = time.perf_counter()
         a = rng.uniform(-1, 1, (worlds, 3)).astype(np.float32)
         a[0] = (0.0, 0.0, 1.0)
         if worlds > 1:
@@ -114,9 +127,7 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
         done = k + 1
     wall = wall0 + time.perf_counter() - t0
     if checkpoint is not None and done < steps:
-        Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
-        np.savez(checkpoint, **env.snapshot(), rng=json.dumps(rng.bit_generator.state), unstable=unstable,
-                 step=done, wall=wall, resumed=resumed)
+        save(done)
     elif checkpoint is not None and Path(checkpoint).exists():
         Path(checkpoint).unlink()  # finished: a rerun starts the episode afresh
     s = env.sim
