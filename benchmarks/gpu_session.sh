@@ -9,6 +9,7 @@
 #   bash benchmarks/gpu_session.sh v6a|v6b|v6c   # fused pass: tests + throughput + env | long SPH episodes | paper
 #   bash benchmarks/gpu_session.sh v7      # split neighbour loops: CUDA tests, lanes sweep by size, env rates
 #   bash benchmarks/gpu_session.sh long LEVEL WORLDS [SECONDS]   # a 1000-step episode, resumable across calls
+#   bash benchmarks/gpu_session.sh v8      # lanes on CUDA checked (tests, 1 vs 32 lanes), then long reference
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -54,6 +55,27 @@ v7)  # neighbour loops split over lanes: CUDA tests, graph-replay substep time b
     --machine "$ICECARVE_MACHINE" --out "$R" --presets paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 \
     > "$R/env_throughput.log" 2>&1; pack env; }
   grep -h -E "passed|failed|ms/substep|env-steps" "$R"/*.log | head -60
+  exit 0
+  ;;
+v8)  # short device budget: split loops checked on CUDA, 1 vs 32 lanes at env sizes, then the reference level's
+  # long episode (1 world) for the rest of the call, checkpointed (continue with: long reference 1)
+  t_start=$(date +%s)
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -s -p no:cacheprovider \
+    tests/test_sph_basics.py::test_split_neighbour_loops_match_the_plain_loop tests/test_agreement.py \
+    tests/test_api.py::test_snapshot_restore_continues_the_run_exactly > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  for L in 1 32; do
+    timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
+      --particles 4000 23000 262144 --skip-example --pass-substeps 0 --lanes $L >> "$R/gpu_lanes.log" 2>&1
+    pack "lanes $L"
+  done
+  grep -h -E "passed|failed|ms/substep" "$R"/*.log | head -20
+  left=$(( 560 - ($(date +%s) - t_start) ))
+  mkdir -p "$R/ckpt"; cp benchmarks/results/ckpt/*.npz "$R/ckpt/" 2>/dev/null
+  timeout $(( left + 10 )) python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
+    --out "$R" --sph-steps 1000 --max-seconds $(( left - 50 )) --checkpoint-dir "$R/ckpt" --only "reference: 1 world" \
+    > "$R/extremes_long.log" 2>&1; pack "long reference"
+  grep -h -E "resumed|stable|FAILED|refused" "$R"/*.log | head -20
   exit 0
   ;;
 long)  # one 1000-env-step episode of LEVEL as WORLDS batched worlds, for SECONDS (default 520) of stepping; a cut
