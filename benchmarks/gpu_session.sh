@@ -57,6 +57,21 @@ v7)  # neighbour loops split over lanes: CUDA tests, graph-replay substep time b
   grep -h -E "passed|failed|ms/substep|env-steps" "$R"/*.log | head -60
   exit 0
   ;;
+diag)  # lanes on CUDA, step by step with short timeouts (a hang shows as a timeout, not a lost call)
+  ICECARVE_TEST_DEVICE=cuda:0 timeout -s KILL 90 python3 -m pytest -q -s -p no:cacheprovider -x \
+    "tests/test_sph_basics.py::test_split_neighbour_loops_match_the_plain_loop[32]" > "$R/diag32.log" 2>&1
+  echo "lanes 32 test rc=$?"; tail -n 2 "$R/diag32.log"; pack diag32
+  for L in 32 1; do
+    timeout -s KILL 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
+      --out "$R/lanes" --particles 4000 23000 --skip-example --pass-substeps 0 --lanes $L >> "$R/gpu_lanes.log" 2>&1
+    echo "throughput lanes $L rc=$?"; pack "lanes $L"
+  done
+  grep -h "ms/substep" "$R/gpu_lanes.log"
+  ICECARVE_TEST_DEVICE=cuda:0 timeout -s KILL 60 python3 -m pytest -q -s -p no:cacheprovider -x \
+    "tests/test_sph_basics.py::test_split_neighbour_loops_match_the_plain_loop[8]" > "$R/diag8.log" 2>&1
+  echo "lanes 8 test rc=$?"; tail -n 2 "$R/diag8.log"; pack diag8
+  exit 0
+  ;;
 v8)  # short device budget: split loops checked on CUDA, 1 vs 32 lanes at env sizes, then the reference level's
   # long episode (1 world) for the rest of the call, checkpointed (continue with: long reference 1)
   t_start=$(date +%s)
