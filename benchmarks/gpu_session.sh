@@ -20,7 +20,7 @@ export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 # The v modes write under $OUT/r and pack it into $OUT/results.tgz after every stage.
 R="$OUT/r"
-case "${1:-part1}" in v*) mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/" ;; esac
+case "${1:-part1}" in v*|diag|long) mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/" ;; esac
 pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
 case "${1:-part1}" in
 v6a)  # the fused density+heat pass: CUDA tests, default-config throughput vs the example, env rates (~8 min)
@@ -70,6 +70,19 @@ diag)  # lanes on CUDA, step by step with short timeouts (a hang shows as a time
   ICECARVE_TEST_DEVICE=cuda:0 timeout -s KILL 60 python3 -m pytest -q -s -p no:cacheprovider -x \
     "tests/test_sph_basics.py::test_split_neighbour_loops_match_the_plain_loop[8]" > "$R/diag8.log" 2>&1
   echo "lanes 8 test rc=$?"; tail -n 2 "$R/diag8.log"; pack diag8
+  exit 0
+  ;;
+pr)  # the paper level's long episode (1 world), then the reference level's for the rest of the call, checkpointed
+  t_start=$(date +%s)
+  mkdir -p "$R/ckpt"; cp benchmarks/results/ckpt/reference*.npz "$R/ckpt/" 2>/dev/null
+  timeout 330 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 1000 --max-seconds 280 --checkpoint-dir "$R/ckpt" --only "paper: 1 world" \
+    > "$R/extremes_paper.log" 2>&1; pack "long paper"
+  left=$(( 570 - ($(date +%s) - t_start) ))
+  timeout $(( left )) python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 1000 --max-seconds $(( left - 45 )) --checkpoint-dir "$R/ckpt" --only "reference: 1 world" \
+    > "$R/extremes_reference.log" 2>&1; pack "long reference"
+  grep -h -E "resumed|stable|FAILED|refused" "$R"/*.log | head -20
   exit 0
   ;;
 v8)  # short device budget: split loops checked on CUDA, 1 vs 32 lanes at env sizes, then the reference level's
