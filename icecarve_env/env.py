@@ -69,6 +69,29 @@ def check_action(action, shape: tuple) -> np.ndarray:
     return np.clip(a, -1.0, 1.0)
 
 
+def snapshot_env(env, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The env's simulation :meth:`sim.Simulation.snapshot` ("sim." keys) and its episode bookkeeping ``fields``
+    ("env." keys), as host arrays (``np.savez`` stores them). Shared by the single and the batched env."""
+    if getattr(env, "_last_obs", None) is None:
+        raise RuntimeError("call reset() before snapshot()")
+    out = {f"sim.{k}": v for k, v in env.sim.snapshot().items()}
+    out.update({f"env.{k}": np.array(getattr(env, k)) for k in fields})
+    return out
+
+
+def restore_env(env, snap, fields: tuple[str, ...]) -> None:
+    """Load a :func:`snapshot_env` into an env made with the same arguments and reset with the same seed."""
+    if getattr(env, "_last_obs", None) is None:
+        raise RuntimeError("call reset() before restore()")
+    env.sim.restore({k[4:]: snap[k] for k in snap if k.startswith("sim.")})
+    for k in fields:
+        v, cur = np.asarray(snap[f"env.{k}"]), np.asarray(getattr(env, k))
+        if v.shape != cur.shape:
+            raise ValueError(f"snapshot field {k} has shape {v.shape}, this env {cur.shape}")
+        setattr(env, k, v.astype(cur.dtype) if cur.ndim else v.astype(cur.dtype).item())
+    env._last_obs = env._observation()
+
+
 def make_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Space]:
     """(action space, observation space) of one IceCarve-v0 env (see :class:`IceCarveEnv`)."""
     ne = cfg.n_emitters
@@ -236,6 +259,19 @@ class IceCarveEnv(gym.Env):
         obs = self._observation()
         self._last_obs = obs
         return self._copy_obs(obs), reward, terminated, False, self._info(reward_terms=terms, unstable=False)
+
+    #: the episode bookkeeping a snapshot carries besides the simulation
+    _SNAPSHOT_FIELDS = ("_emitter_xy", "_power", "_carved", "_score", "_off", "_heat", "_melted", "_steps")
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The episode's state: :meth:`sim.Simulation.snapshot` plus the emitters' poses and powers, the carved
+        map, score and step count (host arrays; ``np.savez`` stores them). The target, the random generator and
+        wrappers' counters (``TimeLimit``) are not in it: :meth:`restore` after ``reset`` with the same seed."""
+        return snapshot_env(self, self._SNAPSHOT_FIELDS)
+
+    def restore(self, snap) -> None:
+        """Continue from a :meth:`snapshot` of an env made with the same arguments and reset with the same seed."""
+        restore_env(self, snap, self._SNAPSHOT_FIELDS)
 
     def render(self):
         if self.render_mode != "rgb_array":

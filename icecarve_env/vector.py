@@ -28,7 +28,7 @@ import sim
 
 from . import DEFAULT_MAX_EPISODE_STEPS
 from .config import EnvConfig
-from .env import build_scene, check_action, make_spaces
+from .env import build_scene, check_action, make_spaces, restore_env, snapshot_env
 from .rewards import carved_ious, match_scores, off_target_volumes, reward_terms_batch
 from .targets import make_target
 
@@ -195,23 +195,11 @@ class IceCarveVectorEnv(VectorEnv):
         """Everything that evolves during the episodes: the simulation's :meth:`sim.Simulation.snapshot` and each
         world's emitter pose, power, carved map, score and step count, as host arrays (``np.savez`` stores them).
         Targets and random generators are not in it: :meth:`restore` after ``reset`` with the same seed."""
-        if not self._ready:
-            raise RuntimeError("call reset() before snapshot()")
-        out = {f"sim.{k}": v for k, v in self.sim.snapshot().items()}
-        out.update({f"env.{k}": np.array(getattr(self, k)) for k in self._SNAPSHOT_FIELDS})
-        return out
+        return snapshot_env(self, self._SNAPSHOT_FIELDS)
 
     def restore(self, snap: dict) -> None:
         """Continue from a :meth:`snapshot` of an env made with the same arguments and reset with the same seed."""
-        if not self._ready:
-            raise RuntimeError("call reset() before restore()")
-        self.sim.restore({k[4:]: snap[k] for k in snap if k.startswith("sim.")})
-        for k in self._SNAPSHOT_FIELDS:
-            v = np.asarray(snap[f"env.{k}"])
-            if v.shape != np.shape(getattr(self, k)):
-                raise ValueError(f"snapshot field {k} has shape {v.shape}, this env {np.shape(getattr(self, k))}")
-            setattr(self, k, v.astype(np.asarray(getattr(self, k)).dtype))
-        self._last_obs = self._observation()
+        restore_env(self, snap, self._SNAPSHOT_FIELDS)
 
     def close(self, **kwargs) -> None:
         self.sim = None

@@ -260,3 +260,28 @@ def test_default_footprint_is_narrower_than_the_glyph_strokes(device):
                for c in LETTERS if c.isupper()]
     assert carved.max() > 0.5 * u.cfg.target_depth
     assert footprint < min(strokes), (footprint, min(strokes))
+
+
+def test_snapshot_restore_continues_the_episode(device, tmp_path):
+    """IceCarve-v0 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
+    original: observations, rewards, score and the step counter that ends the episode."""
+    env = _make(device, max_episode_steps=8)
+    env.reset(seed=2)
+    acts = [env.action_space.sample() for _ in range(7)]
+    for a in acts[:3]:
+        env.step(a)
+    np.savez(tmp_path / "s.npz", **env.unwrapped.snapshot())
+    ref = [env.step(a) for a in acts[3:]]
+    other = _make(device, max_episode_steps=8)
+    with pytest.raises(RuntimeError, match="reset"):
+        other.unwrapped.restore(np.load(tmp_path / "s.npz"))
+    other.reset(seed=2)
+    other.unwrapped.restore(np.load(tmp_path / "s.npz"))
+    assert other.unwrapped._steps == 3
+    tol = 0 if device == "cpu" else 1e-5
+    for a, (obs, r, term, _, info) in zip(acts[3:], ref, strict=True):
+        o, r2, term2, _, info2 = other.step(a)
+        assert r2 == pytest.approx(r, rel=tol, abs=tol * 1e-3) and term2 == term
+        assert info2["score"] == pytest.approx(info["score"], rel=tol, abs=tol * 1e-3)
+        for k in obs:
+            np.testing.assert_allclose(o[k], obs[k], rtol=tol, atol=tol)
