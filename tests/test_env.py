@@ -264,7 +264,7 @@ def test_default_footprint_is_narrower_than_the_glyph_strokes(device):
 
 def test_snapshot_restore_continues_the_episode(device, tmp_path):
     """IceCarve-v0 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
-    original: observations, rewards, score and the step counter that ends the episode."""
+    original: observations, rewards, score and its step count (the TimeLimit wrapper keeps its own)."""
     env = _make(device, max_episode_steps=8)
     env.reset(seed=2)
     acts = [env.action_space.sample() for _ in range(7)]
