@@ -370,8 +370,8 @@ class Simulation:
         Free rigid ice is not covered (its bodies keep host-side bookkeeping): such scenes raise ValueError.
         """
         if self.rigid is not None:
-            raise ValueError("snapshot() does not cover free rigid ice (SimConfig free ice bodies); "
-                             "build the scene without free ice to checkpoint it")
+            raise ValueError("snapshot() does not cover free rigid ice bodies yet; build the scene without free "
+                             "ice to checkpoint it")
         self._flush_heat_log()
         out = {f"state.{f.name}": getattr(self.state, f.name).numpy().copy() for f in dataclasses.fields(self.state)
                if isinstance(getattr(self.state, f.name), wp.array)}
