@@ -165,3 +165,7 @@ def test_snapshot_restore_continues_the_run_exactly(device, tmp_path):
     small = _carving_scene(device, "paper", thermal_factor=200.0)
     with pytest.raises(ValueError, match="does not fit this simulation"):
         small.restore(s.snapshot())
+    b = sim.SceneBuilder(sim.SimConfig.preset("sph_air"), ((0, 0, 0), (0.04, 0.04, 0.04)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.03, 0.03, 0.02), temperature=-1.0, anchored=False)
+    with pytest.raises(ValueError, match="free rigid ice"):
+        b.build(device).snapshot()
