@@ -146,7 +146,9 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
                 score=float("nan"), melted_g=1000 * float(np.maximum(led["melted_mass"], led["drained_mass"]).max()))
 
 
-def sim_case(device, preset, steps, **cfg):
+def sim_case(device, preset, steps, gap: float | None = None, **cfg):
+    """A 4 x 4 x 2-particle block in a 6 x 6 x 5-spacing tank (air filled at the SPH levels) under a full-power
+    emitter ``gap`` above the ice (default 2 spacings), run ``steps`` substeps."""
     mats = cfg.pop("materials", None)
     c = sim.SimConfig.preset(preset, **cfg)
     dx = c.spacing
@@ -155,7 +157,7 @@ def sim_case(device, preset, steps, **cfg):
     b.add_box("ice", (dx, dx, 0), (L - dx, L - dx, 2 * dx), temperature=-1.0)
     if c.air_model == "sph":
         b.add_air()
-    b.add_emitter((L / 2, L / 2, 4 * dx), power=1.0)
+    b.add_emitter((L / 2, L / 2, 2 * dx + (2 * dx if gap is None else gap)), power=1.0)
     s = b.build(device)
     s.step(steps * s.dt)
     ok, bal = check(s)
@@ -163,18 +165,26 @@ def sim_case(device, preset, steps, **cfg):
                 melted_g=1000 * s.energy_ledger()["melted_mass"])
 
 
-def melt_all_case(device) -> dict:
-    """The full model with every ice particle melted: a block standing in a 60 C water bath under hot air."""
-    s = warm_bath_block(device)
+def melt_all_case(device, preset: str) -> dict:
+    """An SPH level with every ice particle melted (sim.scenes.warm_bath_block: a block on a hot plate under hot
+    air, in a warm water bath where melt water is kept), then run on with nothing left to melt. The melted (or
+    drained) mass must equal the block's."""
+    s = warm_bath_block(device, preset=preset)
+    ice_mass = float(s.model.particle_mass.numpy()[s.media() == int(sim.Material.ICE)].sum())
+
+    def ice_left() -> bool:
+        return bool(((s.media() == int(sim.Material.ICE)) & s.active()).any())
+
     n = 0
-    while (s.media() == int(sim.Material.ICE)).any() and n < 10000:
+    while ice_left() and n < 10000:
         s.step(100 * s.dt)
         n += 100
     s.step(2000 * s.dt)  # and on, with nothing left to melt
     ok, bal = check(s)
-    ok = ok and not (s.media() == int(sim.Material.ICE)).any()
-    return dict(steps=n + 2000, finite_in_tank=ok, balance=bal, score=float("nan"),
-                melted_g=1000 * s.energy_ledger()["melted_mass"])
+    led = s.energy_ledger()
+    gone = led["drained_mass"] if s.config.melt_water == "drained" else led["melted_mass"]
+    ok = ok and not ice_left() and abs(gone - ice_mass) <= 1e-5 * ice_mass
+    return dict(steps=n + 2000, finite_in_tank=ok, balance=bal, score=float("nan"), melted_g=1000 * gone)
 
 
 def free_ice_case(device, preset: str, substeps: int, drop: bool, spin: float = 0.0, **cfg) -> dict:
@@ -248,14 +258,19 @@ def main() -> None:
             lambda lv=lv, sp=sp, cfl=cfl: sim_case(args.device, lv, 300, spacing=sp, cfl=cfl, thermal_factor=1000.0))
            for lv in ("sph_air", "sph_air_convection", "paper") for name, sp in (("smallest", 5e-4), ("largest", 0.05))
            for cfl in (1e-3, 0.5)},
-        "paper: all ice melted in a warm water bath (F = 1e4)": lambda: melt_all_case(args.device),
+        **{f"{lv}: all ice melted (hot plate, warm air{', water bath' if lv in ('paper', 'reference') else ''}; "
+           "F = 1e4)": (lambda lv=lv: melt_all_case(args.device, lv))
+           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
         "surface_flux: 5 cm, F = 1e4, ambient transfer 1e5 W/m2K in a -20 C room, cfl 0.5": lambda: sim_case(
             args.device, "surface_flux", 300, spacing=0.05, cfl=0.5, thermal_factor=1.0e4,
             ambient_heat_transfer=1.0e5, ambient_temperature=-20.0),
-        "SPH air, 5x air viscosity, outlet 2 K under T_max": lambda: sim_case(
-            args.device, "sph_air_convection", 2000, buoyancy_t_max=110.0,
-            emitter=sim.EmitterConfig(max_temperature_rise=88.0),
-            materials={"air": {"viscosity": 5 * sim.DEFAULT_MATERIALS[sim.Material.AIR].viscosity}}),
+        **{f"{lv}: 5x air viscosity, outlet 2 K under T_max, 2000 substeps": (lambda lv=lv: sim_case(
+            args.device, lv, 2000, buoyancy_t_max=110.0, emitter=sim.EmitterConfig(max_temperature_rise=88.0),
+            materials={"air": {"viscosity": 5 * sim.DEFAULT_MATERIALS[sim.Material.AIR].viscosity}}))
+           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
+        **{f"{lv}: full-power emitter 2 mm above the ice, F = 1e3, 3000 substeps": (
+            lambda lv=lv: sim_case(args.device, lv, 3000, gap=0.002, thermal_factor=1000.0))
+           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
         "paper preset at cfl 0.5, 2000 substeps": lambda: sim_case(args.device, "paper", 2000, cfl=0.5,
                                                                    thermal_factor=100.0),
         **{f"{lv}: 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":

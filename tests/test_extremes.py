@@ -115,28 +115,41 @@ def test_spacing_and_cfl_extremes_sph(device, preset, spacing, cfl):
     _assert_sane(s)
 
 
-def test_all_ice_melted_at_the_paper_level(device):
-    """At the full model, ice standing in a warm water bath melts away completely: every ice particle becomes
-    water, the melted mass is the block's mass, and the scene stays finite, in the tank and balanced."""
-    s = warm_bath_block(device)
+@pytest.mark.parametrize("preset", ["sph_air", "sph_air_convection", "paper", "reference"])
+def test_all_ice_melted_at_the_sph_levels(device, preset):
+    """At every SPH level, ice under hot air (and, where melt water is kept, in a warm water bath) melts away
+    completely: no ice is left, the melted (or drained) mass is the block's mass, and the scene stays finite, in
+    the tank and balanced."""
+    s = warm_bath_block(device, preset=preset)
+    drained = s.config.melt_water == "drained"
+    mass = s.model.particle_mass.numpy()
     ice = s.media() == int(sim.Material.ICE)
-    ice_mass = float(s.model.particle_mass.numpy()[ice].sum())
-    liquid_mass0 = float(s.model.particle_mass.numpy()[ice | (s.media() == int(sim.Material.WATER))].sum())
+    ice_mass = float(mass[ice].sum())
+    liquid_mass0 = float(mass[ice | (s.media() == int(sim.Material.WATER))].sum())
+
+    def ice_left() -> bool:
+        return bool(((s.media() == int(sim.Material.ICE)) & s.active()).any())
+
     for _ in range(30):
         s.step(100 * s.dt)
-        if not (s.media() == int(sim.Material.ICE)).any():
+        if not ice_left():
             break
-    m = s.media()
-    assert not (m == int(sim.Material.ICE)).any()
-    assert s.energy_ledger()["melted_mass"] == pytest.approx(ice_mass, rel=1e-5)
-    assert float(s.model.particle_mass.numpy()[m == int(sim.Material.WATER)].sum()) == pytest.approx(liquid_mass0,
-                                                                                                    rel=1e-6)
+    assert not ice_left()
+    led = s.energy_ledger()
+    if drained:
+        assert led["drained_mass"] == pytest.approx(ice_mass, rel=1e-5)
+    else:
+        assert led["melted_mass"] == pytest.approx(ice_mass, rel=1e-5)
+        m = s.media()
+        assert float(mass[m == int(sim.Material.WATER)].sum()) == pytest.approx(liquid_mass0, rel=1e-6)
     _assert_sane(s)
 
 
-def test_five_fold_air_viscosity_and_hot_air_near_tmax(device):
-    """Air at 5x viscosity (the paper's Fig 9) with an emitter outlet just under Eq 8's T_max stays finite."""
-    cfg = sim.SimConfig.preset("sph_air_convection", buoyancy_t_max=110.0,
+@pytest.mark.parametrize("preset", ["sph_air", "sph_air_convection", "paper", "reference"])
+def test_five_fold_air_viscosity_and_hot_air_near_tmax(device, preset):
+    """Air at 5x viscosity (the paper's Fig 9) with an emitter outlet just under Eq 8's T_max stays finite, at every
+    SPH level (without convection T_max is not part of the model; the outlet is as hot)."""
+    cfg = sim.SimConfig.preset(preset, buoyancy_t_max=110.0,
                                emitter=sim.EmitterConfig(max_temperature_rise=88.0))  # outlet 108 C
     mu = 5 * sim.DEFAULT_MATERIALS[sim.Material.AIR].viscosity
     b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)), materials={"air": {"viscosity": mu}})
@@ -146,6 +159,23 @@ def test_five_fold_air_viscosity_and_hot_air_near_tmax(device):
     s = b.build(device)
     s.step(400 * s.dt)
     assert s.temperatures().max() < 110.0
+    _assert_sane(s)
+
+
+@pytest.mark.parametrize("preset", ["sph_air", "sph_air_convection", "paper", "reference"])
+def test_full_power_emitter_touching_the_ice_at_the_sph_levels(device, preset):
+    """A full-power emitter 2 mm above the ice (its nozzle inside the first air layer) at every SPH level: the
+    jet's hot air hits the ice at once; the scene stays finite, in the tank and balanced over 600 substeps."""
+    cfg = sim.SimConfig.preset(preset, thermal_factor=1.0e3)
+    dx = cfg.spacing
+    L = 6 * dx
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (L, L, 5 * dx)))
+    b.add_box("ice", (dx, dx, 0), (L - dx, L - dx, 2 * dx), temperature=-1.0)
+    b.add_air()
+    b.add_emitter((L / 2, L / 2, 2 * dx + 0.002), power=1.0)
+    s = b.build(device)
+    s.step(600 * s.dt)
+    assert s.energy_ledger()["heat_emitter"] > 0.0
     _assert_sane(s)
 
 
