@@ -182,19 +182,30 @@ def test_full_power_emitter_touching_the_ice_at_the_sph_levels(device, preset):
 _VENV: dict = {}
 
 
+#: CI-sized batched scenes per SPH level: a 3 cm block and 20 ms steps; the reference (2.5 mm: 34k particles in
+#: four worlds) on a 2 cm block with 3 ms steps (~50 substeps, ~2.5 s a step on one CPU core)
+_SPH_RANDOM = {
+    "sph_air": dict(block_size=(0.03, 0.03, 0.01), step_duration=0.02, target_min_stroke=0.006),
+    "sph_air_convection": dict(block_size=(0.03, 0.03, 0.01), step_duration=0.02, target_min_stroke=0.006),
+    "paper": dict(block_size=(0.03, 0.03, 0.01), step_duration=0.02, target_min_stroke=0.006),
+    "reference": dict(block_size=(0.02, 0.02, 0.005), step_duration=0.003, target_min_stroke=0.004),
+}
+
+
+@pytest.mark.parametrize("preset", list(_SPH_RANDOM))
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(actions=st.lists(st.lists(st.lists(st.floats(-1.0, 1.0, allow_nan=False, width=32), min_size=3, max_size=3),
                                  min_size=4, max_size=4), min_size=1, max_size=3))
-def test_random_actions_at_the_paper_level_stay_finite(device, actions):
-    """Hypothesis action sequences at the full model (SPH air + water + convection), four at once as the worlds of
-    one batched env (CI-sized: a 3 cm block and 20 ms steps): every world stays finite, inside the tank, balanced."""
+def test_random_actions_at_the_sph_levels_stay_finite(device, preset, actions):
+    """Hypothesis action sequences at every SPH level (up to the full model: SPH air + water + convection), four
+    at once as the worlds of one batched env: every world stays finite, inside the tank, balanced."""
     from icecarve_env.vector import IceCarveVectorEnv
 
-    venv = _VENV.get(device)
+    venv = _VENV.get((device, preset))
     if venv is None:
-        venv = _VENV[device] = IceCarveVectorEnv(4, preset="paper", target="O", block_size=(0.03, 0.03, 0.01),
-                                                 target_min_stroke=0.006, step_duration=0.02, emitter_height=0.004,
-                                                 max_episode_steps=None, device=device)
+        venv = _VENV[device, preset] = IceCarveVectorEnv(4, preset=preset, target="O", emitter_height=0.004,
+                                                         max_episode_steps=None, device=device,
+                                                         **_SPH_RANDOM[preset])
     _drive_batched(venv, actions, seed=2)
 
 
