@@ -457,6 +457,27 @@ class RigidBodies:
             arr.assign(a)
         self.split_overflow[sel_w] = 0
 
+    #: device arrays that evolve (per particle: rigid slot, body-frame offset; per body slot: pose, momenta,
+    #: reference point, particle count, alive); the per-substep sums are scratch
+    _EVOLVING = ("rigid", "r_body", "body_p", "body_q", "body_v", "body_l", "body_w", "body_c", "body_count_prev",
+                 "body_alive")
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The evolving state of every body as host arrays (for :meth:`sim.Simulation.snapshot`)."""
+        out = {k: getattr(self, k).numpy().copy() for k in self._EVOLVING}
+        out["split_overflow"] = self.split_overflow.copy()
+        return out
+
+    def restore(self, snap: dict) -> None:
+        """Load a :meth:`snapshot` of bodies built from the same scene."""
+        for k in self._EVOLVING:
+            a = np.asarray(snap[k])
+            if a.shape != getattr(self, k).numpy().shape:
+                raise ValueError(f"rigid-body snapshot field {k} has shape {a.shape}, these bodies "
+                                 f"{getattr(self, k).numpy().shape}")
+            getattr(self, k).assign(a)
+        self.split_overflow[:] = snap["split_overflow"]
+
     def initial_particle_velocity(self) -> np.ndarray:
         """(n_worlds n, 3) velocities V + omega x r of the free ice particles as built (0 elsewhere), build order."""
         return self._v_part

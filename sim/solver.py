@@ -365,13 +365,9 @@ class Simulation:
         """The whole simulation state as host arrays: every State array (positions, velocities, enthalpies,
         ledger, error flags, ...), the clocks and the emitters' poses and powers. :meth:`restore` puts it back
         into this simulation or another built from the same scene and config; ``np.savez`` stores it, so a long
-        run can stop and go on later (benchmarks/extremes.py does this across device calls).
-
-        Free rigid ice is not covered (its bodies keep host-side bookkeeping): such scenes raise ValueError.
+        run can stop and go on later (benchmarks/extremes.py does this across device calls). Free rigid ice bodies
+        (poses, momenta, which particle belongs to which body after splits) are included.
         """
-        if self.rigid is not None:
-            raise ValueError("snapshot() does not cover free rigid ice bodies yet; build the scene without free "
-                             "ice to checkpoint it")
         self._flush_heat_log()
         out = {f"state.{f.name}": getattr(self.state, f.name).numpy().copy() for f in dataclasses.fields(self.state)
                if isinstance(getattr(self.state, f.name), wp.array)}
@@ -383,20 +379,22 @@ class Simulation:
                    emitter_power=self._emitter_power.copy(), emit_pos=self._emit_pos.copy(),
                    emit_dir=self._emit_dir.copy(), emit_pow=self._emit_pow.copy(),
                    n_particles=np.int64(self.n_particles), n_worlds=np.int64(self.n_worlds))
+        if self.rigid is not None:
+            out.update({f"rigid.{k}": v for k, v in self.rigid.snapshot().items()})
         return out
 
     def restore(self, snap: dict) -> None:
         """Load a :meth:`snapshot` (a dict, or the ``np.load`` of its ``np.savez`` file) into this simulation.
 
         Raises ValueError if it was taken from a scene of another size or is missing arrays."""
-        if self.rigid is not None:
-            raise ValueError("restore() does not cover free rigid ice; build the scene without free ice")
         n, w = int(snap.get("n_particles", -1)), int(snap.get("n_worlds", -1))
         if (n, w) != (self.n_particles, self.n_worlds):
             raise ValueError(f"snapshot of {n} particles in {w} worlds does not fit this simulation "
                              f"({self.n_particles} particles in {self.n_worlds} worlds)")
         if "perm" in snap and self._perm is None:
             raise ValueError("snapshot of a reordered scene: set sort_interval on this simulation first")
+        if (self.rigid is not None) != ("rigid.rigid" in snap):
+            raise ValueError("snapshot and simulation differ in having free rigid ice")
         for f in dataclasses.fields(self.state):
             arr = getattr(self.state, f.name)
             if isinstance(arr, wp.array):
@@ -413,6 +411,8 @@ class Simulation:
         self._last_emitter_heat[:] = snap["last_emitter_heat"]
         self._emitter_power[:] = snap["emitter_power"]
         self._emit_pos[:], self._emit_dir[:], self._emit_pow[:] = snap["emit_pos"], snap["emit_dir"], snap["emit_pow"]
+        if self.rigid is not None:
+            self.rigid.restore({k[6:]: snap[k] for k in snap if k.startswith("rigid.")})
         self._control_dirty = True
         if self.config.fluid_dynamics:  # the list (and its skin reference positions) of the restored positions
             self.grid.build(self.model.particle_world, self.state.particle_x, self.state.particle_active,

@@ -165,7 +165,32 @@ def test_snapshot_restore_continues_the_run_exactly(device, tmp_path):
     small = _carving_scene(device, "paper", thermal_factor=200.0)
     with pytest.raises(ValueError, match="does not fit this simulation"):
         small.restore(s.snapshot())
-    b = sim.SceneBuilder(sim.SimConfig.preset("sph_air"), ((0, 0, 0), (0.04, 0.04, 0.04)))
-    b.add_box("ice", (0.01, 0.01, 0.0), (0.03, 0.03, 0.02), temperature=-1.0, anchored=False)
+
+
+
+def test_snapshot_restore_carries_free_rigid_ice(device):
+    """With a free ice block falling and spinning through air (Sec 5.3), a restored simulation continues like the
+    original: particle positions and each body's pose and velocity. A snapshot without bodies is refused."""
+
+    def build():
+        b = sim.SceneBuilder(sim.SimConfig.preset("sph_air"), ((0, 0, 0), (0.04, 0.04, 0.05)))
+        b.add_box("ice", (0.01, 0.01, 0.02), (0.03, 0.03, 0.03), temperature=-1.0, anchored=False,
+                  angular_velocity=(0.0, 0.0, 3.0))
+        b.add_air()
+        return b.build(device)
+
+    s = build()
+    s.step(40 * s.dt)
+    snap = s.snapshot()
+    s.step(60 * s.dt)
+    s2 = build()
+    s2.restore(snap)
+    s2.step(60 * s2.dt)
+    tol = 0 if device == "cpu" else 1e-4
+    np.testing.assert_allclose(s2.positions(), s.positions(), rtol=0, atol=tol * 0.05)
+    b1, b2 = s.rigid_body_states(), s2.rigid_body_states()
+    assert np.abs(b1["velocity"]).max() > 0.05  # it has been falling
+    for k in b1:
+        np.testing.assert_allclose(b2[k], b1[k], rtol=tol, atol=tol * 1e-2, err_msg=k)
     with pytest.raises(ValueError, match="free rigid ice"):
-        b.build(device).snapshot()
+        s2.restore({k: v for k, v in snap.items() if not k.startswith("rigid.")})
