@@ -10,6 +10,8 @@
 #   bash benchmarks/gpu_session.sh v7      # split neighbour loops: CUDA tests, lanes sweep by size, env rates
 #   bash benchmarks/gpu_session.sh long LEVEL WORLDS [SECONDS]   # a 1000-step episode, resumable across calls
 #   bash benchmarks/gpu_session.sh v8      # lanes on CUDA checked (tests, 1 vs 32 lanes), then long reference
+#   bash benchmarks/gpu_session.sh v9      # what session 5 left: reference episode's end, CUDA tests, lanes sweep,
+#                                          # default throughput vs the example, env rates (~9 min; carry the ckpt)
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -55,6 +57,27 @@ v7)  # neighbour loops split over lanes: CUDA tests, graph-replay substep time b
     --machine "$ICECARVE_MACHINE" --out "$R" --presets paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 \
     > "$R/env_throughput.log" 2>&1; pack env; }
   grep -h -E "passed|failed|ms/substep|env-steps" "$R"/*.log | head -60
+  exit 0
+  ;;
+v9)  # finish the reference level's long episode from its checkpoint (carry benchmarks/results/ckpt), CUDA tests
+  # of the split loops, snapshots and agreement, lanes sweep, default throughput vs the example, env rates
+  mkdir -p "$R/ckpt"; cp benchmarks/results/ckpt/reference*.npz "$R/ckpt/" 2>/dev/null
+  timeout 200 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --sph-steps 1000 --max-seconds 150 --checkpoint-dir "$R/ckpt" --only "reference: 1 world" \
+    > "$R/extremes_reference.log" 2>&1; pack "long reference"
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_sph_basics.py tests/test_agreement.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  for L in 1 32 8; do
+    timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
+      --particles 4000 23000 65536 131072 262144 --skip-example --pass-substeps 0 --lanes $L \
+      >> "$R/gpu_lanes.log" 2>&1; pack "lanes $L"
+  done
+  timeout 100 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
+  timeout 90 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets paper --n-envs 1 16 64 256 --steps 20 --max-seconds 4 > "$R/env_throughput.log" 2>&1; pack env
+  grep -h -E "resumed|stable|FAILED|passed|failed|ms/substep|env-steps|PASS|FAIL" "$R"/*.log | head -60
   exit 0
   ;;
 diag)  # lanes on CUDA, step by step with short timeouts (a hang shows as a timeout, not a lost call)
