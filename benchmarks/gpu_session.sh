@@ -68,7 +68,7 @@ v9)  # finish the reference level's long episode from its checkpoint (carry benc
   ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
     tests/test_sph_basics.py tests/test_agreement.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
-  for L in 1 32 8; do
+  for L in 1 32; do
     timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
       --particles 4000 23000 65536 131072 262144 --skip-example --pass-substeps 0 --lanes $L \
       >> "$R/gpu_lanes.log" 2>&1; pack "lanes $L"
@@ -76,7 +76,7 @@ v9)  # finish the reference level's long episode from its checkpoint (carry benc
   timeout 100 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
   timeout 90 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --presets paper --n-envs 1 16 64 256 --steps 20 --max-seconds 4 > "$R/env_throughput.log" 2>&1; pack env
+    --presets paper --n-envs 1 16 64 256 --steps 20 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack env
   grep -h -E "resumed|stable|FAILED|passed|failed|ms/substep|env-steps|PASS|FAIL" "$R"/*.log | head -60
   exit 0
   ;;
