@@ -6,10 +6,10 @@
 #   bash benchmarks/gpu_session.sh part2   # gpu_throughput (vs Warp's example_sph), env_throughput N = 1..256
 #   bash benchmarks/gpu_session.sh v2      # one call (< 9.5 min): tests, throughput + neighbour variants, env, ladder
 #   bash benchmarks/gpu_session.sh v3      # CUDA tests incl. free ice, throughput, env, SPH and free-ice extremes
-#   bash benchmarks/gpu_session.sh v6a|v6b|v6c   # fused pass: tests + throughput + env | long SPH episodes | paper
+#   bash benchmarks/gpu_session.sh v6a|v6b   # fused pass: tests + throughput + env | long SPH episodes (4 worlds)
 #   bash benchmarks/gpu_session.sh v7      # split neighbour loops: CUDA tests, lanes sweep by size, env rates
 #   bash benchmarks/gpu_session.sh long LEVEL WORLDS [SECONDS]   # a 1000-step episode, resumable across calls
-#   bash benchmarks/gpu_session.sh v8      # lanes on CUDA checked (tests, 1 vs 32 lanes), then long reference
+#   bash benchmarks/gpu_session.sh diag    # the split-loop checks one at a time with short kill timeouts
 #   bash benchmarks/gpu_session.sh v9      # what session 5 left: reference episode's end, CUDA tests, lanes sweep,
 #                                          # default throughput vs the example, env rates (~9 min; carry the ckpt)
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
@@ -95,40 +95,6 @@ diag)  # lanes on CUDA, step by step with short timeouts (a hang shows as a time
   echo "lanes 8 test rc=$?"; tail -n 2 "$R/diag8.log"; pack diag8
   exit 0
   ;;
-pr)  # the paper level's long episode (1 world), then the reference level's for the rest of the call, checkpointed
-  t_start=$(date +%s)
-  mkdir -p "$R/ckpt"; cp benchmarks/results/ckpt/reference*.npz "$R/ckpt/" 2>/dev/null
-  timeout 330 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --sph-steps 1000 --max-seconds 280 --checkpoint-dir "$R/ckpt" --only "paper: 1 world" \
-    > "$R/extremes_paper.log" 2>&1; pack "long paper"
-  left=$(( 570 - ($(date +%s) - t_start) ))
-  timeout $(( left )) python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --sph-steps 1000 --max-seconds $(( left - 45 )) --checkpoint-dir "$R/ckpt" --only "reference: 1 world" \
-    > "$R/extremes_reference.log" 2>&1; pack "long reference"
-  grep -h -E "resumed|stable|FAILED|refused" "$R"/*.log | head -20
-  exit 0
-  ;;
-v8)  # short device budget: split loops checked on CUDA, 1 vs 32 lanes at env sizes, then the reference level's
-  # long episode (1 world) for the rest of the call, checkpointed (continue with: long reference 1)
-  t_start=$(date +%s)
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -s -p no:cacheprovider \
-    tests/test_sph_basics.py::test_split_neighbour_loops_match_the_plain_loop tests/test_agreement.py \
-    tests/test_api.py::test_snapshot_restore_continues_the_run_exactly > "$R/gpu_tests.log" 2>&1
-  tail -n 3 "$R/gpu_tests.log"; pack tests
-  for L in 1 32; do
-    timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
-      --particles 4000 23000 262144 --skip-example --pass-substeps 0 --lanes $L >> "$R/gpu_lanes.log" 2>&1
-    pack "lanes $L"
-  done
-  grep -h -E "passed|failed|ms/substep" "$R"/*.log | head -20
-  left=$(( 560 - ($(date +%s) - t_start) ))
-  mkdir -p "$R/ckpt"; cp benchmarks/results/ckpt/*.npz "$R/ckpt/" 2>/dev/null
-  timeout $(( left + 10 )) python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
-    --out "$R" --sph-steps 1000 --max-seconds $(( left - 50 )) --checkpoint-dir "$R/ckpt" --only "reference: 1 world" \
-    > "$R/extremes_long.log" 2>&1; pack "long reference"
-  grep -h -E "resumed|stable|FAILED|refused" "$R"/*.log | head -20
-  exit 0
-  ;;
 long)  # one 1000-env-step episode of LEVEL as WORLDS batched worlds, for SECONDS (default 520) of stepping; a cut
   # run leaves its checkpoint in $R/ckpt (results.tgz): put it back under benchmarks/results/ckpt (git-ignored), the
   # next call carries it and goes on
@@ -147,12 +113,6 @@ v6b)  # long (1000 env-step) episodes of the SPH levels as 4 batched worlds, eac
       --out "$R" --sph-steps 1000 --max-seconds "${3:-240}" --only "$lv: 4 worlds" >> "$R/extremes_sph.log" 2>&1
     pack "extremes $lv"
   done
-  grep -h -E "stable|FAILED|refused" "$R"/*.log | head -20
-  exit 0
-  ;;
-v6c)  # the paper level's long episode, as far as one call goes (~9.5 min)
-  timeout 560 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --sph-steps 1000 --max-seconds 500 --only "paper: 4 worlds" > "$R/extremes_paper.log" 2>&1; pack extremes_paper
   grep -h -E "stable|FAILED|refused" "$R"/*.log | head -20
   exit 0
   ;;
