@@ -324,6 +324,37 @@ def place_rigid_particles(
     v[i] = vn
 
 
+@wp.kernel
+def restore_rigid_slots(mask: wp.array[wp.int32], world: wp.array[wp.int32], perm: wp.array[wp.int32],
+                        rigid0: wp.array[wp.int32], rigid: wp.array[wp.int32]):
+    """Reset (own slot): each particle of a world with ``mask`` set gets back the body slot it was built with
+    (``rigid0`` in build order; ``perm``: storage slot -> build index, the identity unless reordered by cell)."""
+    i = wp.tid()
+    if mask[world[i]] != 0:
+        rigid[i] = rigid0[perm[i]]
+
+
+@wp.kernel
+def restore_bodies(mask: wp.array[wp.int32], capacity: int, p0: wp.array[wp.vec3], q0: wp.array[wp.quat],
+                   v0: wp.array[wp.vec3], l0: wp.array[wp.vec3], w0: wp.array[wp.vec3], c0: wp.array[wp.vec3],
+                   count0: wp.array[wp.int32], alive0: wp.array[wp.int32],
+                   # Out (own slot):
+                   body_p: wp.array[wp.vec3], body_q: wp.array[wp.quat], body_v: wp.array[wp.vec3],
+                   body_l: wp.array[wp.vec3], body_w: wp.array[wp.vec3], body_c: wp.array[wp.vec3],
+                   body_count_prev: wp.array[wp.int32], body_alive: wp.array[wp.int32]):
+    """Reset (own slot): every body slot of a world with ``mask`` set back to its build state."""
+    b = wp.tid()
+    if mask[b // capacity] != 0:
+        body_p[b] = p0[b]
+        body_q[b] = q0[b]
+        body_v[b] = v0[b]
+        body_l[b] = l0[b]
+        body_w[b] = w0[b]
+        body_c[b] = c0[b]
+        body_count_prev[b] = count0[b]
+        body_alive[b] = alive0[b]
+
+
 def connected_components(n: int, edges: np.ndarray) -> np.ndarray:
     """Component label (the smallest node index in it) of each of n nodes joined by ``edges`` (E, 2)."""
     lab = np.arange(n)
@@ -408,22 +439,27 @@ class RigidBodies:
                           + np.cross(spin[np.maximum(free_body, 0)], r_body), 0.0)
         self._v_part = np.tile(v_part, (W, 1))
         rigid = np.tile(free_body, W) + np.where(np.tile(free_body, W) >= 0, np.repeat(np.arange(W) * B, n), 0)
-        self._host0 = dict(
+        host0 = dict(
             rigid=rigid.astype(np.int32),
             p=np.tile(p, (W, 1)), q=np.tile([0.0, 0.0, 0.0, 1.0], (W * B, 1)), v=np.tile(v0, (W, 1)),
             c=np.tile(p, (W, 1)), count_prev=np.tile(n0, W), alive=np.tile((np.arange(B) < nb).astype(np.int32), W),
             l=np.tile(lmom, (W, 1)), w=np.tile(spin, (W, 1)))
         f32 = lambda a, t=wp.float32: wp.array(np.asarray(a, dtype=np.float32), dtype=t, device=device)  # noqa: E731
-        self.rigid = wp.array(self._host0["rigid"], dtype=wp.int32, device=device)
+        self.rigid = wp.array(host0["rigid"], dtype=wp.int32, device=device)
         self.r_body = f32(np.tile(r_body, (W, 1)), wp.vec3)
-        self.body_p = f32(self._host0["p"], wp.vec3)
-        self.body_q = f32(self._host0["q"], wp.quat)
-        self.body_v = f32(self._host0["v"], wp.vec3)
-        self.body_l = f32(self._host0["l"], wp.vec3)
-        self.body_w = f32(self._host0["w"], wp.vec3)
-        self.body_c = f32(self._host0["c"], wp.vec3)
-        self.body_count_prev = wp.array(self._host0["count_prev"], dtype=wp.int32, device=device)
-        self.body_alive = wp.array(self._host0["alive"], dtype=wp.int32, device=device)
+        self.body_p = f32(host0["p"], wp.vec3)
+        self.body_q = f32(host0["q"], wp.quat)
+        self.body_v = f32(host0["v"], wp.vec3)
+        self.body_l = f32(host0["l"], wp.vec3)
+        self.body_w = f32(host0["w"], wp.vec3)
+        self.body_c = f32(host0["c"], wp.vec3)
+        self.body_count_prev = wp.array(host0["count_prev"], dtype=wp.int32, device=device)
+        self.body_alive = wp.array(host0["alive"], dtype=wp.int32, device=device)
+        # Device copies of the build state, for reset() without a host round trip.
+        self._rigid0 = wp.clone(self.rigid)
+        self._identity = wp.array(np.arange(W * n, dtype=np.int32), dtype=wp.int32, device=device)
+        self._bodies0 = [wp.clone(a) for a in (self.body_p, self.body_q, self.body_v, self.body_l, self.body_w,
+                                               self.body_c, self.body_count_prev, self.body_alive)]
         L = LANES  # per-substep sums, LANES slots per body (accumulate_bodies)
         self.body_count = wp.zeros(W * B * L, dtype=wp.int32, device=device)
         self.body_mass = wp.zeros(W * B * L, dtype=wp.float32, device=device)
@@ -438,24 +474,19 @@ class RigidBodies:
         self.edges = np.concatenate([e + w * n for w in range(W)]) if len(e) else e
         self.mass = np.tile(mass, W)
 
-    def reset(self, mask: np.ndarray | None = None, perm: np.ndarray | None = None) -> None:
-        """Restore the build state of the worlds in ``mask`` (all if None); ``perm``: slot -> build index."""
-        W, B, n = self.n_worlds, self.capacity, self.n_per_world
-        sel_w = np.ones(W, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        body_sel = np.repeat(sel_w, B)
-        part_sel = np.repeat(sel_w, n)
-        rigid = self.rigid.numpy()
-        r0 = self._host0["rigid"] if perm is None else self._host0["rigid"][perm]
-        ps = part_sel if perm is None else part_sel[perm]
-        rigid[ps] = r0[ps]
-        self.rigid.assign(rigid)
-        for name, arr in (("p", self.body_p), ("q", self.body_q), ("v", self.body_v), ("c", self.body_c),
-                          ("count_prev", self.body_count_prev), ("alive", self.body_alive), ("l", self.body_l),
-                          ("w", self.body_w)):
-            a = arr.numpy()
-            a[body_sel] = self._host0[name][body_sel]
-            arr.assign(a)
-        self.split_overflow[sel_w] = 0
+    def reset(self, mask: wp.array, world: wp.array, perm: wp.array | None, sel: np.ndarray) -> None:
+        """Restore the build state of the worlds whose ``mask`` entry (device, per world) is set, on the device:
+        no host round trip, so an autoreset inside a batched env step does not synchronise. ``world``: each
+        storage slot's world; ``perm``: slot -> build index (None: not reordered); ``sel``: the same worlds as a
+        host mask (for the host-side split count)."""
+        dev = self.device
+        wp.launch(restore_rigid_slots, self.rigid.shape[0],
+                  inputs=[mask, world, self._identity if perm is None else perm, self._rigid0],
+                  outputs=[self.rigid], device=dev)
+        wp.launch(restore_bodies, self.body_p.shape[0], inputs=[mask, self.capacity, *self._bodies0],
+                  outputs=[self.body_p, self.body_q, self.body_v, self.body_l, self.body_w, self.body_c,
+                           self.body_count_prev, self.body_alive], device=dev)
+        self.split_overflow[np.asarray(sel, dtype=bool)] = 0
 
     #: device arrays that evolve (per particle: rigid slot, body-frame offset; per body slot: pose, momenta,
     #: reference point, particle count, alive); the per-substep sums are scratch

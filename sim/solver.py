@@ -345,7 +345,9 @@ class Simulation:
         for cur, init in zip((self._emit_pos, self._emit_dir, self._emit_pow), self._initial_control, strict=True):
             cur[sel] = init[sel]
         if self.rigid is not None:
-            self.rigid.reset(sel, None if self._perm is None else self._perm.numpy())
+            if worlds is None:
+                self._mask.fill_(1)
+            self.rigid.reset(self._mask, self.model.particle_world, self._perm, sel)
         self._control_dirty = True
         if self.config.fluid_dynamics:
             self.grid.build(self.model.particle_world, self.state.particle_x, self.state.particle_active,

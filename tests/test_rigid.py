@@ -52,6 +52,31 @@ def test_free_fall_then_rest_on_the_floor_and_reset(device):
     assert np.abs(s.rigid_body_states()["velocity"]).max() == 0.0
 
 
+def test_reset_of_one_world_with_particles_reordered_by_cell(device):
+    """With the arrays reordered by cell (sort_interval), resetting world 0 puts its free block back as built (on
+    the device, through the slot -> build-index map) and leaves world 1's falling block where it was."""
+    def build():
+        b = sim.SceneBuilder(_cfg(), ((0, 0, 0), (0.04, 0.04, 0.06)))
+        b.add_box("ice", (0.012, 0.012, 0.03), (0.028, 0.028, 0.046), temperature=-5.0, anchored=False)
+        b.add_box("water", (0.0, 0.0, 0.0), (0.04, 0.04, 0.008), temperature=5.0)
+        return b.build(device, n_worlds=2)
+
+    s, fresh = build(), build()
+    s.sort_interval = 2
+    s.step(0.03)
+    assert (s._perm.numpy() != np.arange(s.n_particles)).any(), "nothing was reordered"
+    falling = s.rigid_body_states(1)
+    s.reset(worlds=[0])
+    n = s.n_particles // 2
+    np.testing.assert_allclose(s.positions()[:n], fresh.positions()[:n], atol=1e-7)
+    np.testing.assert_array_equal(s.rigid_bodies_of_particles(), fresh.rigid_bodies_of_particles())
+    for k, v in fresh.rigid_body_states(0).items():
+        np.testing.assert_allclose(s.rigid_body_states(0)[k], v, atol=1e-7, err_msg=k)
+    for k, v in falling.items():
+        np.testing.assert_array_equal(s.rigid_body_states(1)[k], v, err_msg=k)
+    assert falling["com"][0, 2] < fresh.rigid_body_states(1)["com"][0, 2] - 1e-3  # world 1 had fallen
+
+
 @pytest.mark.parametrize("friction", [0.0, 0.3])
 def test_block_slides_on_the_floor_with_coulomb_friction(device, friction):
     """A block launched along the floor slides v^2 / (2 mu g) before it stops (15.3 mm at 0.3 m/s and mu = 0.3),
