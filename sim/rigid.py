@@ -306,15 +306,19 @@ def place_rigid_particles(
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
     error_flags: wp.array2d[wp.int32],
+    # Out (one counter):
+    n_left: wp.array[wp.int32],
 ):
     """x_i = p + R r_i, v_i = V + omega x (x_i - c) for every free ice particle; a particle that melted (or
-    drained) leaves its body for good."""
+    drained) leaves its body for good, counted in ``n_left`` (only then can a body have come apart: the host's
+    split check runs only when the count changed)."""
     i = wp.tid()
     b = rigid[i]
     if b < 0:
         return
     if medium[i] != ICE or active[i] == 0:
         rigid[i] = -1
+        wp.atomic_add(n_left, 0, 1)
         return
     xn = body_p[b] + wp.quat_rotate(body_q[b], r_body[i])
     vn = body_v[b] + wp.cross(body_w[b], xn - body_c[b])
@@ -455,6 +459,9 @@ class RigidBodies:
         self.body_c = f32(host0["c"], wp.vec3)
         self.body_count_prev = wp.array(host0["count_prev"], dtype=wp.int32, device=device)
         self.body_alive = wp.array(host0["alive"], dtype=wp.int32, device=device)
+        #: particles that have left a body since build (place_rigid_particles); split() reads it first
+        self.n_left = wp.zeros(1, dtype=wp.int32, device=device)
+        self._n_left_seen = 0
         # Device copies of the build state, for reset() without a host round trip.
         self._rigid0 = wp.clone(self.rigid)
         self._identity = wp.array(np.arange(W * n, dtype=np.int32), dtype=wp.int32, device=device)
@@ -508,6 +515,7 @@ class RigidBodies:
                                  f"{getattr(self, k).numpy().shape}")
             getattr(self, k).assign(a)
         self.split_overflow[:] = snap["split_overflow"]
+        self._n_left_seen = -1  # check once after a restore
 
     def initial_particle_velocity(self) -> np.ndarray:
         """(n_worlds n, 3) velocities V + omega x r of the free ice particles as built (0 elsewhere), build order."""
@@ -516,6 +524,14 @@ class RigidBodies:
     def n_bodies(self) -> np.ndarray:
         """Live free bodies per world, (n_worlds,)."""
         return self.body_alive.numpy().reshape(self.n_worlds, self.capacity).sum(axis=1)
+
+    def left_since_last_check(self) -> bool:
+        """Whether some particle has left its body since the last call (one 4-byte device->host read): bodies can
+        have come apart only then, so :meth:`split` is needed only then."""
+        n_left = int(self.n_left.numpy()[0])
+        changed = n_left != self._n_left_seen
+        self._n_left_seen = n_left
+        return changed
 
     def split(self, positions, medium_built: np.ndarray, perm: np.ndarray | None) -> int:
         """Give every piece that melting cut off a body its own body (host side, between steps); returns the

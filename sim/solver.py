@@ -848,10 +848,14 @@ class Simulation:
         wp.launch(rigid_mod.place_rigid_particles, n,
                   inputs=[m.particle_world, rb.r_body, rb.body_p, rb.body_q, rb.body_v, rb.body_w, rb.body_c,
                           s.particle_medium, s.particle_active, FLAG_NONFINITE],
-                  outputs=[rb.rigid, s.particle_x, s.particle_v, s.error_flags], device=dev)
+                  outputs=[rb.rigid, s.particle_x, s.particle_v, s.error_flags, rb.n_left], device=dev)
 
     def _split_bodies(self) -> None:
-        """After a step: pieces that melting cut off a free body become bodies of their own (host side)."""
+        """After a step: pieces that melting cut off a free body become bodies of their own (host side). Skipped,
+        after one counter read, unless some particle left a body during the step (the common case; it saves reading
+        every world's body slots and media back after each step)."""
+        if not self.rigid.left_since_last_check():
+            return
         perm = None if self._perm is None else self._perm.numpy()
         self.rigid.split(lambda: self._as_built(self.state.particle_x).astype(np.float64),
                          self._as_built(self.state.particle_medium), perm)
