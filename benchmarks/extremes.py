@@ -26,6 +26,8 @@ import sim
 from sim.scenes import warm_bath_block
 
 RESULTS = Path(__file__).resolve().parent / "results"
+#: the ladder's levels with SPH air (the long and per-level cases run at each)
+SPH_LEVELS = ("sph_air", "sph_air_convection", "paper", "reference")
 #: seconds between the checkpoints a long batched case writes along the way (with --checkpoint-dir)
 CHECKPOINT_EVERY_S = 600.0
 
@@ -260,27 +262,27 @@ def main() -> None:
            for cfl in (1e-3, 0.5)},
         **{f"{lv}: all ice melted (hot plate, warm air{', water bath' if lv in ('paper', 'reference') else ''}; "
            "F = 1e4)": (lambda lv=lv: melt_all_case(args.device, lv))
-           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
+           for lv in SPH_LEVELS},
         "surface_flux: 5 cm, F = 1e4, ambient transfer 1e5 W/m2K in a -20 C room, cfl 0.5": lambda: sim_case(
             args.device, "surface_flux", 300, spacing=0.05, cfl=0.5, thermal_factor=1.0e4,
             ambient_heat_transfer=1.0e5, ambient_temperature=-20.0),
         **{f"{lv}: 5x air viscosity, outlet 2 K under T_max, 2000 substeps": (lambda lv=lv: sim_case(
             args.device, lv, 2000, buoyancy_t_max=110.0, emitter=sim.EmitterConfig(max_temperature_rise=88.0),
             materials={"air": {"viscosity": 5 * sim.DEFAULT_MATERIALS[sim.Material.AIR].viscosity}}))
-           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
+           for lv in SPH_LEVELS},
         **{f"{lv}: full-power emitter 2 mm above the ice, F = 1e3, 3000 substeps": (
             lambda lv=lv: sim_case(args.device, lv, 3000, gap=0.002, thermal_factor=1000.0))
-           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
+           for lv in SPH_LEVELS},
         "paper preset at cfl 0.5, 2000 substeps": lambda: sim_case(args.device, "paper", 2000, cfl=0.5,
                                                                    thermal_factor=100.0),
         **{f"{lv}: 4 worlds (full power still / sweeping, random x2), {args.sph_steps} steps":
            (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, checkpoint=ckpt(lv, 4)))
-           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
+           for lv in SPH_LEVELS},
         # one world (full power held still) for a long episode where four would take too long (a CPU)
         **{f"{lv}: 1 world (full power still), {args.sph_steps} steps":
            (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, worlds=1,
                                       checkpoint=ckpt(lv, 1)))
-           for lv in ("sph_air", "sph_air_convection", "paper", "reference")},
+           for lv in SPH_LEVELS},
         **{f"{lv}: emitters touching the ice (2 mm), 4 worlds, {args.sph_steps} steps":
            (lambda lv=lv: vector_case(args.device, lv, args.sph_steps, args.max_seconds, emitter_height=0.002))
            for lv in ("sph_air", "sph_air_convection", "paper")},

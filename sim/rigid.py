@@ -509,11 +509,10 @@ class RigidBodies:
     def restore(self, snap: dict) -> None:
         """Load a :meth:`snapshot` of bodies built from the same scene."""
         for k in self._EVOLVING:
-            a = np.asarray(snap[k])
-            if a.shape != getattr(self, k).numpy().shape:
-                raise ValueError(f"rigid-body snapshot field {k} has shape {a.shape}, these bodies "
-                                 f"{getattr(self, k).numpy().shape}")
-            getattr(self, k).assign(a)
+            a, arr = np.asarray(snap[k]), getattr(self, k)
+            if a.shape[0] != arr.shape[0]:
+                raise ValueError(f"rigid-body snapshot field {k} has {a.shape[0]} entries, these bodies {arr.shape[0]}")
+            arr.assign(a)
         self.split_overflow[:] = snap["split_overflow"]
         self._n_left_seen = -1  # check once after a restore
 

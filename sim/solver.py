@@ -358,7 +358,7 @@ class Simulation:
         self._last_out = None
 
     # Snapshots --------------------------------------------------------------------------------------
-    #: model arrays that Simulation.sort_interval permutes with the state (saved only once particles are reordered)
+    #: model arrays that sort_interval permutes with the state (_reorder); snapshots save them once reordered
     _PERMUTED_MODEL = ("particle_mass", "particle_heat_capacity_lo", "particle_heat_capacity_hi", "particle_latent",
                        "particle_fixed", "particle_fixed_enthalpy", "particle_wall_velocity", "particle_body",
                        "particle_world", "particle_boundary_volume")
@@ -700,10 +700,7 @@ class Simulation:
         order = self.grid.values  # sorted particle indices (the first n entries)
         kern = {wp.float32: worlds_mod.gather_float, wp.int32: worlds_mod.gather_int, wp.vec3: worlds_mod.gather_vec3}
         m, st = self.model, self.state
-        arrays = [getattr(m, k) for k in (
-            "particle_mass", "particle_heat_capacity_lo", "particle_heat_capacity_hi", "particle_latent",
-            "particle_fixed", "particle_fixed_enthalpy", "particle_wall_velocity", "particle_body", "particle_world",
-            "particle_boundary_volume")]
+        arrays = [getattr(m, k) for k in self._PERMUTED_MODEL]
         arrays += [getattr(st, k) for k in (
             "particle_x", "particle_v", "particle_enthalpy", "particle_temperature", "particle_liquid_fraction",
             "particle_medium", "particle_active", "particle_ice_fraction", "particle_drained_enthalpy",
