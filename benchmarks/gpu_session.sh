@@ -10,7 +10,8 @@
 #   bash benchmarks/gpu_session.sh v7      # split neighbour loops: CUDA tests, lanes sweep by size, env rates
 #   bash benchmarks/gpu_session.sh long LEVEL WORLDS [SECONDS]   # a 1000-step episode, resumable across calls
 #   bash benchmarks/gpu_session.sh diag    # the split-loop checks one at a time with short kill timeouts
-#   bash benchmarks/gpu_session.sh v9      # what session 5 left: reference episode's end, CUDA tests, lanes sweep,
+#   bash benchmarks/gpu_session.sh v9      # what session 5 left: reference episode's end, neighbour-build variants,
+#                                          # CUDA tests, lanes sweep,
 #                                          # default throughput vs the example, env rates (~9 min; carry the ckpt)
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
@@ -65,11 +66,13 @@ v9)  # finish the reference level's long episode from its checkpoint (carry benc
   timeout 200 python3 benchmarks/extremes.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --sph-steps 1000 --max-seconds 150 --checkpoint-dir "$R/ckpt" --only "reference: 1 world" \
     > "$R/extremes_reference.log" 2>&1; pack "long reference"
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+  timeout 60 python3 benchmarks/neighbor_build.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 > "$R/neighbor_build.log" 2>&1; pack "neighbour build"
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
     tests/test_sph_basics.py tests/test_agreement.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
   for L in 1 32; do
-    timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
+    timeout 50 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
       --particles 4000 23000 65536 131072 262144 --skip-example --pass-substeps 0 --lanes $L \
       >> "$R/gpu_lanes.log" 2>&1; pack "lanes $L"
   done
