@@ -1,4 +1,4 @@
-"""Uniform-grid neighbour search (Sec 4), rebuilt every substep.
+"""Uniform-grid neighbour search (Sec 4), rebuilt every substep (or, with a Verlet skin, when stale).
 
 Particles are sorted by (world, cell) with a radix sort; each active particle then gathers the
 indices of all particles of its world within the support radius into a fixed-capacity list that
@@ -253,9 +253,21 @@ class NeighborGrid:
         if self.skin > 0.0:
             wp.launch(flag_displacement, self.n, inputs=[x, self.x_build, active, self.length, self.periodic,
                                                           0.5 * self.skin], outputs=[self.rebuild], device=self.device)
+            if self._conditional():
+                # Inside a CUDA graph the whole build (radix sort included, which the flag cannot stop) becomes
+                # one conditional node on the device flag: substeps that keep their list launch nothing.
+                wp.capture_if(self.rebuild, on_true=lambda: self._build(world, x, active, error_flags,
+                                                                         overflow_flag))
+                return
         else:
             self.rebuild.fill_(1)
         self._build(world, x, active, error_flags, overflow_flag)
+
+    def _conditional(self) -> bool:
+        """True while a CUDA graph is being captured on this grid's device and the driver has conditional nodes
+        (CUDA 12.4+). Outside a capture ``wp.capture_if`` would read the flag back to the host: never used then."""
+        d = wp.get_device(self.device)
+        return bool(d.is_cuda and d.is_capturing and wp.is_conditional_graph_supported())
 
     def sort(self, world, x, active) -> None:
         """Sort particle indices by (world, cell) into ``values[:n]`` (inactive ones last) and mark the list
