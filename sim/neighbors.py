@@ -36,6 +36,35 @@ def cell_coord(x: wp.vec3, origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i):
     return c
 
 
+@wp.func
+def search_cells(x: wp.vec3, origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i, periodic: wp.vec3, radius: float):
+    """The first and last cell per axis (inclusive) that can hold a particle within ``radius`` [m] of x.
+
+    Cells are at least ``radius`` wide, so the box x +- radius overlaps 2 cells per axis (3 only when it
+    touches a cell face exactly): 8 cells instead of the 27 around x's own cell, 3.4x fewer candidates
+    (Warp's HashGrid query does the same). Particles are binned by their clamped cell, so a neighbour's
+    bin is the clamped cell of a point in the box: the range is the clamped box, which lies within the
+    27-cell stencil and drops only cells that hold no particle within ``radius``. The cells are visited
+    in the same z, y, x order as the stencil, so the list, and every sum over it, is unchanged. Periodic
+    axes keep the 3-cell stencil (their cells wrap; the returned range may then leave [0, dims)).
+    Returns (lo, hi) cell coordinates."""
+    c = cell_coord(x, origin, cell, dims)
+    # 1e-4 of margin: float32 rounding of x +- radius cannot then drop the cell of a pair at the radius.
+    r = radius * 1.0001
+    lo = wp.vec3i(0, 0, 0)
+    hi = wp.vec3i(0, 0, 0)
+    for k in range(3):
+        if periodic[k] > 0.0:
+            lo[k] = c[k] - 1
+            hi[k] = c[k] + 1
+        else:
+            a = wp.clamp(int(wp.floor((x[k] - r - origin[k]) / cell[k])), 0, dims[k] - 1)
+            b = wp.clamp(int(wp.floor((x[k] + r - origin[k]) / cell[k])), 0, dims[k] - 1)
+            lo[k] = wp.max(a, c[k] - 1)
+            hi[k] = wp.min(b, c[k] + 1)
+    return lo, hi
+
+
 @wp.kernel
 def flag_displacement(
     x: wp.array[wp.vec3],
@@ -176,32 +205,25 @@ def build_neighbor_list(
     x_build[i] = xi
     if active[i] == 0:
         return
-    c = cell_coord(xi, origin, cell, dims)
+    lo, hi = search_cells(xi, origin, cell, dims, periodic, radius)
     base = world[i] * dims[0] * dims[1] * dims[2]
     r2 = radius * radius
     count = int(0)
-    for dz in range(-1, 2):
-        for dy in range(-1, 2):
-            for dx in range(-1, 2):
-                o = wp.vec3i(dx, dy, dz)
-                nc = wp.vec3i(0, 0, 0)
-                skip = False
+    for cz in range(lo[2], hi[2] + 1):
+        for cy in range(lo[1], hi[1] + 1):
+            for cx in range(lo[0], hi[0] + 1):
+                nc = wp.vec3i(cx, cy, cz)
                 for k in range(3):
-                    ck = c[k] + o[k]
                     if periodic[k] > 0.0:
-                        ck = (ck + dims[k]) % dims[k]
-                    elif ck < 0 or ck >= dims[k]:
-                        skip = True
-                    nc[k] = ck
-                if not skip:
-                    key = base + (nc[2] * dims[1] + nc[1]) * dims[0] + nc[0]
-                    for s in range(cell_start[key], cell_end[key]):
-                        if s != t:
-                            d = min_image(xi - x_sorted[s], length, periodic)
-                            if wp.dot(d, d) < r2:
-                                if count < max_neighbors:
-                                    nbr_index[count, i] = sorted_index[s]
-                                count += 1
+                        nc[k] = (nc[k] + dims[k]) % dims[k]
+                key = base + (nc[2] * dims[1] + nc[1]) * dims[0] + nc[0]
+                for s in range(cell_start[key], cell_end[key]):
+                    if s != t:
+                        d = min_image(xi - x_sorted[s], length, periodic)
+                        if wp.dot(d, d) < r2:
+                            if count < max_neighbors:
+                                nbr_index[count, i] = sorted_index[s]
+                            count += 1
     if count > max_neighbors:
         error_flags[world[i], overflow_flag] = 1
         count = max_neighbors

@@ -98,6 +98,23 @@ def test_neighbor_search_equals_brute_force(device, periodic):
     # Pairs at exactly the cut-off radius may differ by float rounding; none do in practice with jitter.
     assert not mismatched, f"{len(mismatched)} particles differ, e.g. {mismatched[:3]}"
     assert np.mean([len(w) for w in want]) > 15  # the test covers real neighbourhoods
+    # Order: the search visits only the cells the box x +- h overlaps, yet each list keeps the order of the
+    # full 27-cell stencil (cell offsets dz, dy, dx from -1 to 1, each cell in index order), so every sum over
+    # a list is the same float32 sum as with the stencil.
+    x32 = x.astype(np.float32)
+    origin, cell = (np.array(v, dtype=np.float32) for v in (s.model.grid_origin, s.model.grid_cell))
+    dims = np.array(s.model.grid_dims)
+    c = np.clip(np.floor((x32 - origin) / cell).astype(int), 0, dims - 1)
+    cnt, idx = s.grid.count.numpy(), s.grid.index.numpy()
+    for i in range(s.n_particles):
+        js = np.array(sorted(want[i]), dtype=int)
+        off = c[js] - c[i]
+        for k in range(3):
+            if periodic[k]:
+                off[:, k] = (off[:, k] + 1) % dims[k] - 1
+        assert np.abs(off).max(initial=0) <= 1
+        order = np.lexsort((js, off[:, 0], off[:, 1], off[:, 2]))
+        assert idx[: cnt[i], i].tolist() == js[order].tolist(), f"particle {i}: list order differs from the stencil"
 
 
 def _sloshing_water(skin: float, device):
