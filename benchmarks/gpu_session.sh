@@ -13,6 +13,8 @@
 #   bash benchmarks/gpu_session.sh v9      # what session 5 left: reference episode's end, neighbour-build variants,
 #                                          # CUDA tests, lanes sweep,
 #                                          # default throughput vs the example, env rates (~9 min; carry the ckpt)
+#   bash benchmarks/gpu_session.sh v10     # search without unrolled loops: build variants, throughput, skin 0, lanes
+#                                          # cut-over, CUDA tests, env rates
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -58,6 +60,30 @@ v7)  # neighbour loops split over lanes: CUDA tests, graph-replay substep time b
     --machine "$ICECARVE_MACHINE" --out "$R" --presets paper --n-envs 1 16 64 256 --steps 30 --max-seconds 4 \
     > "$R/env_throughput.log" 2>&1; pack env; }
   grep -h -E "passed|failed|ms/substep|env-steps" "$R"/*.log | head -60
+  exit 0
+  ;;
+v10)  # the neighbour search without unrolled stencil loops: build variants, throughput vs the example (skin 0.1 and
+  # 0), CUDA tests, lanes cut-over between 23k and 65k particles, env rates at both presets (~9 min)
+  timeout 60 python3 benchmarks/neighbor_build.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 > "$R/neighbor_build.log" 2>&1; pack "neighbour build"
+  timeout 100 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_sph_basics.py tests/test_agreement.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/skin0" \
+    --particles 262144 1048576 --skip-example --skin 0 > "$R/gpu_throughput_skin0.log" 2>&1; pack "skin 0"
+  for L in 1 8 16 32; do
+    timeout 40 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/lanes" \
+      --particles 4000 23000 32768 45000 65536 --skip-example --pass-substeps 0 --lanes $L \
+      >> "$R/gpu_lanes.log" 2>&1; pack "lanes $L"
+  done
+  timeout 110 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 4 > "$R/env_throughput_sf.log" 2>&1
+  cp "$R/env_throughput.csv" "$R/env_throughput_sf.csv" 2>/dev/null; pack "env surface_flux"
+  timeout 80 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets paper --n-envs 1 16 64 --steps 20 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack "env paper"
+  grep -h -E "FAILED|passed|failed|ms/substep|env-steps|DIFFER" "$R"/*.log | head -60
   exit 0
   ;;
 v9)  # finish the reference level's long episode from its checkpoint (carry benchmarks/results/ckpt), CUDA tests

@@ -3,13 +3,15 @@
 At 1M particles on an H100 one list build (``sim.neighbors.NeighborGrid.build``) took about 5 ms (1.12 ms per
 substep, rebuilt in 56 of 256 substeps), while Warp's example queries the same ~30 neighbours in 0.44 ms
 (its whole density pass). This script times, on the same scene and device, each kernel of the real build and
-three variants of its search kernel that differ in one thing each, so the cost can be pinned on one cause:
+variants of its search kernel that differ in one thing each, so the cost can be pinned on one cause:
 
-* ``build_neighbor_list`` (real): threads in cell order, list column = particle index i (scattered writes).
-* ``scan_only``: the same search, counting only (no list writes): the cost of scanning the 27 cells.
-* ``slot_columns``: the same search writing column t (the thread's sorted slot): coalesced writes.
-* ``index_order``: threads in particle-index order (thread i searches for particle i), column i: coalesced
-  writes, candidates still read from the cell-sorted copy.
+* ``build_neighbor_list`` (real): threads in cell order, list column = particle index i, the cells the box
+  x +- radius overlaps visited in loops with runtime bounds (``sim.neighbors.search_cells``).
+* ``stencil_write``: the search as it was before that change: the 27-cell stencil in constant loops, which Warp
+  unrolls (27 copies of the candidate loop: 7,360 lines of generated C++ against 341), same writes.
+* ``stencil_scan_only`` / ``box_scan_only``: the two searches counting only (no list writes).
+* ``slot_columns``: the stencil search writing column t (the thread's sorted slot): coalesced writes.
+* ``index_order``: the stencil search with threads in particle-index order, column i.
 * ``hash_grid_count``: Warp's ``wp.HashGrid`` built and queried at the list radius (the example's search).
 
 Every variant must find the same neighbour counts as the real kernel (checked; a mismatch is reported).
@@ -37,7 +39,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gpu_throughput import _kernel_key, build_icecarve, default_machine  # noqa: E402
 
-from sim.neighbors import cell_coord, min_image  # noqa: E402
+from sim.neighbors import cell_coord, min_image, search_cells  # noqa: E402
 
 FIELDS = ["particles", "kernel", "ms_per_build", "machine", "date"]
 
@@ -76,13 +78,38 @@ def _scan(t: int, xi: wp.vec3, wi: int, origin: wp.vec3, cell: wp.vec3, dims: wp
     return count
 
 
+@wp.func
+def _scan_box(t: int, xi: wp.vec3, wi: int, origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i, length: wp.vec3,
+              periodic: wp.vec3, radius: float, x_sorted: wp.array[wp.vec3], cell_start: wp.array[wp.int32],
+              cell_end: wp.array[wp.int32]):
+    """The search loop of sim.neighbors.build_neighbor_list, counting only."""
+    lo, hi = search_cells(xi, origin, cell, dims, periodic, radius)
+    base = wi * dims[0] * dims[1] * dims[2]
+    r2 = radius * radius
+    count = int(0)
+    for cz in range(lo[2], hi[2] + 1):
+        for cy in range(lo[1], hi[1] + 1):
+            for cx in range(lo[0], hi[0] + 1):
+                nc = wp.vec3i(cx, cy, cz)
+                for k in range(3):
+                    if periodic[k] > 0.0:
+                        nc[k] = (nc[k] + dims[k]) % dims[k]
+                key = base + (nc[2] * dims[1] + nc[1]) * dims[0] + nc[0]
+                for s in range(cell_start[key], cell_end[key]):
+                    if s != t:
+                        d = min_image(xi - x_sorted[s], length, periodic)
+                        if wp.dot(d, d) < r2:
+                            count += 1
+    return count
+
+
 @wp.kernel
 def search_variant(mode: int, world: wp.array[wp.int32], origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i,
                    length: wp.vec3, periodic: wp.vec3, radius: float, max_neighbors: int,
                    active: wp.array[wp.int32], sorted_index: wp.array[wp.int32], slot_of: wp.array[wp.int32],
                    x_sorted: wp.array[wp.vec3], cell_start: wp.array[wp.int32], cell_end: wp.array[wp.int32],
                    nbr_count: wp.array[wp.int32], nbr_index: wp.array2d[wp.int32]):
-    """mode 0 scan_only, 1 slot_columns, 2 index_order; nbr_count is indexed by particle."""
+    """The stencil search; mode 0 scan only, 1 slot columns, 2 index order, 3 column i (the old build)."""
     tid = wp.tid()
     t = tid
     i = tid
@@ -94,10 +121,25 @@ def search_variant(mode: int, world: wp.array[wp.int32], origin: wp.vec3, cell: 
         nbr_count[i] = 0
         return
     col = t
-    if mode == 2:
+    if mode >= 2:
         col = i
     n = _scan(t, x_sorted[t], world[i], origin, cell, dims, length, periodic, radius * radius, max_neighbors,
               sorted_index, x_sorted, cell_start, cell_end, col, wp.where(mode == 0, 0, 1), nbr_index)
+    nbr_count[i] = wp.min(n, max_neighbors)
+
+
+@wp.kernel
+def box_scan_only(world: wp.array[wp.int32], origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i, length: wp.vec3,
+                  periodic: wp.vec3, radius: float, max_neighbors: int, active: wp.array[wp.int32],
+                  sorted_index: wp.array[wp.int32], x_sorted: wp.array[wp.vec3], cell_start: wp.array[wp.int32],
+                  cell_end: wp.array[wp.int32], nbr_count: wp.array[wp.int32]):
+    t = wp.tid()
+    i = sorted_index[t]
+    if active[i] == 0:
+        nbr_count[i] = 0
+        return
+    n = _scan_box(t, x_sorted[t], world[i], origin, cell, dims, length, periodic, radius, x_sorted, cell_start,
+                  cell_end)
     nbr_count[i] = wp.min(n, max_neighbors)
 
 
@@ -178,8 +220,16 @@ def main() -> None:
         wp.launch(invert, n, inputs=[g.values], outputs=[slot_of], device=args.device)
         cnt = wp.zeros(n, dtype=wp.int32, device=args.device)
         idx = wp.zeros_like(g.index)
-        for mode, name in enumerate(("scan_only", "slot_columns", "index_order")):
+        variants = {"stencil_write": 3, "stencil_scan_only": 0, "slot_columns": 1, "index_order": 2,
+                    "box_scan_only": -1}
+        for name, mode in variants.items():
             def var(mode=mode):
+                if mode < 0:
+                    wp.launch(box_scan_only, n,
+                              inputs=[m.particle_world, g.origin, g.cell, g.dims, g.length, g.periodic, g.radius,
+                                      g.max_neighbors, st.particle_active, g.values, g.x_sorted, g.cell_start,
+                                      g.cell_end], outputs=[cnt], device=args.device)
+                    return
                 wp.launch(search_variant, n,
                           inputs=[mode, m.particle_world, g.origin, g.cell, g.dims, g.length, g.periodic, g.radius,
                                   g.max_neighbors, st.particle_active, g.values, slot_of, g.x_sorted,
@@ -189,6 +239,11 @@ def main() -> None:
             ok = np.array_equal(cnt.numpy(), ref)
             res[name]["counts match the real build"] = float(ok)
             print(f"  {name}: counts {'match' if ok else 'DIFFER'}", flush=True)
+            if mode == 3:  # the old search's lists, entry for entry (order included), against the real build's
+                mask = np.arange(g.max_neighbors)[:, None] < ref[None, :]
+                same = np.array_equal(np.where(mask, idx.numpy(), -1), np.where(mask, g.index.numpy(), -1))
+                res[name]["lists (order included) match the real build"] = float(same)
+                print(f"  {name}: lists {'match' if same else 'DIFFER'}", flush=True)
         hg = wp.HashGrid(*[int(d) for d in g.dims], device=args.device)
 
         def hash_grid():

@@ -40,13 +40,14 @@ def cell_coord(x: wp.vec3, origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i):
 def search_cells(x: wp.vec3, origin: wp.vec3, cell: wp.vec3, dims: wp.vec3i, periodic: wp.vec3, radius: float):
     """The first and last cell per axis (inclusive) that can hold a particle within ``radius`` [m] of x.
 
-    Cells are at least ``radius`` wide, so the box x +- radius overlaps 2 cells per axis (3 only when it
-    touches a cell face exactly): 8 cells instead of the 27 around x's own cell, 3.4x fewer candidates
-    (Warp's HashGrid query does the same). Particles are binned by their clamped cell, so a neighbour's
-    bin is the clamped cell of a point in the box: the range is the clamped box, which lies within the
-    27-cell stencil and drops only cells that hold no particle within ``radius``. The cells are visited
-    in the same z, y, x order as the stencil, so the list, and every sum over it, is unchanged. Periodic
-    axes keep the 3-cell stencil (their cells wrap; the returned range may then leave [0, dims)).
+    Particles are binned by their clamped cell, so a neighbour's bin is the clamped cell of a point in the
+    box x +- radius: the range is the clamped box, cut to the 27-cell stencil around x's own cell (cells are
+    at least ``radius`` wide, so the stencil already holds the box). Per axis the box overlaps 3 cells when
+    cells are as wide as the radius and 2 or 3 when they are wider; cells it misses hold no particle within
+    ``radius``. The cells are visited in the stencil's z, y, x order, so the list, and every sum over it, is
+    the same as the stencil's. The loops over this range have runtime bounds and are not unrolled: the
+    stencil's constant loops were unrolled into 27 copies of the candidate loop. Periodic axes keep the
+    3-cell stencil (their cells wrap; the returned range may then leave [0, dims)).
     Returns (lo, hi) cell coordinates."""
     c = cell_coord(x, origin, cell, dims)
     # 1e-4 of margin: float32 rounding of x +- radius cannot then drop the cell of a pair at the radius.
