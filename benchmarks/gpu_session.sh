@@ -15,6 +15,7 @@
 #                                          # default throughput vs the example, env rates (~9 min; carry the ckpt)
 #   bash benchmarks/gpu_session.sh v10     # search without unrolled loops: build variants, throughput, skin 0, lanes
 #                                          # cut-over, CUDA tests, env rates
+#   bash benchmarks/gpu_session.sh v11     # defaults at 64k..4M vs the example, reordering every 16 / 64 substeps
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -84,6 +85,17 @@ v10)  # the neighbour search without unrolled stencil loops: build variants, thr
   timeout 80 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets paper --n-envs 1 16 64 --steps 20 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack "env paper"
   grep -h -E "FAILED|passed|failed|ms/substep|env-steps|DIFFER" "$R"/*.log | head -60
+  exit 0
+  ;;
+v11)  # current defaults at the four sizes vs the example (per pass), and reordering the arrays by cell
+  # every 16 / 64 substeps now that the list writes are the larger part of a build (~7 min)
+  timeout 200 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    > "$R/gpu_throughput.log" 2>&1; pack throughput
+  for S in 16 64; do
+    timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/sort" \
+      --particles 262144 1048576 --skip-example --sort-interval $S >> "$R/gpu_throughput_sort.log" 2>&1; pack "sort $S"
+  done
+  grep -h -E "ms/substep" "$R"/*.log | head -40
   exit 0
   ;;
 v9)  # finish the reference level's long episode from its checkpoint (carry benchmarks/results/ckpt), CUDA tests

@@ -25,9 +25,11 @@ DEFAULT_CUDA_SKIN = 0.1
 #: Accepted SimConfig.neighbor_lanes (threads per particle in the fluid passes: one block per particle)
 NEIGHBOR_LANES = (1, 2, 4, 8, 16, 32, 64, 128)
 #: SimConfig.neighbor_lanes when left None on a CUDA device: LANES_CUDA for scenes of at most LANES_CUDA_MAX
-#: particles (all worlds), 1 above (benchmarks/results/gpu_throughput.md, "lanes")
+#: particles (all worlds), 1 above. Measured on an H100 (benchmarks/results/gpu_throughput.md, icecarve_lanesL
+#: rows of 2026-12-13): 32 lanes beat 8 and 16 at every size up to 65k, and beat 1 lane by 4.3x at 3.8k, 1.2x at
+#: 45.6k and lose 4 % at 65.8k particles; linear between the last two, the break-even is ~62k.
 LANES_CUDA = 32
-LANES_CUDA_MAX = 131072
+LANES_CUDA_MAX = 61440
 
 @dataclass(frozen=True)
 class EmitterConfig:
