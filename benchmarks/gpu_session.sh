@@ -95,7 +95,9 @@ v11)  # current defaults at the issue's four sizes vs the example (per pass), an
     timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/sort" \
       --particles 262144 1048576 --skip-example --sort-interval $S >> "$R/gpu_throughput_sort.log" 2>&1; pack "sort $S"
   done
-  grep -h -E "ms/substep" "$R"/*.log | head -40
+  timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets paper --n-envs 256 --steps 10 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack "env paper 256"
+  grep -h -E "ms/substep|env-steps" "$R"/*.log | head -40
   exit 0
   ;;
 v9)  # finish the reference level's long episode from its checkpoint (carry benchmarks/results/ckpt), CUDA tests
