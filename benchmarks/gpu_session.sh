@@ -16,6 +16,7 @@
 #   bash benchmarks/gpu_session.sh v10     # search without unrolled loops: build variants, throughput, skin 0, lanes
 #                                          # cut-over, CUDA tests, env rates
 #   bash benchmarks/gpu_session.sh v11     # defaults at 64k..4M vs the example, reordering every 16 / 64 substeps
+#   bash benchmarks/gpu_session.sh v12     # the reorder-by-cell default for large CUDA scenes: tests, throughput, env
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -98,6 +99,18 @@ v11)  # current defaults at the issue's four sizes vs the example (per pass), an
   timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets paper --n-envs 256 --steps 10 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack "env paper 256"
   grep -h -E "ms/substep|env-steps" "$R"/*.log | head -40
+  exit 0
+  ;;
+v12)  # the CUDA default of reordering by cell above 262,144 particles: CUDA tests of reordering, snapshots and
+  # resets; default throughput at 518k and 1M (per pass); env rates at the paper preset (~4 min)
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
+    tests/test_batched.py tests/test_rigid.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  timeout 60 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 524288 1048576 --skip-example > "$R/gpu_throughput.log" 2>&1; pack throughput
+  timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets paper --n-envs 16 64 --steps 20 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack "env paper"
+  grep -h -E "FAILED|passed|failed|ms/substep|env-steps|sort" "$R"/*.log | head -40
   exit 0
   ;;
 v9)  # finish the reference level's long episode from its checkpoint (carry benchmarks/results/ckpt), CUDA tests

@@ -26,6 +26,20 @@ from .rigid import RigidBodies
 from .stability import MAX_MACH, UnstableSimulationError, step_limits
 from .types import FLAG_NEIGHBOR_OVERFLOW, FLAG_NONFINITE, FLAG_RUNAWAY, N_FLAGS, N_LEDGER, Control, Model, State
 
+#: Default Simulation.sort_interval on CUDA for scenes of more than SORT_CUDA_MIN_PARTICLES particles (all worlds).
+#: Measured on an H100, graph-replayed paper-preset substep, reordering every 64 substeps against never
+#: (benchmarks/results/gpu_throughput.md, icecarve_sort64 rows of 2026-12-13): 1.6 % slower at 259,700 particles,
+#: 7 % faster at 518,848, 13 % at 1.03M and 19 % at 4.17M; every 16 substeps gained less at 1M (11 %).
+SORT_CUDA_INTERVAL = 64
+SORT_CUDA_MIN_PARTICLES = 262144
+
+
+def default_sort_interval(device: str, fluid_dynamics: bool, n_particles: int) -> int:
+    """Simulation.sort_interval of a new scene: SORT_CUDA_INTERVAL for CUDA scenes that move fluid and have more
+    than SORT_CUDA_MIN_PARTICLES particles (all worlds), else 0 (never reorder)."""
+    big = str(device).startswith("cuda") and fluid_dynamics and n_particles > SORT_CUDA_MIN_PARTICLES
+    return SORT_CUDA_INTERVAL if big else 0
+
 
 class Simulation:
     """A built scene on one Warp device. Create it with :meth:`SceneBuilder.build`."""
@@ -296,6 +310,8 @@ class Simulation:
         self._graphs: dict[float, tuple] = {}
         self._graph_seen: set[float] = set()
         self.graph_error: str | None = None
+        if default_sort_interval(self.device, cfg.fluid_dynamics, self.n_particles):  # large GPU scenes
+            self.sort_interval = default_sort_interval(self.device, cfg.fluid_dynamics, self.n_particles)
         self._check_flags(out)
 
     # Worlds -------------------------------------------------------------------------------------------
@@ -662,16 +678,22 @@ class Simulation:
 
     @property
     def sort_interval(self) -> int:
-        """Reorder particles by (world, cell) every this many substeps (0: never, the default).
+        """Reorder particles by (world, cell) every this many substeps (0: never).
 
         The gather kernels then read neighbours that lie close in memory; read-backs stay in build order. Only
-        scenes that move fluid reorder. Setting it drops captured CUDA graphs (they are recaptured)."""
+        scenes that move fluid reorder. Default: SORT_CUDA_INTERVAL on CUDA for scenes of more than
+        SORT_CUDA_MIN_PARTICLES particles (all worlds), else 0. Accepted: 0 or a divisor of GRAPH_BLOCK, because a
+        CUDA graph replays blocks of GRAPH_BLOCK substeps with the reorders captured inside (a step's remaining
+        n mod GRAPH_BLOCK substeps replay the one-substep graph, which does not reorder); eager steps count
+        substeps across steps. Setting it drops captured CUDA graphs (they are recaptured)."""
         return self._sort_interval
 
     @sort_interval.setter
     def sort_interval(self, value: int) -> None:
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise ValueError(f"sort_interval must be a non-negative integer (substeps), got {value!r}")
+        ok = [0] + [k for k in range(1, self.GRAPH_BLOCK + 1) if self.GRAPH_BLOCK % k == 0]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) not in ok:
+            raise ValueError(f"sort_interval must be 0 (never) or a divisor of the {self.GRAPH_BLOCK}-substep graph "
+                             f"block, one of {ok[1:]} (substeps), got {value!r}")
         self._sort_interval = int(value)
         self._since_sort = 0
         self._graphs.clear()

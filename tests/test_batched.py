@@ -252,6 +252,21 @@ def test_sorting_particles_by_cell_changes_storage_not_results(device):
     np.testing.assert_array_equal(srt.positions(), _scene("paper", device, 2).positions())
     with pytest.raises(ValueError, match="sort_interval"):
         srt.sort_interval = -1
+    with pytest.raises(ValueError, match="divisor of the 64-substep graph block"):
+        srt.sort_interval = 100  # a CUDA graph block of 64 substeps would never reorder
+
+
+def test_default_sort_interval_by_device_and_size():
+    """Large CUDA scenes reorder every 64 substeps by default (measured faster above 262,144 particles); the CPU,
+    smaller scenes and scenes without fluid dynamics never do."""
+    from sim.solver import SORT_CUDA_INTERVAL, SORT_CUDA_MIN_PARTICLES, default_sort_interval
+
+    big = SORT_CUDA_MIN_PARTICLES + 1
+    assert default_sort_interval("cuda:0", True, big) == SORT_CUDA_INTERVAL == 64
+    assert default_sort_interval("cuda:0", True, SORT_CUDA_MIN_PARTICLES) == 0
+    assert default_sort_interval("cpu", True, 10 * big) == 0
+    assert default_sort_interval("cuda:0", False, 10 * big) == 0
+    assert sim.Simulation.GRAPH_BLOCK % SORT_CUDA_INTERVAL == 0
 
 
 def test_vector_env_snapshot_restore_continues_the_episodes(device, tmp_path):
