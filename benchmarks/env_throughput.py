@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as dt
+import itertools
 import os
 import time
 from pathlib import Path
@@ -30,8 +31,9 @@ FIELDS = ["preset", "n_envs", "device", "machine", "env_steps_per_s", "date"]
 
 
 def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: str | None,
-            **task) -> tuple[float, str, int]:
-    """(env steps per second, device, particles) driving ``n_envs`` envs with random actions."""
+            sort_interval: int | None = None, **task) -> tuple[float, str, int]:
+    """(env steps per second, device, particles) driving ``n_envs`` envs with random actions; ``sort_interval``
+    (None: the simulation's default) sets Simulation.sort_interval before the first step."""
     if n_envs == 1:
         env = gym.make("IceCarve-v0", preset=preset, target="random", device=device, **task)
         env.reset(seed=0)
@@ -50,6 +52,8 @@ def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: st
 
         def step():
             env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))  # autoresets inside
+    if sort_interval is not None:
+        sim.sort_interval = sort_interval
     for _ in range(2):  # compile (eager), then capture and replay the graphs (CUDA)
         step()
     t0 = time.perf_counter()
@@ -72,31 +76,35 @@ def main() -> None:
     ap.add_argument("--device", default=None)
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
     ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument("--sort-interval", type=int, nargs="+", default=[None],
+                    help="Simulation.sort_interval values to measure in turn (default: the simulation's own); a "
+                         "value other than the default is recorded as preset '<preset>_sortN'")
     args = ap.parse_args()
     path = Path(args.out) / "env_throughput.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
 
-    for preset in args.presets:
-        for n in args.n_envs:
-            try:
-                rate, dev, particles = measure(preset, n, args.steps, args.max_seconds, args.device)
-            except Exception as exc:  # e.g. out of device memory at the largest batch: report, go on
-                print(f"{preset:20s} N={n:4d} failed: {type(exc).__name__}: {exc}", flush=True)
-                continue
-            print(f"{preset:20s} N={n:4d} {rate:10.1f} env-steps/s on {dev} ({args.machine}, {particles} particles)",
-                  flush=True)
-            row = dict(preset=preset, n_envs=n, device=dev, machine=args.machine, env_steps_per_s=f"{rate:.2f}",
-                       date=dt.date.today().isoformat())
-            old = []
-            if path.exists():  # merged and written after every point, so a run cut short keeps what it measured
-                with path.open() as f:
-                    old = [r for r in csv.DictReader(f)
-                           if (r["preset"], str(r["n_envs"]), r["machine"], r["device"]) != (preset, str(n),
-                                                                                             args.machine, dev)]
-            with path.open("w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=FIELDS)
-                w.writeheader()
-                w.writerows(old + [row])
+    # the sort variants of a point run back to back, so that they share the card's state
+    for base, n, sort in itertools.product(args.presets, args.n_envs, args.sort_interval):
+        preset = base if sort is None else f"{base}_sort{sort}"
+        try:
+            rate, dev, particles = measure(base, n, args.steps, args.max_seconds, args.device, sort)
+        except Exception as exc:  # e.g. out of device memory at the largest batch: report, go on
+            print(f"{preset:20s} N={n:4d} failed: {type(exc).__name__}: {exc}", flush=True)
+            continue
+        print(f"{preset:20s} N={n:4d} {rate:10.1f} env-steps/s on {dev} ({args.machine}, {particles} particles)",
+              flush=True)
+        row = dict(preset=preset, n_envs=n, device=dev, machine=args.machine, env_steps_per_s=f"{rate:.2f}",
+                   date=dt.date.today().isoformat())
+        old = []
+        if path.exists():  # merged and written after every point, so a run cut short keeps what it measured
+            with path.open() as f:
+                old = [r for r in csv.DictReader(f)
+                       if (r["preset"], str(r["n_envs"]), r["machine"], r["device"]) != (preset, str(n),
+                                                                                         args.machine, dev)]
+        with path.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=FIELDS)
+            w.writeheader()
+            w.writerows(old + [row])
     print(f"wrote {path}")
 
 

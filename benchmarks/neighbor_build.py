@@ -210,7 +210,7 @@ def main() -> None:
         print(f"{target}: {desc}; list radius {g.radius:.4g} m, cells {tuple(g.dims)} of "
               f"{tuple(round(c, 6) for c in g.cell)} m", flush=True)
 
-        def real():
+        def real(g=g, m=m, st=st):  # bound now: the closures run within this iteration
             g.build(m.particle_world, st.particle_x, st.particle_active, st.error_flags, 0)
 
         res = {"build (all kernels)": timed(real, args.reps, cuda)}
@@ -223,7 +223,7 @@ def main() -> None:
         variants = {"stencil_write": 3, "stencil_scan_only": 0, "slot_columns": 1, "index_order": 2,
                     "box_scan_only": -1}
         for name, mode in variants.items():
-            def var(mode=mode):
+            def var(mode=mode, g=g, m=m, st=st, n=n, cnt=cnt, idx=idx, slot_of=slot_of):
                 if mode < 0:
                     wp.launch(box_scan_only, n,
                               inputs=[m.particle_world, g.origin, g.cell, g.dims, g.length, g.periodic, g.radius,
@@ -246,7 +246,7 @@ def main() -> None:
                 print(f"  {name}: lists {'match' if same else 'DIFFER'}", flush=True)
         hg = wp.HashGrid(*[int(d) for d in g.dims], device=args.device)
 
-        def hash_grid():
+        def hash_grid(hg=hg, g=g, st=st, n=n, cnt=cnt):
             hg.build(st.particle_x, g.radius)
             wp.launch(hash_grid_count, n, inputs=[hg.id, st.particle_x, st.particle_active, g.radius],
                       outputs=[cnt], device=args.device)

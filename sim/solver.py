@@ -26,18 +26,20 @@ from .rigid import RigidBodies
 from .stability import MAX_MACH, UnstableSimulationError, step_limits
 from .types import FLAG_NEIGHBOR_OVERFLOW, FLAG_NONFINITE, FLAG_RUNAWAY, N_FLAGS, N_LEDGER, Control, Model, State
 
-#: Default Simulation.sort_interval on CUDA for scenes of more than SORT_CUDA_MIN_PARTICLES particles (all worlds).
-#: Measured on an H100, graph-replayed paper-preset substep, reordering every 64 substeps against never
-#: (benchmarks/results/gpu_throughput.md, icecarve_sort64 rows of 2026-12-13): 1.6 % slower at 259,700 particles,
-#: 7 % faster at 518,848, 13 % at 1.03M and 19 % at 4.17M; every 16 substeps gained less at 1M (11 %).
+#: Default Simulation.sort_interval on CUDA for scenes whose worlds each hold more than SORT_CUDA_MIN_PARTICLES
+#: particles. Measured on an H100, graph-replayed paper-preset substep of one world, reordering every 64 substeps
+#: against never (2026-12-13; benchmarks/results/reorder_h100.md): 1.6 % slower at 259,700 particles, 7 % faster
+#: at 518,848, 13 % at 1.03M and 19 % at 4.17M; every 16 substeps gained less at 1M (11 %). Batches of small
+#: worlds measured slower with it (paper-preset envs of 23k particles per world: 8.6 against 10.4 env-steps/s at
+#: N = 16, 9.8 against 13.1 at N = 64, H100, separate calls), so the size that counts is that of one world.
 SORT_CUDA_INTERVAL = 64
 SORT_CUDA_MIN_PARTICLES = 262144
 
 
-def default_sort_interval(device: str, fluid_dynamics: bool, n_particles: int) -> int:
-    """Simulation.sort_interval of a new scene: SORT_CUDA_INTERVAL for CUDA scenes that move fluid and have more
-    than SORT_CUDA_MIN_PARTICLES particles (all worlds), else 0 (never reorder)."""
-    big = str(device).startswith("cuda") and fluid_dynamics and n_particles > SORT_CUDA_MIN_PARTICLES
+def default_sort_interval(device: str, fluid_dynamics: bool, particles_per_world: int) -> int:
+    """Simulation.sort_interval of a new scene: SORT_CUDA_INTERVAL for CUDA scenes that move fluid and whose
+    worlds have more than SORT_CUDA_MIN_PARTICLES particles each, else 0 (never reorder)."""
+    big = str(device).startswith("cuda") and fluid_dynamics and particles_per_world > SORT_CUDA_MIN_PARTICLES
     return SORT_CUDA_INTERVAL if big else 0
 
 
@@ -310,8 +312,9 @@ class Simulation:
         self._graphs: dict[float, tuple] = {}
         self._graph_seen: set[float] = set()
         self.graph_error: str | None = None
-        if default_sort_interval(self.device, cfg.fluid_dynamics, self.n_particles):  # large GPU scenes
-            self.sort_interval = default_sort_interval(self.device, cfg.fluid_dynamics, self.n_particles)
+        every = default_sort_interval(self.device, cfg.fluid_dynamics, self.particles_per_world)
+        if every:  # large GPU worlds
+            self.sort_interval = every
         self._check_flags(out)
 
     # Worlds -------------------------------------------------------------------------------------------
@@ -681,8 +684,8 @@ class Simulation:
         """Reorder particles by (world, cell) every this many substeps (0: never).
 
         The gather kernels then read neighbours that lie close in memory; read-backs stay in build order. Only
-        scenes that move fluid reorder. Default: SORT_CUDA_INTERVAL on CUDA for scenes of more than
-        SORT_CUDA_MIN_PARTICLES particles (all worlds), else 0. Accepted: 0 or a divisor of GRAPH_BLOCK, because a
+        scenes that move fluid reorder. Default: SORT_CUDA_INTERVAL on CUDA for scenes whose worlds have more than
+        SORT_CUDA_MIN_PARTICLES particles each, else 0. Accepted: 0 or a divisor of GRAPH_BLOCK, because a
         CUDA graph replays blocks of GRAPH_BLOCK substeps with the reorders captured inside (a step's remaining
         n mod GRAPH_BLOCK substeps replay the one-substep graph, which does not reorder); eager steps count
         substeps across steps. Setting it drops captured CUDA graphs (they are recaptured)."""

@@ -11,6 +11,7 @@ import pytest
 
 import icecarve_env  # noqa: F401
 import sim
+import sim.config as sim_config
 from icecarve_env.vector import IceCarveVectorEnv
 
 N = 3
@@ -35,9 +36,20 @@ def _emitters(w):
 FIELDS = ("particle_x", "particle_v", "particle_enthalpy", "particle_temperature", "particle_liquid_fraction")
 
 
+def _fresh_lists(monkeypatch):
+    """Neighbour lists rebuilt every substep (no Verlet skin) on every device, for the batched == single tests.
+
+    A batch rebuilds its skin lists when any of its worlds needs it, a scene alone when it does: with a skin (the
+    CUDA default) the lists then hold the same pairs in another order, the float32 sums differ in the last bits,
+    and SPH flow amplifies that over thousands of substeps (on an H100: 0.4 % of the emitter heat after 0.15 s,
+    5 % of a first sph_air reward). Without a skin every world's list is built in the same order in both."""
+    monkeypatch.setattr(sim_config, "DEFAULT_CUDA_SKIN", 0.0)
+
+
 @pytest.mark.parametrize("preset", ["surface_flux", "paper"])
-def test_batched_worlds_match_single_simulations_per_substep(device, preset):
+def test_batched_worlds_match_single_simulations_per_substep(device, preset, monkeypatch):
     """Every substep of every world equals the same scene simulated alone (per-substep states, then ledgers)."""
+    _fresh_lists(monkeypatch)
     batch = _scene(preset, device, N)
     singles = [_scene(preset, device) for _ in range(N)]
     n1 = batch.particles_per_world
@@ -135,8 +147,9 @@ def _compare_obs(a, b, err=""):
 
 
 @pytest.mark.parametrize("preset", ["surface_flux", "sph_air"])
-def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset):
+def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset, monkeypatch):
     """World i of the batch == a single env reset with seed + i, step by step, through autoreset."""
+    _fresh_lists(monkeypatch)
     steps = 7 if preset == "surface_flux" else 2
     max_steps = 5 if preset == "surface_flux" else 1
     venv = IceCarveVectorEnv(N, preset=preset, device=device, max_episode_steps=max_steps, **TASK)
@@ -256,9 +269,10 @@ def test_sorting_particles_by_cell_changes_storage_not_results(device):
         srt.sort_interval = 100  # a CUDA graph block of 64 substeps would never reorder
 
 
-def test_default_sort_interval_by_device_and_size():
-    """Large CUDA scenes reorder every 64 substeps by default (measured faster above 262,144 particles); the CPU,
-    smaller scenes and scenes without fluid dynamics never do."""
+def test_default_sort_interval_by_device_and_world_size(device, monkeypatch):
+    """Large CUDA worlds reorder every 64 substeps by default (measured faster above 262,144 particles in one
+    world); the CPU, smaller worlds (however many are batched) and scenes without fluid dynamics never do."""
+    import sim.solver as solver
     from sim.solver import SORT_CUDA_INTERVAL, SORT_CUDA_MIN_PARTICLES, default_sort_interval
 
     big = SORT_CUDA_MIN_PARTICLES + 1
@@ -267,6 +281,11 @@ def test_default_sort_interval_by_device_and_size():
     assert default_sort_interval("cpu", True, 10 * big) == 0
     assert default_sort_interval("cuda:0", False, 10 * big) == 0
     assert sim.Simulation.GRAPH_BLOCK % SORT_CUDA_INTERVAL == 0
+    # A batch asks by the size of one world, not of all of them (batches of small worlds ran slower reordered).
+    seen = []
+    monkeypatch.setattr(solver, "default_sort_interval", lambda dev, fluid, n: seen.append(n) or 0)
+    batch = _scene("sph_air", device, N)
+    assert seen == [batch.particles_per_world] and batch.n_particles == N * seen[0]
 
 
 def test_vector_env_snapshot_restore_continues_the_episodes(device, tmp_path):
