@@ -121,8 +121,8 @@ v13)  # CUDA: the batched == single tests (skin 0) and the sort_interval default
   ICECARVE_TEST_DEVICE=cuda:0 timeout 200 python3 -m pytest -q -s -p no:cacheprovider \
     -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
-  timeout 90 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 23000 262144 1048576 4194304 > "$R/gather_layout.log" 2>&1; pack "gather layout"
+  timeout 150 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 23000 262144 1048576 > "$R/gather_layout.log" 2>&1; pack "gather layout"
   timeout 200 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets paper --n-envs 16 64 --steps 6 --max-seconds 10 --sort-interval 0 64 > "$R/env_throughput.log" 2>&1
   pack "env paper"
