@@ -44,6 +44,7 @@ def _fresh_lists(monkeypatch):
     and SPH flow amplifies that over thousands of substeps (on an H100: 0.4 % of the emitter heat after 0.15 s,
     5 % of a first sph_air reward). Without a skin every world's list is built in the same order in both."""
     monkeypatch.setattr(sim_config, "DEFAULT_CUDA_SKIN", 0.0)
+    assert sim.SimConfig.preset("paper").skin_for("cuda:0") == 0.0  # the default is read where it is used
 
 
 @pytest.mark.parametrize("preset", ["surface_flux", "paper"])
