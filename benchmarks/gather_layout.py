@@ -1,19 +1,21 @@
-"""Would packing what the forces pass reads of each neighbour into three arrays pay? (an experiment, not a test)
+"""Does packing what the forces pass reads of each neighbour into three arrays pay? (an experiment, not a test)
 
 The forces pass (``sim/fluid.py`` ``compute_accelerations``, 1.01 ms of the 2.42 ms substep at 1M particles on an
-H100) reads, for every neighbour j, seven per-particle arrays: x, active and medium, then mass, density, pressure
-and v (fluids) or boundary volume and wall velocity (walls). On a GPU each is a separate cache sector per
-neighbour. This script runs the real pass of an all-media scene, then a copy of it that reads j's data from three
-arrays written once per substep by one streaming kernel:
+H100 before this change) read, for every neighbour j, seven per-particle arrays: x, active and medium, then mass,
+density, pressure and v (fluids) or boundary volume and wall velocity (walls); on a GPU each is a separate cache
+sector per neighbour. It now reads three arrays that ``pack_neighbor_view`` writes once per substep in one
+streaming pass:
 
-    a[j] = (x_j, medium_j + 4 active_j)      (the code is exact in float32)
-    b[j] = (v_j, p_j)                        walls: (wall velocity, boundary volume)
-    c[j] = (m_j, rho_j)
+    view_x[j] = (x_j, medium_j + 4 active_j)      (the code is exact in float32)
+    view_u[j] = (v_j, p_j)                        walls: (wall velocity, boundary volume)
+    view_m[j] = (m_j, rho_j)
 
-It checks that both give the same accelerations (bit for bit: the same arithmetic in the same order) and times
-the real pass, the packed pass and the packing kernel (Warp activity timing on CUDA, wall time on the CPU). The
-packed pass pays if its time plus the packing kernel's is clearly below the real pass's; the density and heat
-pass (0.93 ms at 1M) would then be the next to try.
+This script runs the simulator's packed pass and, for comparison, the seven-array pass it replaced (kept here
+line for line), checks that both give the same accelerations (bit for bit: the same arithmetic in the same
+order) and times both and the packing kernel (Warp activity timing on CUDA, wall time on the CPU). On a 2-core
+CPU (2026-12-17) the packed pass took 24 % less time at 3.8k, 23k and 66k particles; the GPU numbers are what
+``bash benchmarks/gpu_session.sh v13`` measures. If packing pays on the GPU too, the density and heat pass
+(0.93 ms at 1M) is the next to try.
 
     python benchmarks/gather_layout.py --device cuda:0 --particles 262144 1048576 --out benchmarks/results
 """
@@ -41,6 +43,7 @@ from sim.fluid import (  # noqa: E402
     artificial_viscosity_term,
     compute_accelerations,
     lane_sum_vec3,
+    pack_neighbor_view,
     pair_pressure_acceleration,
     rest_density,
     viscous_acceleration,
@@ -52,38 +55,40 @@ FIELDS = ["particles", "variant", "ms_per_pass", "machine", "date"]
 
 
 @wp.kernel
-def pack_neighbor_view(
-    x: wp.array[wp.vec3], v: wp.array[wp.vec3], medium: wp.array[wp.int32], active: wp.array[wp.int32],
-    mass: wp.array[float], density: wp.array[float], pressure: wp.array[float], volume: wp.array[float],
+def accelerations_seven_arrays(
+    # Model:
+    mass: wp.array[float],
+    mat_rest_density: wp.array[float],
+    mat_viscosity: wp.array[float],
+    mat_stiffness: wp.array[float],
     wall_velocity: wp.array[wp.vec3],
-    a: wp.array[wp.vec4], b: wp.array[wp.vec4], c: wp.array[wp.vec2],
-):
-    """Writes a, b, c of the module docstring (one streaming pass, coalesced)."""
-    j = wp.tid()
-    xj = x[j]
-    mj = medium[j]
-    a[j] = wp.vec4(xj[0], xj[1], xj[2], float(mj + 4 * active[j]))
-    if mj == SOLID:
-        u = wall_velocity[j]
-        b[j] = wp.vec4(u[0], u[1], u[2], volume[j])
-    else:
-        u = v[j]
-        b[j] = wp.vec4(u[0], u[1], u[2], pressure[j])
-    c[j] = wp.vec2(mass[j], density[j])
-
-
-@wp.kernel
-def accelerations_packed(
-    mass: wp.array[float], mat_rest_density: wp.array[float], mat_viscosity: wp.array[float],
-    mat_stiffness: wp.array[float], gravity: wp.vec3, convection: int, theta: float, sigma: float, t_max: float,
-    t_amb: float, art_visc: float, gamma: float, h: float, length: wp.vec3, periodic: wp.vec3,
-    nbr_count: wp.array[wp.int32], nbr_index: wp.array2d[wp.int32],
-    x: wp.array[wp.vec3], v: wp.array[wp.vec3], temperature: wp.array[float], medium: wp.array[wp.int32],
-    active: wp.array[wp.int32], density: wp.array[float], pressure: wp.array[float],
-    pa: wp.array[wp.vec4], pb: wp.array[wp.vec4], pc: wp.array[wp.vec2], lanes: int,
+    gravity: wp.vec3,
+    convection: int,
+    theta: float,
+    sigma: float,
+    t_max: float,
+    t_amb: float,
+    art_visc: float,
+    gamma: float,
+    h: float,
+    length: wp.vec3,
+    periodic: wp.vec3,
+    nbr_count: wp.array[wp.int32],
+    nbr_index: wp.array2d[wp.int32],
+    # State in:
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    temperature: wp.array[float],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    density: wp.array[float],
+    pressure: wp.array[float],
+    volume: wp.array[float],
+    lanes: int,
+    # Out:
     accel: wp.array[wp.vec3],
 ):
-    """``compute_accelerations`` line for line, with neighbour j's data read from the packed view."""
+    """``sim.fluid.compute_accelerations`` as it was before the packed view: neighbour j read from seven arrays."""
     i, lane = wp.tid()
     mi = medium[i]
     if active[i] == 0 or (mi != WATER and mi != AIR):
@@ -103,30 +108,31 @@ def accelerations_packed(
         a = gravity
     for n in range(lane, nbr_count[i], lanes):
         j = nbr_index[n, i]
-        qa = pa[j]
-        code = int(qa[3])
-        d = min_image(xi - wp.vec3(qa[0], qa[1], qa[2]), length, periodic)
+        d = min_image(xi - x[j], length, periodic)
         r = wp.length(d)
-        if r >= h or code < 4:
+        if r >= h or active[j] == 0:  # lists with a Verlet skin hold pairs up to h (1 + skin)
             continue
-        mj = code - 4
-        qb = pb[j]
+        mj = medium[j]
         if mj == SOLID:
-            vb = qb[3]
+            vb = volume[j]
+            # Akinci 2012: -(p_i / rho_i^2) Psi_b grad W, the derivative of i's own energy (the boundary has
+            # none), so it matches the pair force above; push only (no suction from walls). The fluid layer
+            # on a wall therefore rests at up to ~2x the local hydrostatic pressure (0.03 % denser). A mirrored
+            # pair, 2 p_i / rho_i^2, is no energy gradient and kept a still column at 3x the rms speed.
             a += cubic_grad(d, h) * (-wp.max(p_i, 0.0) * rho0_i * vb / (rho_i * rho_i))
-            u_ji = 2.0 * (wp.vec3(qb[0], qb[1], qb[2]) - vi)
+            # Mirror image of i across the solid surface: velocity 2 U_w - v_i (no-slip on the surface).
+            u_ji = 2.0 * (wall_velocity[j] - vi)
             a += viscous_acceleration(r, rho_i, mu_i, mu_i, u_ji, rho0_i * vb / rho_i, h)
             m_j = rho0_i * vb
             rho_j = rho_i
             c_j = c_i
         else:
-            qc = pc[j]
-            vj = qc[0] / qc[1]
-            a += pair_pressure_acceleration(d, h, mi, mj, m_i, qc[0], rho_i, qc[1], p_i, qb[3])
-            u_ji = wp.vec3(qb[0], qb[1], qb[2]) - vi
+            vj = mass[j] / density[j]
+            a += pair_pressure_acceleration(d, h, mi, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
+            u_ji = v[j] - vi
             a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
-            m_j = qc[0]
-            rho_j = qc[1]
+            m_j = mass[j]
+            rho_j = density[j]
             c_j = wp.sqrt(mat_stiffness[mj])
             if gamma > 0.0 and mi == WATER and mj == WATER and r > 0.0:
                 kij = 2.0 * rho0_i / (rho_i + rho_j)
@@ -155,46 +161,44 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
               g.count, g.index]
     phys = [s._gravity, int(cfg.convection), cfg.convection_theta, cfg.buoyancy_sigma, cfg.buoyancy_t_max,
             cfg.ambient_temperature]
-    ref = wp.zeros(n, dtype=wp.vec3, device=dev)
-    out = wp.zeros(n, dtype=wp.vec3, device=dev)
-    pa = wp.zeros(n, dtype=wp.vec4, device=dev)
-    pb = wp.zeros(n, dtype=wp.vec4, device=dev)
-    pc = wp.zeros(n, dtype=wp.vec2, device=dev)
+    old = wp.zeros(n, dtype=wp.vec3, device=dev)
+    new = wp.zeros(n, dtype=wp.vec3, device=dev)
 
-    def real():
-        wp.launch(compute_accelerations, (n, lanes), block_dim=block,
+    def seven_arrays():
+        wp.launch(accelerations_seven_arrays, (n, lanes), block_dim=block,
                   inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness,
                           m.particle_wall_velocity, *phys, *common, st.particle_x, st.particle_v,
                           st.particle_temperature, st.particle_medium, st.particle_active, st.particle_density,
                           st.particle_pressure, m.particle_boundary_volume, lanes],
-                  outputs=[ref], device=dev)
+                  outputs=[old], device=dev)
 
-    def pack():
+    def pack():  # the simulator's own arrays and launches (Simulation._forces_pass)
         wp.launch(pack_neighbor_view, n,
-                  inputs=[st.particle_x, st.particle_v, st.particle_medium, st.particle_active, m.particle_mass,
-                          st.particle_density, st.particle_pressure, m.particle_boundary_volume,
-                          m.particle_wall_velocity], outputs=[pa, pb, pc], device=dev)
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, st.particle_x,
+                          st.particle_v, st.particle_medium, st.particle_active, st.particle_density,
+                          st.particle_pressure], outputs=[s._view_x, s._view_u, s._view_m], device=dev)
 
     def packed():
-        wp.launch(accelerations_packed, (n, lanes), block_dim=block,
+        wp.launch(compute_accelerations, (n, lanes), block_dim=block,
                   inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness, *phys,
                           *common, st.particle_x, st.particle_v, st.particle_temperature, st.particle_medium,
-                          st.particle_active, st.particle_density, st.particle_pressure, pa, pb, pc, lanes],
-                  outputs=[out], device=dev)
+                          st.particle_active, st.particle_density, st.particle_pressure, s._view_x, s._view_u,
+                          s._view_m, lanes],
+                  outputs=[new], device=dev)
 
-    res = {"real pass (7 arrays per neighbour)": timed(real, args.reps, cuda),
+    res = {"seven-array pass (before)": timed(seven_arrays, args.reps, cuda),
            "pack kernel": timed(pack, args.reps, cuda),
-           "packed pass (3 arrays per neighbour)": timed(packed, args.reps, cuda)}
-    a_ref, a_out = ref.numpy(), out.numpy()
-    same = np.array_equal(a_ref, a_out)
-    print(f"  accelerations {'identical' if same else 'DIFFER'} (max |diff| {np.abs(a_ref - a_out).max():.3g}, "
-          f"max |a| {np.abs(a_ref).max():.3g} m/s^2, {lanes} lane(s))", flush=True)
+           "packed pass (sim.fluid.compute_accelerations)": timed(packed, args.reps, cuda)}
+    a_old, a_new = old.numpy(), new.numpy()
+    same = np.array_equal(a_old, a_new)
+    print(f"  accelerations {'identical' if same else 'DIFFER'} (max |diff| {np.abs(a_old - a_new).max():.3g}, "
+          f"max |a| {np.abs(a_old).max():.3g} m/s^2, {lanes} lane(s))", flush=True)
     date = dt.date.today().isoformat()
     for variant, t in res.items():
         ms = sum(v for k, v in t.items() if not k.startswith("wall")) if cuda else t["wall"]
-        print(f"  {variant:40s} {ms:8.4f} ms", flush=True)
+        print(f"  {variant:46s} {ms:8.4f} ms", flush=True)
         rows.append(dict(particles=n, variant=variant, ms_per_pass=f"{ms:.4f}", machine=machine, date=date))
-    rows.append(dict(particles=n, variant="packed == real (bit for bit)", ms_per_pass=float(same),
+    rows.append(dict(particles=n, variant="packed == seven-array (bit for bit)", ms_per_pass=float(same),
                      machine=machine, date=date))
     return rows
 

@@ -282,13 +282,48 @@ def density_pressure_heat(
 
 
 @wp.kernel
+def pack_neighbor_view(
+    # Model:
+    mass: wp.array[float],
+    boundary_volume: wp.array[float],
+    wall_velocity: wp.array[wp.vec3],
+    # State in:
+    x: wp.array[wp.vec3],
+    v: wp.array[wp.vec3],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    density: wp.array[float],
+    pressure: wp.array[float],
+    # Out:
+    view_x: wp.array[wp.vec4],
+    view_u: wp.array[wp.vec4],
+    view_m: wp.array[wp.vec2],
+):
+    """What :func:`compute_accelerations` reads of a neighbour j, packed into three arrays once per substep:
+    view_x = (x_j [m], medium_j + 4 active_j) (the code is exact in float32), view_u = (v_j [m/s], p_j [Pa]) or, for
+    walls, (wall velocity [m/s], boundary volume [m^3]), view_m = (m_j [kg], rho_j [kg/m^3]). The pass then loads
+    three values per neighbour instead of seven arrays' worth (benchmarks/gather_layout.py measures both: on a
+    2-core CPU the pass took 24 % less time; the same arithmetic in the same order, so bit for bit the same)."""
+    j = wp.tid()
+    xj = x[j]
+    mj = medium[j]
+    view_x[j] = wp.vec4(xj[0], xj[1], xj[2], float(mj + 4 * active[j]))
+    if mj == SOLID:
+        u = wall_velocity[j]
+        view_u[j] = wp.vec4(u[0], u[1], u[2], boundary_volume[j])
+    else:
+        u = v[j]
+        view_u[j] = wp.vec4(u[0], u[1], u[2], pressure[j])
+    view_m[j] = wp.vec2(mass[j], density[j])
+
+
+@wp.kernel
 def compute_accelerations(
     # Model:
     mass: wp.array[float],
     mat_rest_density: wp.array[float],
     mat_viscosity: wp.array[float],
     mat_stiffness: wp.array[float],
-    wall_velocity: wp.array[wp.vec3],
     gravity: wp.vec3,
     convection: int,
     theta: float,
@@ -310,7 +345,9 @@ def compute_accelerations(
     active: wp.array[wp.int32],
     density: wp.array[float],
     pressure: wp.array[float],
-    volume: wp.array[float],
+    view_x: wp.array[wp.vec4],
+    view_u: wp.array[wp.vec4],
+    view_m: wp.array[wp.vec2],
     lanes: int,
     # Out:
     accel: wp.array[wp.vec3],
@@ -318,7 +355,8 @@ def compute_accelerations(
     """Acceleration of fluid particles: pressure (Eq 2), viscosity (Eq 5), artificial viscosity
     [Monaghan 1992], cohesion between water particles [Akinci 2013], gravity, buoyancy (Eq 8).
 
-    Launched over (particle, lane) like :func:`density_pressure_heat`."""
+    Particle i's own values come from the state arrays, its neighbours' from the view that
+    :func:`pack_neighbor_view` wrote this substep. Launched over (particle, lane) like :func:`density_pressure_heat`."""
     i, lane = wp.tid()
     mi = medium[i]
     if active[i] == 0 or (mi != WATER and mi != AIR):
@@ -338,31 +376,35 @@ def compute_accelerations(
         a = gravity
     for n in range(lane, nbr_count[i], lanes):
         j = nbr_index[n, i]
-        d = min_image(xi - x[j], length, periodic)
+        qx = view_x[j]
+        code = int(qx[3])
+        d = min_image(xi - wp.vec3(qx[0], qx[1], qx[2]), length, periodic)
         r = wp.length(d)
-        if r >= h or active[j] == 0:  # lists with a Verlet skin hold pairs up to h (1 + skin)
+        if r >= h or code < 4:  # lists with a Verlet skin hold pairs up to h (1 + skin); code < 4: inactive
             continue
-        mj = medium[j]
+        mj = code - 4
+        qu = view_u[j]
         if mj == SOLID:
-            vb = volume[j]
+            vb = qu[3]
             # Akinci 2012: -(p_i / rho_i^2) Psi_b grad W, the derivative of i's own energy (the boundary has
             # none), so it matches the pair force above; push only (no suction from walls). The fluid layer
             # on a wall therefore rests at up to ~2x the local hydrostatic pressure (0.03 % denser). A mirrored
             # pair, 2 p_i / rho_i^2, is no energy gradient and kept a still column at 3x the rms speed.
             a += cubic_grad(d, h) * (-wp.max(p_i, 0.0) * rho0_i * vb / (rho_i * rho_i))
             # Mirror image of i across the solid surface: velocity 2 U_w - v_i (no-slip on the surface).
-            u_ji = 2.0 * (wall_velocity[j] - vi)
+            u_ji = 2.0 * (wp.vec3(qu[0], qu[1], qu[2]) - vi)
             a += viscous_acceleration(r, rho_i, mu_i, mu_i, u_ji, rho0_i * vb / rho_i, h)
             m_j = rho0_i * vb
             rho_j = rho_i
             c_j = c_i
         else:
-            vj = mass[j] / density[j]
-            a += pair_pressure_acceleration(d, h, mi, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
-            u_ji = v[j] - vi
+            qm = view_m[j]
+            m_j = qm[0]
+            rho_j = qm[1]
+            vj = m_j / rho_j
+            a += pair_pressure_acceleration(d, h, mi, mj, m_i, m_j, rho_i, rho_j, p_i, qu[3])
+            u_ji = wp.vec3(qu[0], qu[1], qu[2]) - vi
             a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
-            m_j = mass[j]
-            rho_j = density[j]
             c_j = wp.sqrt(mat_stiffness[mj])
             if gamma > 0.0 and mi == WATER and mj == WATER and r > 0.0:
                 kij = 2.0 * rho0_i / (rho_i + rho_j)

@@ -190,6 +190,10 @@ class Simulation:
         state.particle_heat_log = wp.zeros((N_LEDGER, n * W), dtype=wp.float64, device=dev)
         self.state = state
         self._accel = wp.zeros(nd * W, dtype=wp.vec3, device=dev)
+        # The forces pass's packed view of each particle as a neighbour (fluid.pack_neighbor_view), per substep
+        self._view_x = wp.zeros(nd * W, dtype=wp.vec4, device=dev)
+        self._view_u = wp.zeros(nd * W, dtype=wp.vec4, device=dev)
+        self._view_m = wp.zeros(nd * W, dtype=wp.vec2, device=dev)
 
         # Emitters (Control), world-major: world w owns emitters [w ne, (w + 1) ne) -------------------------
         ne = len(builder.emitters)
@@ -832,18 +836,22 @@ class Simulation:
 
     def _forces_pass(self, lanes: int) -> None:
         """Accelerations of water and air (sim/fluid.py compute_accelerations) into ``_accel``, ``lanes`` threads
-        per particle like :meth:`_density_heat_pass`."""
+        per particle like :meth:`_density_heat_pass`, after packing what it reads of neighbours (pack_neighbor_view)."""
         cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
         n, h = m.n_particles, cfg.support_radius
         block = lanes if lanes > 1 else 256
+        wp.launch(fluid.pack_neighbor_view, n,
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, s.particle_x,
+                          s.particle_v, s.particle_medium, s.particle_active, s.particle_density, s.particle_pressure],
+                  outputs=[self._view_x, self._view_u, self._view_m], device=dev)
         wp.launch(fluid.compute_accelerations, (n, lanes), block_dim=block,
                   inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness,
-                          m.particle_wall_velocity, self._gravity, int(cfg.convection), cfg.convection_theta,
+                          self._gravity, int(cfg.convection), cfg.convection_theta,
                           cfg.buoyancy_sigma, cfg.buoyancy_t_max, cfg.ambient_temperature,
                           cfg.artificial_viscosity, cfg.surface_tension, h, self._length, self._periodic,
                           g.count, g.index, s.particle_x, s.particle_v, s.particle_temperature,
                           s.particle_medium, s.particle_active, s.particle_density, s.particle_pressure,
-                          m.particle_boundary_volume, lanes],
+                          self._view_x, self._view_u, self._view_m, lanes],
                   outputs=[self._accel], device=dev)
 
     def _rigid_substep(self, dt: float) -> None:

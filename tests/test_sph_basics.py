@@ -244,3 +244,33 @@ def test_split_neighbour_loops_match_the_plain_loop(device, lanes):
     assert np.abs(d_plain).max() > 0 and np.abs(d_split - d_plain).max() <= 1e-3 * np.abs(d_plain).max()
     np.testing.assert_allclose(split["particle_heat_log"], plain["particle_heat_log"], rtol=1e-5,
                                atol=1e-6 * np.abs(plain["particle_heat_log"]).max())
+
+
+def test_packed_neighbor_view_holds_what_the_forces_pass_reads(device):
+    """pack_neighbor_view writes, per particle, position + (medium + 4 active), velocity + pressure (walls: wall
+    velocity + boundary volume) and mass + density, exactly: the forces pass reads neighbours only from it."""
+    from sim.fluid import pack_neighbor_view
+    from sim.materials import Material
+
+    cfg = sim.SimConfig.preset("paper")
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.02, 0.02, 0.01), temperature=-0.5)
+    b.add_air()
+    s = b.build(device)
+    s.step(20 * s.dt)  # moved air, pressures that are not zero
+    m, st = s.model, s.state
+    st.particle_active.assign(np.where(np.arange(s.n_particles) % 7 == 0, 0, st.particle_active.numpy()))
+    wp.launch(pack_neighbor_view, s.n_particles,
+              inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, st.particle_x,
+                      st.particle_v, st.particle_medium, st.particle_active, st.particle_density,
+                      st.particle_pressure], outputs=[s._view_x, s._view_u, s._view_m], device=device)
+    vx, vu, vm = s._view_x.numpy(), s._view_u.numpy(), s._view_m.numpy()
+    medium, active = st.particle_medium.numpy(), st.particle_active.numpy()
+    wall = medium == int(Material.SOLID)
+    assert wall.any() and (~wall).any() and (active == 0).any() and np.abs(st.particle_pressure.numpy()).max() > 0
+    assert np.array_equal(vx[:, :3], st.particle_x.numpy())
+    assert np.array_equal(vx[:, 3], (medium + 4 * active).astype(np.float32))
+    u = np.where(wall[:, None], m.particle_wall_velocity.numpy(), st.particle_v.numpy())
+    last = np.where(wall, m.particle_boundary_volume.numpy(), st.particle_pressure.numpy())
+    assert np.array_equal(vu[:, :3], u) and np.array_equal(vu[:, 3], last)
+    assert np.array_equal(vm, np.stack([m.particle_mass.numpy(), st.particle_density.numpy()], axis=1))
