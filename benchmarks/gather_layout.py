@@ -35,20 +35,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gpu_throughput import build_icecarve, default_machine  # noqa: E402
 from neighbor_build import timed  # noqa: E402
 
-from sim.air import buoyancy_acceleration  # noqa: E402
+from sim.air import buoyancy_acceleration, density_weight  # noqa: E402
 from sim.fluid import (  # noqa: E402
     AIR,
     SOLID,
     WATER,
     artificial_viscosity_term,
     compute_accelerations,
+    density_pressure_heat,
+    eos_pressure,
+    interface_pressure,
+    lane_sum,
     lane_sum_vec3,
+    pack_density_view,
     pack_neighbor_view,
     pair_pressure_acceleration,
     rest_density,
     viscous_acceleration,
 )
-from sim.kernels import cohesion_c, cubic_grad  # noqa: E402
+from sim.heat import WALL_BODY, finish_heat, pair_heat_flow  # noqa: E402
+from sim.kernels import cohesion_c, cubic_grad, cubic_w  # noqa: E402
 from sim.neighbors import min_image  # noqa: E402
 
 FIELDS = ["particles", "variant", "ms_per_pass", "machine", "date"]
@@ -148,6 +154,106 @@ def accelerations_seven_arrays(
     accel[i] = a
 
 
+@wp.kernel
+def density_heat_eight_arrays(
+    # Model:
+    mass: wp.array[float],
+    mat_rest_density: wp.array[float],
+    mat_stiffness: wp.array[float],
+    mat_conductivity: wp.array[float],
+    body: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    fixed: wp.array[wp.int32],
+    fixed_enthalpy: wp.array[float],
+    boundary_volume: wp.array[float],
+    convection: int,
+    theta: float,
+    eq6: int,
+    h: float,
+    heat_form: int,
+    h_heat: float,
+    wall_coeff: float,
+    t_amb: float,
+    tank_lo: wp.vec3,
+    tank_hi: wp.vec3,
+    length: wp.vec3,
+    periodic: wp.vec3,
+    dt: float,
+    nbr_count: wp.array[wp.int32],
+    nbr_index: wp.array2d[wp.int32],
+    lanes: int,
+    # State in:
+    x: wp.array[wp.vec3],
+    temperature: wp.array[float],
+    volume: wp.array[float],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    # State out (own slot):
+    density: wp.array[float],
+    pressure: wp.array[float],
+    interface: wp.array[wp.int32],
+    enthalpy: wp.array[float],
+    heat_log: wp.array2d[wp.float64],
+    error_flags: wp.array2d[wp.int32],
+):
+    """``sim.fluid.density_pressure_heat`` as it was before its packed view: neighbour j read from eight arrays."""
+    i, lane = wp.tid()
+    mi = medium[i]
+    if active[i] == 0:
+        return
+    do_rho = mi != SOLID
+    do_heat = body[i] != WALL_BODY
+    if not do_rho and not do_heat:
+        return
+    xi = x[i]
+    ti = temperature[i]
+    vi = volume[i]
+    ki = mat_conductivity[mi]
+    rho0 = rest_density(mi, ti, mat_rest_density, convection, theta)
+    rho = float(0.0)
+    if lane == 0:  # the self term, carried by lane 0 (the plain loop's order of additions, bit for bit)
+        rho = mass[i] * cubic_w(0.0, h)
+    on_interface = int(0)
+    q = float(0.0)
+    for n in range(lane, nbr_count[i], lanes):
+        j = nbr_index[n, i]
+        if active[j] == 0:
+            continue
+        d = min_image(xi - x[j], length, periodic)
+        r = wp.length(d)
+        mj = medium[j]
+        if do_heat and body[j] != WALL_BODY:
+            q += pair_heat_flow(d, r, heat_form, h_heat, vi, volume[j], ki, mat_conductivity[mj], ti,
+                                temperature[j])
+        if do_rho:
+            if r >= h:  # lists with a Verlet skin hold pairs up to h (1 + skin)
+                continue
+            if mj == SOLID:
+                rho += rho0 * boundary_volume[j] * cubic_w(r, h)
+            else:
+                # Air sums a number density (sim/air.py): heavy neighbours do not inflate it.
+                rho += density_weight(mi, mass[i], mass[j]) * cubic_w(r, h)
+                if mj != mi:
+                    on_interface = 1
+    if lanes > 1:
+        rho = lane_sum(rho)
+        q = lane_sum(q)
+        on_interface = wp.tile_max(wp.tile(on_interface))[0]
+        if lane != 0:
+            return
+    if do_rho:
+        density[i] = rho
+        interface[i] = on_interface
+        k = mat_stiffness[mi]
+        if (on_interface != 0 and eq6 != 0) or mi == WATER:
+            pressure[i] = interface_pressure(rho, rho0, k)
+        else:
+            pressure[i] = eos_pressure(rho, rho0, k)
+    if do_heat:
+        finish_heat(i, q, xi, vi, ti, mi, world[i], dt, h, wall_coeff, t_amb, tank_lo, tank_hi, periodic, fixed,
+                    fixed_enthalpy, enthalpy, heat_log, error_flags)
+
+
 def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
     """Rows of gather_layout.csv for the all-media scene of about ``target`` particles."""
     rows = []
@@ -186,20 +292,64 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
                           s._view_m, lanes],
                   outputs=[new], device=dev)
 
-    res = {"seven-array pass (before)": timed(seven_arrays, args.reps, cuda),
-           "pack kernel": timed(pack, args.reps, cuda),
-           "packed pass (sim.fluid.compute_accelerations)": timed(packed, args.reps, cuda)}
+    res = {"forces: seven-array pass (before)": timed(seven_arrays, args.reps, cuda),
+           "forces: pack kernel": timed(pack, args.reps, cuda),
+           "forces: packed pass (sim.fluid.compute_accelerations)": timed(packed, args.reps, cuda)}
     a_old, a_new = old.numpy(), new.numpy()
-    same = np.array_equal(a_old, a_new)
-    print(f"  accelerations {'identical' if same else 'DIFFER'} (max |diff| {np.abs(a_old - a_new).max():.3g}, "
-          f"max |a| {np.abs(a_old).max():.3g} m/s^2, {lanes} lane(s))", flush=True)
+    same = {"forces": np.array_equal(a_old, a_new)}
+    print(f"  accelerations {'identical' if same['forces'] else 'DIFFER'} (max |diff| "
+          f"{np.abs(a_old - a_new).max():.3g}, max |a| {np.abs(a_old).max():.3g} m/s^2, {lanes} lane(s))", flush=True)
+
+    # The density, pressure and heat pass: outputs to scratch copies (the pass updates enthalpy in place, so each
+    # variant starts from the same enthalpy; the heat log gets the same additions in both).
+    heat_form = 0 if cfg.heat_form == "gradient" else 1
+    head = [m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity, m.particle_body,
+            m.particle_world, m.particle_fixed, m.particle_fixed_enthalpy, m.particle_boundary_volume,
+            int(cfg.convection), cfg.convection_theta, int(cfg.interface_pressure), cfg.support_radius, heat_form,
+            cfg.heat_support_radius, cfg.wall_heat_transfer, cfg.ambient_temperature, s._tank_lo, s._tank_hi,
+            s._length, s._periodic, s.dt, g.count, g.index, lanes, st.particle_x, st.particle_temperature,
+            st.particle_volume, st.particle_medium, st.particle_active]
+    h0 = wp.clone(st.particle_enthalpy)
+    outs = {k: [wp.zeros_like(st.particle_density), wp.zeros_like(st.particle_pressure),
+                wp.zeros_like(st.particle_interface), wp.clone(h0), wp.zeros_like(st.particle_heat_log),
+                wp.zeros_like(st.error_flags)] for k in ("old", "new")}
+
+    def density_eight_arrays():
+        wp.launch(density_heat_eight_arrays, (n, lanes), block_dim=block, inputs=head, outputs=outs["old"],
+                  device=dev)
+
+    def pack_density():
+        wp.launch(pack_density_view, n,
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, st.particle_x,
+                          st.particle_temperature, st.particle_volume, st.particle_medium, st.particle_active],
+                  outputs=[s._view_x, s._view_u], device=dev)
+
+    def density_packed():
+        wp.launch(density_pressure_heat, (n, lanes), block_dim=block, inputs=head + [s._view_x, s._view_u],
+                  outputs=outs["new"], device=dev)
+
+    res["density+heat: eight-array pass (before)"] = timed(density_eight_arrays, args.reps, cuda)
+    res["density+heat: pack kernel"] = timed(pack_density, args.reps, cuda)
+    res["density+heat: packed pass (sim.fluid.density_pressure_heat)"] = timed(density_packed, args.reps, cuda)
+    for k in ("old", "new"):  # one more pass each from the same enthalpy, to compare
+        outs[k][3].assign(h0)
+        outs[k][4].zero_()
+    density_eight_arrays()
+    pack_density()
+    density_packed()
+    same["density+heat"] = all(np.array_equal(a.numpy(), b.numpy()) for a, b in zip(outs["old"], outs["new"],
+                                                                                       strict=True))
+    rho = outs["old"][0].numpy()
+    print(f"  density, pressure, enthalpy, heat log {'identical' if same['density+heat'] else 'DIFFER'} "
+          f"(density {rho.min():.4g}..{rho.max():.4g} kg/m^3)", flush=True)
     date = dt.date.today().isoformat()
     for variant, t in res.items():
         ms = sum(v for k, v in t.items() if not k.startswith("wall")) if cuda else t["wall"]
-        print(f"  {variant:46s} {ms:8.4f} ms", flush=True)
+        print(f"  {variant:62s} {ms:8.4f} ms", flush=True)
         rows.append(dict(particles=n, variant=variant, ms_per_pass=f"{ms:.4f}", machine=machine, date=date))
-    rows.append(dict(particles=n, variant="packed == seven-array (bit for bit)", ms_per_pass=float(same),
-                     machine=machine, date=date))
+    for k, v in same.items():
+        rows.append(dict(particles=n, variant=f"{k}: packed == before (bit for bit)", ms_per_pass=float(v),
+                         machine=machine, date=date))
     return rows
 
 

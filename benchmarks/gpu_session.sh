@@ -17,8 +17,8 @@
 #                                          # cut-over, CUDA tests, env rates
 #   bash benchmarks/gpu_session.sh v11     # defaults at 64k..4M vs the example, reordering every 16 / 64 substeps
 #   bash benchmarks/gpu_session.sh v12     # the reorder-by-cell default for large CUDA scenes: tests, throughput, env
-#   bash benchmarks/gpu_session.sh v13     # batched == single on CUDA with fresh lists; the packed-gather experiment;
-#                                          # env paper rates, reorder or not
+#   bash benchmarks/gpu_session.sh v13     # CUDA tests of the packed views and of batched == single with fresh lists;
+#                                          # packed views vs the old kernels per pass; env paper rates, reorder or not
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -115,20 +115,21 @@ v12)  # the CUDA default of reordering by cell above 262,144 particles: CUDA tes
   grep -h -E "FAILED|passed|failed|ms/substep|env-steps|sort" "$R"/*.log | head -40
   exit 0
   ;;
-v13)  # CUDA: the batched == single tests (skin 0) and the sort_interval default; the packed-gather experiment
-  # (benchmarks/gather_layout.py); env rates at the paper preset with the arrays never reordered and reordered every
-  # 64 substeps, back to back on the same card (~8 min)
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 200 python3 -m pytest -q -s -p no:cacheprovider \
-    -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests.log" 2>&1
+v13)  # after session 7 (~9 min): CUDA tests of the packed neighbour views (agreement with the CPU, SPH basics), of the
+  # batched == single tests with fresh lists and of the sort_interval default; the packed views against the old
+  # kernels per pass (benchmarks/gather_layout.py); env rates at the paper preset with the arrays never reordered
+  # and reordered every 64 substeps, back to back on the same card
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider \
+    tests/test_agreement.py tests/test_sph_basics.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
-  timeout 150 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider \
+    -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
+  tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
+  timeout 120 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles 23000 262144 1048576 > "$R/gather_layout.log" 2>&1; pack "gather layout"
-  timeout 200 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+  timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets paper --n-envs 16 64 --steps 6 --max-seconds 10 --sort-interval 0 64 > "$R/env_throughput.log" 2>&1
   pack "env paper"
-  timeout 120 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --presets paper --n-envs 256 --steps 2 --max-seconds 10 --sort-interval 0 64 >> "$R/env_throughput.log" 2>&1
-  pack "env paper 256"
   grep -h -E "FAILED|passed|failed|env-steps|identical|DIFFER| ms$" "$R"/*.log | head -40
   exit 0
   ;;

@@ -89,7 +89,7 @@ ICE_PASSES = {
     "compute_density_pressure": "density_pressure", "conduct_heat": "heat",
     "density_pressure_heat": "density_pressure+heat (fused)", "emit_into_air": "emitters",
     "surface_flux_heat": "emitters", "update_phase": "phase_change", "compute_accelerations": "forces",
-    "pack_neighbor_view": "forces",
+    "pack_neighbor_view": "forces", "pack_density_view": "density_pressure+heat (fused)",
     "integrate_leapfrog": "integrate", "check_finite": "step_checks (once per step call)",
 }
 UNTIMED = "untimed (CUB radix sort, launch gaps, profiling overhead)"

@@ -190,7 +190,9 @@ class Simulation:
         state.particle_heat_log = wp.zeros((N_LEDGER, n * W), dtype=wp.float64, device=dev)
         self.state = state
         self._accel = wp.zeros(nd * W, dtype=wp.vec3, device=dev)
-        # The forces pass's packed view of each particle as a neighbour (fluid.pack_neighbor_view), per substep
+        # Packed views of each particle as a neighbour, rewritten before each pass that reads them: the density
+        # and heat pass's (fluid.pack_density_view: _view_x, _view_u) and the forces pass's
+        # (fluid.pack_neighbor_view: _view_x, _view_u, _view_m); phase change in between moves media
         self._view_x = wp.zeros(nd * W, dtype=wp.vec4, device=dev)
         self._view_u = wp.zeros(nd * W, dtype=wp.vec4, device=dev)
         self._view_m = wp.zeros(nd * W, dtype=wp.vec2, device=dev)
@@ -816,13 +818,17 @@ class Simulation:
         self.last_stages = tuple(stages)
 
     def _density_heat_pass(self, dt: float, lanes: int) -> None:
-        """Density, pressure and heat transfer of a fluid scene in one neighbour pass (sim/fluid.py), with
-        ``lanes`` threads per particle (one block per particle when the loop is split: its sums are block
-        reductions)."""
+        """Density, pressure and heat transfer of a fluid scene in one neighbour pass (sim/fluid.py), after packing
+        what it reads of neighbours (pack_density_view), with ``lanes`` threads per particle (one block per particle
+        when the loop is split: its sums are block reductions)."""
         cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
         n, h = m.n_particles, cfg.support_radius
         heat_form = 0 if cfg.heat_form == "gradient" else 1
         block = lanes if lanes > 1 else 256
+        wp.launch(fluid.pack_density_view, n,
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, s.particle_x,
+                          s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
+                  outputs=[self._view_x, self._view_u], device=dev)
         wp.launch(fluid.density_pressure_heat, (n, lanes), block_dim=block,
                   inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity,
                           m.particle_body, m.particle_world, m.particle_fixed, m.particle_fixed_enthalpy,
@@ -830,7 +836,8 @@ class Simulation:
                           int(cfg.interface_pressure), h, heat_form, cfg.heat_support_radius,
                           cfg.wall_heat_transfer, cfg.ambient_temperature, self._tank_lo, self._tank_hi,
                           self._length, self._periodic, dt, g.count, g.index, lanes, s.particle_x,
-                          s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
+                          s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active,
+                          self._view_x, self._view_u],
                   outputs=[s.particle_density, s.particle_pressure, s.particle_interface, s.particle_enthalpy,
                            s.particle_heat_log, s.error_flags], device=dev)
 

@@ -274,3 +274,32 @@ def test_packed_neighbor_view_holds_what_the_forces_pass_reads(device):
     last = np.where(wall, m.particle_boundary_volume.numpy(), st.particle_pressure.numpy())
     assert np.array_equal(vu[:, :3], u) and np.array_equal(vu[:, 3], last)
     assert np.array_equal(vm, np.stack([m.particle_mass.numpy(), st.particle_density.numpy()], axis=1))
+
+
+def test_packed_density_view_holds_what_the_density_and_heat_pass_reads(device):
+    """pack_density_view writes, per particle, position + (medium + 4 active + 8 tank wall) and (volume,
+    temperature, mass, boundary volume), exactly: the density and heat pass reads neighbours only from it."""
+    from sim.fluid import pack_density_view
+    from sim.types import TANK_WALL_BODY
+
+    cfg = sim.SimConfig.preset("paper")
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.02, 0.02, 0.01), temperature=-0.5)
+    b.add_air(temperature=30.0)
+    s = b.build(device)
+    s.step(20 * s.dt)
+    m, st = s.model, s.state
+    st.particle_active.assign(np.where(np.arange(s.n_particles) % 7 == 0, 0, st.particle_active.numpy()))
+    wp.launch(pack_density_view, s.n_particles,
+              inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, st.particle_x,
+                      st.particle_temperature, st.particle_volume, st.particle_medium, st.particle_active],
+              outputs=[s._view_x, s._view_u], device=device)
+    vx, vp = s._view_x.numpy(), s._view_u.numpy()
+    medium, active = st.particle_medium.numpy(), st.particle_active.numpy()
+    wall = m.particle_body.numpy() == TANK_WALL_BODY
+    assert wall.any() and (~wall).any() and (active == 0).any()
+    assert np.array_equal(vx[:, :3], st.particle_x.numpy())
+    assert np.array_equal(vx[:, 3], (medium + 4 * active + 8 * wall).astype(np.float32))
+    want = np.stack([st.particle_volume.numpy(), st.particle_temperature.numpy(), m.particle_mass.numpy(),
+                     m.particle_boundary_volume.numpy()], axis=1)
+    assert np.array_equal(vp, want)
