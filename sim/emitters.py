@@ -22,6 +22,7 @@ import math
 import numpy as np
 import warp as wp
 
+from .heat import WALL_BODY, finish_heat, pair_heat_flow
 from .kernels import cubic_grad
 from .materials import Material
 from .neighbors import min_image
@@ -102,6 +103,66 @@ def emit_into_air(
         v[i] = v[i] + (d * outlet_speed - v[i]) * relax
 
 
+@wp.func
+def apply_surface_flux(
+    i: int,
+    g: wp.vec3,
+    n_emitters: int,
+    reach: float,
+    nozzle_radius: float,
+    tan_angle: float,
+    dt_max: float,
+    t_amb: float,
+    h_jet: float,
+    h_amb: float,
+    kappa: float,
+    h: float,
+    dt: float,
+    world: wp.array[wp.int32],
+    emitter_position: wp.array[wp.vec3],
+    emitter_direction: wp.array[wp.vec3],
+    emitter_power: wp.array[float],
+    x: wp.array[wp.vec3],
+    temperature: wp.array[float],
+    volume: wp.array[float],
+    ice_fraction: wp.array[float],
+    enthalpy: wp.array[float],
+    heat_log: wp.array2d[wp.float64],
+):
+    """Surface-flux model for particle i with colour gradient g = sum_j V_j grad W_ij over its non-air
+    neighbours: jet and ambient heat flux into its exposed area A = V_i |g| / kappa (the cell's full V_i while
+    it drains), added to E_i and booked in its heat-log column.
+
+    A draining particle (ice fraction r < 1) keeps the exposed area of its full cell: its surface recedes inside
+    the cell rather than shrinking, so the last of it melts in finite time. Its neighbours' exposure grows as
+    its volume (which weights the colour gradient) shrinks.
+    """
+    gl = wp.length(g)
+    area = volume[i] / wp.max(ice_fraction[i], 0.05) * gl / kappa
+    if area <= 1.0e-6 * volume[i] / h:
+        return
+    xi = x[i]
+    normal = -g / gl
+    ti = temperature[i]
+    q_amb = h_amb * area * (t_amb - ti)
+    q_jet = float(0.0)
+    w = world[i]
+    for k in range(n_emitters):
+        e = w * n_emitters + k
+        p = emitter_position[e]
+        sc = cone_coordinates(xi, p, emitter_direction[e])
+        fp = jet_footprint(sc[0], sc[1], reach, nozzle_radius, tan_angle)
+        if fp <= 0.0:
+            continue
+        u = wp.normalize(p - xi)
+        facing = wp.max(wp.dot(normal, u), 0.0)
+        t_out = t_amb + emitter_power[e] * dt_max
+        q_jet += h_jet * area * fp * facing * (t_out - ti)
+    enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
+    heat_log[L_AMB, i] = heat_log[L_AMB, i] + wp.float64(q_amb * dt)
+    heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(q_jet * dt)
+
+
 @wp.kernel
 def surface_flux_heat(
     # Model:
@@ -136,12 +197,8 @@ def surface_flux_heat(
     enthalpy: wp.array[float],
     heat_log: wp.array2d[wp.float64],
 ):
-    """Surface-flux model: jet and ambient heat flux into exposed ice (and resting water) particles.
-
-    A draining particle (ice fraction r < 1) keeps the exposed area of its full cell: its surface recedes inside
-    the cell rather than shrinking, so the last of it melts in finite time. Its neighbours' exposure grows as
-    its volume (which weights the colour gradient) shrinks.
-    """
+    """Surface-flux model (:func:`apply_surface_flux`) on its own, for scenes that move fluid; heat-only scenes
+    run it fused with the heat pass (:func:`conduct_heat_surface_flux`)."""
     i = wp.tid()
     mi = medium[i]
     if active[i] == 0 or (mi != ICE and mi != WATER):
@@ -152,29 +209,93 @@ def surface_flux_heat(
         j = nbr_index[n, i]
         if medium[j] != AIR and active[j] != 0:
             g += cubic_grad(min_image(xi - x[j], length, periodic), h) * volume[j]
-    gl = wp.length(g)
-    area = volume[i] / wp.max(ice_fraction[i], 0.05) * gl / kappa
-    if area <= 1.0e-6 * volume[i] / h:
+    apply_surface_flux(i, g, n_emitters, reach, nozzle_radius, tan_angle, dt_max, t_amb, h_jet, h_amb, kappa, h, dt,
+                       world, emitter_position, emitter_direction, emitter_power, x, temperature, volume,
+                       ice_fraction, enthalpy, heat_log)
+
+
+@wp.kernel
+def conduct_heat_surface_flux(
+    # Model:
+    mat_conductivity: wp.array[float],
+    body: wp.array[wp.int32],
+    world: wp.array[wp.int32],
+    fixed: wp.array[wp.int32],
+    fixed_enthalpy: wp.array[float],
+    heat_form: int,
+    h_heat: float,
+    h_wall: float,
+    wall_coeff: float,
+    tank_lo: wp.vec3,
+    tank_hi: wp.vec3,
+    n_emitters: int,
+    reach: float,
+    nozzle_radius: float,
+    tan_angle: float,
+    dt_max: float,
+    t_amb: float,
+    h_jet: float,
+    h_amb: float,
+    kappa: float,
+    h: float,
+    dt: float,
+    length: wp.vec3,
+    periodic: wp.vec3,
+    nbr_count: wp.array[wp.int32],
+    nbr_index: wp.array2d[wp.int32],
+    # Control:
+    emitter_position: wp.array[wp.vec3],
+    emitter_direction: wp.array[wp.vec3],
+    emitter_power: wp.array[float],
+    # State in:
+    x: wp.array[wp.vec3],
+    temperature: wp.array[float],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    volume: wp.array[float],
+    ice_fraction: wp.array[float],
+    # State out (own slot):
+    enthalpy: wp.array[float],
+    heat_log: wp.array2d[wp.float64],
+    error_flags: wp.array2d[wp.int32],
+):
+    """The heat pass of heat-only scenes (sim/heat.py conduct_heat: Eq 1, wall cooling, held particles) and the
+    surface-flux model (:func:`apply_surface_flux`) in one neighbour loop: both read the same neighbours'
+    positions, volumes, media and activity, and neither reads what the other writes (each adds to i's own
+    enthalpy: heat first, then the surface flux, the order of the two separate kernels), so the result is bit
+    for bit theirs."""
+    i = wp.tid()
+    mi = medium[i]
+    if active[i] == 0:
         return
-    normal = -g / gl
+    do_heat = body[i] != WALL_BODY
+    do_flux = mi == ICE or mi == WATER
+    if not do_heat and not do_flux:
+        return
+    xi = x[i]
     ti = temperature[i]
-    q_amb = h_amb * area * (t_amb - ti)
-    q_jet = float(0.0)
-    w = world[i]
-    for k in range(n_emitters):
-        e = w * n_emitters + k
-        p = emitter_position[e]
-        sc = cone_coordinates(xi, p, emitter_direction[e])
-        fp = jet_footprint(sc[0], sc[1], reach, nozzle_radius, tan_angle)
-        if fp <= 0.0:
+    vi = volume[i]
+    ki = mat_conductivity[mi]
+    q = float(0.0)
+    g = wp.vec3(0.0)
+    for n in range(nbr_count[i]):
+        j = nbr_index[n, i]
+        if active[j] == 0:  # lists of static scenes may still hold drained particles
             continue
-        u = wp.normalize(p - xi)
-        facing = wp.max(wp.dot(normal, u), 0.0)
-        t_out = t_amb + emitter_power[e] * dt_max
-        q_jet += h_jet * area * fp * facing * (t_out - ti)
-    enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
-    heat_log[L_AMB, i] = heat_log[L_AMB, i] + wp.float64(q_amb * dt)
-    heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(q_jet * dt)
+        d = min_image(xi - x[j], length, periodic)
+        mj = medium[j]
+        if do_heat and body[j] != WALL_BODY:
+            q += pair_heat_flow(d, wp.length(d), heat_form, h_heat, vi, volume[j], ki, mat_conductivity[mj], ti,
+                                temperature[j])
+        if do_flux and mj != AIR:
+            g += cubic_grad(d, h) * volume[j]
+    if do_heat:
+        finish_heat(i, q, xi, vi, ti, mi, world[i], dt, h_wall, wall_coeff, t_amb, tank_lo, tank_hi, periodic,
+                    fixed, fixed_enthalpy, enthalpy, heat_log, error_flags)
+    if do_flux:
+        apply_surface_flux(i, g, n_emitters, reach, nozzle_radius, tan_angle, dt_max, t_amb, h_jet, h_amb, kappa,
+                           h, dt, world, emitter_position, emitter_direction, emitter_power, x, temperature, volume,
+                           ice_fraction, enthalpy, heat_log)
 
 
 def surface_area_calibration(spacing: float, h: float) -> float:

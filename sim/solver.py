@@ -273,6 +273,8 @@ class Simulation:
                                              state.particle_v.numpy()).astype(np.float32))
         self._update_phase()
         self._kappa = em.surface_area_calibration(dx, h) if cfg.air_model == "surface_flux" else 1.0
+        #: heat-only surface-flux scenes run heat and surface flux as one kernel (emitters.conduct_heat_surface_flux)
+        self._fused_surface_flux = cfg.air_model == "surface_flux" and not cfg.fluid_dynamics
 
         # Packed per-step read-out: flags, ledger, ledger sums, then every depth map, one row per world ----
         self._col_ledger = N_FLAGS
@@ -767,6 +769,21 @@ class Simulation:
         if cfg.fluid_dynamics:
             stages += ["density_pressure", "conduct_heat"]
             self._density_heat_pass(dt, self.neighbor_lanes)
+        elif self._fused_surface_flux:
+            # Heat-only surface-flux scenes: heat and the surface flux in one neighbour loop (exact, see the kernel)
+            stages += ["conduct_heat", "surface_flux_heat"]
+            e = cfg.emitter
+            wp.launch(em.conduct_heat_surface_flux, n,
+                      inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
+                              m.particle_fixed_enthalpy, heat_form, cfg.heat_support_radius, h,
+                              cfg.wall_heat_transfer, self._tank_lo, self._tank_hi, m.n_emitters, e.reach,
+                              e.nozzle_radius, math.tan(math.radians(e.cone_angle)), e.max_temperature_rise,
+                              cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
+                              h, dt, self._length, self._periodic, g.count, g.index, self.control.emitter_position,
+                              self.control.emitter_direction, self.control.emitter_power, s.particle_x,
+                              s.particle_temperature, s.particle_medium, s.particle_active, s.particle_volume,
+                              s.particle_ice_fraction],
+                      outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=dev)
         else:
             stages.append("conduct_heat")
             wp.launch(heat.conduct_heat, n,
@@ -788,7 +805,7 @@ class Simulation:
                               m.particle_latent, self.control.emitter_position, self.control.emitter_direction,
                               self.control.emitter_power, s.particle_x, s.particle_medium, s.particle_active],
                       outputs=[s.particle_enthalpy, s.particle_v, s.particle_heat_log], device=dev)
-        elif cfg.air_model == "surface_flux":
+        elif cfg.air_model == "surface_flux" and not self._fused_surface_flux:
             stages.append("surface_flux_heat")
             wp.launch(em.surface_flux_heat, n,
                       inputs=[m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.max_temperature_rise,

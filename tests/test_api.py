@@ -45,6 +45,22 @@ def test_surface_flux_level_models_only_ice(device):
     assert "emit_into_air" not in s.last_stages and "surface_flux_heat" in s.last_stages
 
 
+@pytest.mark.parametrize("heat_form", ["gradient", "laplacian"])
+def test_fused_heat_and_surface_flux_equal_the_two_kernels(device, heat_form):
+    """Heat-only surface-flux scenes run heat and surface flux as one kernel: bit for bit the two separate kernels
+    (the emitter melts particles through, so drained neighbours and wall cooling are in it)."""
+    kw = dict(heat_form=heat_form, thermal_factor=200.0, wall_heat_transfer=50.0)
+    fused, apart = _carving_scene(device, "surface_flux", **kw), _carving_scene(device, "surface_flux", **kw)
+    apart._fused_surface_flux = False
+    for _ in range(10):
+        fused.step(0.5)
+        apart.step(0.5)
+    assert (~fused.active()).sum() > 0, "nothing drained"
+    assert np.array_equal(fused.state.particle_enthalpy.numpy(), apart.state.particle_enthalpy.numpy())
+    assert fused.energy_ledger() == apart.energy_ledger()
+    assert np.array_equal(fused.depth_map(), apart.depth_map())
+
+
 def test_sph_air_level_has_air_walls_and_fluid_kernels(device):
     """The SPH-air level builds air and wall particles and runs the fluid and emitter stages."""
     s = _carving_scene(device, "sph_air")
