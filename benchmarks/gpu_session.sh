@@ -115,18 +115,22 @@ v12)  # the CUDA default of reordering by cell above 262,144 particles: CUDA tes
   grep -h -E "FAILED|passed|failed|ms/substep|env-steps|sort" "$R"/*.log | head -40
   exit 0
   ;;
-v13)  # after session 7 (~9 min): CUDA tests of the packed neighbour views (agreement with the CPU, SPH basics), of the
+v13)  # after session 7 (~10 min): CUDA tests of the packed neighbour views and the fused heat + surface flux
+  # (agreement with the CPU, SPH basics, API), of the
   # batched == single tests with fresh lists and of the sort_interval default; the packed views against the old
   # kernels per pass (benchmarks/gather_layout.py); env rates at the paper preset with the arrays never reordered
   # and reordered every 64 substeps, back to back on the same card
   ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider \
-    tests/test_agreement.py tests/test_sph_basics.py > "$R/gpu_tests.log" 2>&1
+    tests/test_agreement.py tests/test_sph_basics.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
   ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider \
     -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
   tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
   timeout 120 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles 23000 262144 1048576 > "$R/gather_layout.log" 2>&1; pack "gather layout"
+  timeout 60 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput_sf.log" 2>&1
+  pack "env surface_flux"
   timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets paper --n-envs 16 64 --steps 6 --max-seconds 10 --sort-interval 0 64 > "$R/env_throughput.log" 2>&1
   pack "env paper"
