@@ -90,7 +90,6 @@ ICE_PASSES = {
     "density_pressure_heat": "density_pressure+heat (fused)", "emit_into_air": "emitters",
     "surface_flux_heat": "emitters", "update_phase": "phase_change", "compute_accelerations": "forces",
     "pack_neighbor_view": "forces", "pack_density_view": "density_pressure+heat (fused)",
-    "conduct_heat_surface_flux": "heat+surface_flux (fused)",
     "integrate_leapfrog": "integrate", "check_finite": "step_checks (once per step call)",
 }
 UNTIMED = "untimed (CUB radix sort, launch gaps, profiling overhead)"

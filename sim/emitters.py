@@ -103,125 +103,15 @@ def emit_into_air(
         v[i] = v[i] + (d * outlet_speed - v[i]) * relax
 
 
-@wp.func
-def apply_surface_flux(
-    i: int,
-    g: wp.vec3,
-    n_emitters: int,
-    reach: float,
-    nozzle_radius: float,
-    tan_angle: float,
-    dt_max: float,
-    t_amb: float,
-    h_jet: float,
-    h_amb: float,
-    kappa: float,
-    h: float,
-    dt: float,
-    world: wp.array[wp.int32],
-    emitter_position: wp.array[wp.vec3],
-    emitter_direction: wp.array[wp.vec3],
-    emitter_power: wp.array[float],
-    x: wp.array[wp.vec3],
-    temperature: wp.array[float],
-    volume: wp.array[float],
-    ice_fraction: wp.array[float],
-    enthalpy: wp.array[float],
-    heat_log: wp.array2d[wp.float64],
-):
-    """Surface-flux model for particle i with colour gradient g = sum_j V_j grad W_ij over its non-air
-    neighbours: jet and ambient heat flux into its exposed area A = V_i |g| / kappa (the cell's full V_i while
-    it drains), added to E_i and booked in its heat-log column.
-
-    A draining particle (ice fraction r < 1) keeps the exposed area of its full cell: its surface recedes inside
-    the cell rather than shrinking, so the last of it melts in finite time. Its neighbours' exposure grows as
-    its volume (which weights the colour gradient) shrinks.
-    """
-    gl = wp.length(g)
-    area = volume[i] / wp.max(ice_fraction[i], 0.05) * gl / kappa
-    if area <= 1.0e-6 * volume[i] / h:
-        return
-    xi = x[i]
-    normal = -g / gl
-    ti = temperature[i]
-    q_amb = h_amb * area * (t_amb - ti)
-    q_jet = float(0.0)
-    w = world[i]
-    for k in range(n_emitters):
-        e = w * n_emitters + k
-        p = emitter_position[e]
-        sc = cone_coordinates(xi, p, emitter_direction[e])
-        fp = jet_footprint(sc[0], sc[1], reach, nozzle_radius, tan_angle)
-        if fp <= 0.0:
-            continue
-        u = wp.normalize(p - xi)
-        facing = wp.max(wp.dot(normal, u), 0.0)
-        t_out = t_amb + emitter_power[e] * dt_max
-        q_jet += h_jet * area * fp * facing * (t_out - ti)
-    enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
-    heat_log[L_AMB, i] = heat_log[L_AMB, i] + wp.float64(q_amb * dt)
-    heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(q_jet * dt)
-
-
 @wp.kernel
 def surface_flux_heat(
-    # Model:
-    n_emitters: int,
-    reach: float,
-    nozzle_radius: float,
-    tan_angle: float,
-    dt_max: float,
-    t_amb: float,
-    h_jet: float,
-    h_amb: float,
-    kappa: float,
-    h: float,
-    dt: float,
-    world: wp.array[wp.int32],
-    length: wp.vec3,
-    periodic: wp.vec3,
-    nbr_count: wp.array[wp.int32],
-    nbr_index: wp.array2d[wp.int32],
-    # Control:
-    emitter_position: wp.array[wp.vec3],
-    emitter_direction: wp.array[wp.vec3],
-    emitter_power: wp.array[float],
-    # State in:
-    x: wp.array[wp.vec3],
-    temperature: wp.array[float],
-    medium: wp.array[wp.int32],
-    active: wp.array[wp.int32],
-    volume: wp.array[float],
-    ice_fraction: wp.array[float],
-    # State in/out (own slot):
-    enthalpy: wp.array[float],
-    heat_log: wp.array2d[wp.float64],
-):
-    """Surface-flux model (:func:`apply_surface_flux`) on its own, for scenes that move fluid; heat-only scenes
-    run it fused with the heat pass (:func:`conduct_heat_surface_flux`)."""
-    i = wp.tid()
-    mi = medium[i]
-    if active[i] == 0 or (mi != ICE and mi != WATER):
-        return
-    xi = x[i]
-    g = wp.vec3(0.0)
-    for n in range(nbr_count[i]):
-        j = nbr_index[n, i]
-        if medium[j] != AIR and active[j] != 0:
-            g += cubic_grad(min_image(xi - x[j], length, periodic), h) * volume[j]
-    apply_surface_flux(i, g, n_emitters, reach, nozzle_radius, tan_angle, dt_max, t_amb, h_jet, h_amb, kappa, h, dt,
-                       world, emitter_position, emitter_direction, emitter_power, x, temperature, volume,
-                       ice_fraction, enthalpy, heat_log)
-
-
-@wp.kernel
-def conduct_heat_surface_flux(
     # Model:
     mat_conductivity: wp.array[float],
     body: wp.array[wp.int32],
     world: wp.array[wp.int32],
     fixed: wp.array[wp.int32],
     fixed_enthalpy: wp.array[float],
+    conduct: int,
     heat_form: int,
     h_heat: float,
     h_wall: float,
@@ -259,16 +149,24 @@ def conduct_heat_surface_flux(
     heat_log: wp.array2d[wp.float64],
     error_flags: wp.array2d[wp.int32],
 ):
-    """The heat pass of heat-only scenes (sim/heat.py conduct_heat: Eq 1, wall cooling, held particles) and the
-    surface-flux model (:func:`apply_surface_flux`) in one neighbour loop: both read the same neighbours'
-    positions, volumes, media and activity, and neither reads what the other writes (each adds to i's own
-    enthalpy: heat first, then the surface flux, the order of the two separate kernels), so the result is bit
-    for bit theirs."""
+    """Surface-flux model: jet and ambient heat flux into exposed ice (and resting water) particles, with area
+    A = V_i |g| / kappa from the colour gradient g = sum_j V_j grad W_ij over non-air neighbours.
+
+    With ``conduct`` = 1 (heat-only scenes) the same neighbour loop also runs the heat pass of
+    sim/heat.py conduct_heat (Eq 1, wall cooling, held particles): both read the same neighbours' positions,
+    volumes, media and activity, neither reads what the other writes, and i's enthalpy takes the heat first,
+    then the surface flux, the order of the two separate kernels, so the result is bit for bit theirs. Fluid
+    scenes conduct heat in their density pass and launch this with ``conduct`` = 0.
+
+    A draining particle (ice fraction r < 1) keeps the exposed area of its full cell: its surface recedes inside
+    the cell rather than shrinking, so the last of it melts in finite time. Its neighbours' exposure grows as
+    its volume (which weights the colour gradient) shrinks.
+    """
     i = wp.tid()
     mi = medium[i]
     if active[i] == 0:
         return
-    do_heat = body[i] != WALL_BODY
+    do_heat = conduct != 0 and body[i] != WALL_BODY
     do_flux = mi == ICE or mi == WATER
     if not do_heat and not do_flux:
         return
@@ -292,10 +190,30 @@ def conduct_heat_surface_flux(
     if do_heat:
         finish_heat(i, q, xi, vi, ti, mi, world[i], dt, h_wall, wall_coeff, t_amb, tank_lo, tank_hi, periodic,
                     fixed, fixed_enthalpy, enthalpy, heat_log, error_flags)
-    if do_flux:
-        apply_surface_flux(i, g, n_emitters, reach, nozzle_radius, tan_angle, dt_max, t_amb, h_jet, h_amb, kappa,
-                           h, dt, world, emitter_position, emitter_direction, emitter_power, x, temperature, volume,
-                           ice_fraction, enthalpy, heat_log)
+    if not do_flux:
+        return
+    gl = wp.length(g)
+    area = vi / wp.max(ice_fraction[i], 0.05) * gl / kappa
+    if area <= 1.0e-6 * vi / h:
+        return
+    normal = -g / gl
+    q_amb = h_amb * area * (t_amb - ti)
+    q_jet = float(0.0)
+    w = world[i]
+    for k in range(n_emitters):
+        e = w * n_emitters + k
+        p = emitter_position[e]
+        sc = cone_coordinates(xi, p, emitter_direction[e])
+        fp = jet_footprint(sc[0], sc[1], reach, nozzle_radius, tan_angle)
+        if fp <= 0.0:
+            continue
+        u = wp.normalize(p - xi)
+        facing = wp.max(wp.dot(normal, u), 0.0)
+        t_out = t_amb + emitter_power[e] * dt_max
+        q_jet += h_jet * area * fp * facing * (t_out - ti)
+    enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
+    heat_log[L_AMB, i] = heat_log[L_AMB, i] + wp.float64(q_amb * dt)
+    heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(q_jet * dt)
 
 
 def surface_area_calibration(spacing: float, h: float) -> float:

@@ -273,7 +273,7 @@ class Simulation:
                                              state.particle_v.numpy()).astype(np.float32))
         self._update_phase()
         self._kappa = em.surface_area_calibration(dx, h) if cfg.air_model == "surface_flux" else 1.0
-        #: heat-only surface-flux scenes run heat and surface flux as one kernel (emitters.conduct_heat_surface_flux)
+        #: heat-only surface-flux scenes run heat and surface flux in one kernel (emitters.surface_flux_heat)
         self._fused_surface_flux = cfg.air_model == "surface_flux" and not cfg.fluid_dynamics
 
         # Packed per-step read-out: flags, ledger, ledger sums, then every depth map, one row per world ----
@@ -772,18 +772,7 @@ class Simulation:
         elif self._fused_surface_flux:
             # Heat-only surface-flux scenes: heat and the surface flux in one neighbour loop (exact, see the kernel)
             stages += ["conduct_heat", "surface_flux_heat"]
-            e = cfg.emitter
-            wp.launch(em.conduct_heat_surface_flux, n,
-                      inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
-                              m.particle_fixed_enthalpy, heat_form, cfg.heat_support_radius, h,
-                              cfg.wall_heat_transfer, self._tank_lo, self._tank_hi, m.n_emitters, e.reach,
-                              e.nozzle_radius, math.tan(math.radians(e.cone_angle)), e.max_temperature_rise,
-                              cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
-                              h, dt, self._length, self._periodic, g.count, g.index, self.control.emitter_position,
-                              self.control.emitter_direction, self.control.emitter_power, s.particle_x,
-                              s.particle_temperature, s.particle_medium, s.particle_active, s.particle_volume,
-                              s.particle_ice_fraction],
-                      outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=dev)
+            self._surface_flux_pass(dt, conduct=True)
         else:
             stages.append("conduct_heat")
             wp.launch(heat.conduct_heat, n,
@@ -807,14 +796,7 @@ class Simulation:
                       outputs=[s.particle_enthalpy, s.particle_v, s.particle_heat_log], device=dev)
         elif cfg.air_model == "surface_flux" and not self._fused_surface_flux:
             stages.append("surface_flux_heat")
-            wp.launch(em.surface_flux_heat, n,
-                      inputs=[m.n_emitters, e.reach, e.nozzle_radius, tan_a, e.max_temperature_rise,
-                              cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
-                              h, dt, m.particle_world, self._length, self._periodic, g.count, g.index,
-                              self.control.emitter_position, self.control.emitter_direction,
-                              self.control.emitter_power, s.particle_x, s.particle_temperature, s.particle_medium,
-                              s.particle_active, s.particle_volume, s.particle_ice_fraction],
-                      outputs=[s.particle_enthalpy, s.particle_heat_log], device=dev)
+            self._surface_flux_pass(dt, conduct=False)
         # 5. Phase change (Sec 5): temperature and liquid fraction from enthalpy, melting, draining.
         self._update_phase()
         stages.append("update_phase")
@@ -833,6 +815,23 @@ class Simulation:
             self._rigid_substep(dt)
         #: the stages the last substep launched (a scene launches only what it needs; tests check it)
         self.last_stages = tuple(stages)
+
+    def _surface_flux_pass(self, dt: float, conduct: bool) -> None:
+        """The surface-flux model (sim/emitters.py surface_flux_heat), with the heat pass in the same neighbour
+        loop when ``conduct`` (heat-only scenes)."""
+        cfg, m, s, g, dev, e = self.config, self.model, self.state, self.grid, self.device, self.config.emitter
+        heat_form = 0 if cfg.heat_form == "gradient" else 1
+        wp.launch(em.surface_flux_heat, m.n_particles,
+                  inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
+                          m.particle_fixed_enthalpy, int(conduct), heat_form, cfg.heat_support_radius,
+                          cfg.support_radius, cfg.wall_heat_transfer, self._tank_lo, self._tank_hi, m.n_emitters,
+                          e.reach, e.nozzle_radius, math.tan(math.radians(e.cone_angle)), e.max_temperature_rise,
+                          cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
+                          cfg.support_radius, dt, self._length, self._periodic, g.count, g.index,
+                          self.control.emitter_position, self.control.emitter_direction, self.control.emitter_power,
+                          s.particle_x, s.particle_temperature, s.particle_medium, s.particle_active,
+                          s.particle_volume, s.particle_ice_fraction],
+                  outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=dev)
 
     def _density_heat_pass(self, dt: float, lanes: int) -> None:
         """Density, pressure and heat transfer of a fluid scene in one neighbour pass (sim/fluid.py), after packing
