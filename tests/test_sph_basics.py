@@ -246,20 +246,27 @@ def test_split_neighbour_loops_match_the_plain_loop(device, lanes):
                                atol=1e-6 * np.abs(plain["particle_heat_log"]).max())
 
 
+def _stepped_scene_with_gaps(device, air_temperature: float | None = None):
+    """A small paper-preset scene after 20 substeps (moved air, non-zero pressures), every 7th particle inactive."""
+    cfg = sim.SimConfig.preset("paper")
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.02, 0.02, 0.01), temperature=-0.5)
+    b.add_air(temperature=air_temperature)
+    s = b.build(device)
+    s.step(20 * s.dt)
+    st = s.state
+    st.particle_active.assign(np.where(np.arange(s.n_particles) % 7 == 0, 0, st.particle_active.numpy()))
+    return s
+
+
 def test_packed_neighbor_view_holds_what_the_forces_pass_reads(device):
     """pack_neighbor_view writes, per particle, position + (medium + 4 active), velocity + pressure (walls: wall
     velocity + boundary volume) and mass + density, exactly: the forces pass reads neighbours only from it."""
     from sim.fluid import pack_neighbor_view
     from sim.materials import Material
 
-    cfg = sim.SimConfig.preset("paper")
-    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)))
-    b.add_box("ice", (0.01, 0.01, 0.0), (0.02, 0.02, 0.01), temperature=-0.5)
-    b.add_air()
-    s = b.build(device)
-    s.step(20 * s.dt)  # moved air, pressures that are not zero
+    s = _stepped_scene_with_gaps(device)
     m, st = s.model, s.state
-    st.particle_active.assign(np.where(np.arange(s.n_particles) % 7 == 0, 0, st.particle_active.numpy()))
     wp.launch(pack_neighbor_view, s.n_particles,
               inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, st.particle_x,
                       st.particle_v, st.particle_medium, st.particle_active, st.particle_density,
@@ -282,14 +289,8 @@ def test_packed_density_view_holds_what_the_density_and_heat_pass_reads(device):
     from sim.fluid import pack_density_view
     from sim.types import TANK_WALL_BODY
 
-    cfg = sim.SimConfig.preset("paper")
-    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.03, 0.03, 0.03)))
-    b.add_box("ice", (0.01, 0.01, 0.0), (0.02, 0.02, 0.01), temperature=-0.5)
-    b.add_air(temperature=30.0)
-    s = b.build(device)
-    s.step(20 * s.dt)
+    s = _stepped_scene_with_gaps(device, air_temperature=30.0)
     m, st = s.model, s.state
-    st.particle_active.assign(np.where(np.arange(s.n_particles) % 7 == 0, 0, st.particle_active.numpy()))
     wp.launch(pack_density_view, s.n_particles,
               inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, st.particle_x,
                       st.particle_temperature, st.particle_volume, st.particle_medium, st.particle_active],
