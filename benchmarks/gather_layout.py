@@ -254,6 +254,18 @@ def density_heat_eight_arrays(
                     fixed_enthalpy, enthalpy, heat_log, error_flags)
 
 
+def launch_variants(kernel, max_registers: list[int]) -> list[tuple[str, wp.Kernel]]:
+    """The simulator's ``kernel`` compiled other ways (same source, same arguments): with Warp's grid-stride loop
+    (the launch before sim.kernels.MODULE_OPTIONS made it lean), and lean with at most R registers per thread for
+    each R of ``max_registers`` (CUDA's __maxnreg__; what does not fit spills to local memory)."""
+    out = [("grid-stride launch (Warp's default)", wp.kernel(kernel.func, module="unique", enable_backward=False,
+                                                             grid_stride=True))]
+    for r in max_registers:
+        out.append((f"at most {r} registers", wp.kernel(kernel.func, module="unique", enable_backward=False,
+                                                        grid_stride=False, cuda_max_registers=r)))
+    return out
+
+
 def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
     """Rows of gather_layout.csv for the all-media scene of about ``target`` particles."""
     rows = []
@@ -299,6 +311,17 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
     same = {"forces": np.array_equal(a_old, a_new)}
     print(f"  accelerations {'identical' if same['forces'] else 'DIFFER'} (max |diff| "
           f"{np.abs(a_old - a_new).max():.3g}, max |a| {np.abs(a_old).max():.3g} m/s^2, {lanes} lane(s))", flush=True)
+    alt = wp.zeros(n, dtype=wp.vec3, device=dev)
+    for label, kern in launch_variants(compute_accelerations, args.max_registers):
+        def forces_variant(kern=kern):
+            wp.launch(kern, (n, lanes), block_dim=block,
+                      inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness, *phys,
+                              *common, st.particle_x, st.particle_v, st.particle_temperature, st.particle_medium,
+                              st.particle_active, st.particle_density, st.particle_pressure, s._view_x, s._view_u,
+                              s._view_m, lanes],
+                      outputs=[alt], device=dev)
+        res[f"forces: packed pass, {label}"] = timed(forces_variant, args.reps, cuda)
+        same[f"forces, {label}"] = np.array_equal(alt.numpy(), a_new)
 
     # The density, pressure and heat pass: outputs to scratch copies (the pass updates enthalpy in place, so each
     # variant starts from the same enthalpy; the heat log gets the same additions in both).
@@ -331,12 +354,25 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
     res["density+heat: eight-array pass (before)"] = timed(density_eight_arrays, args.reps, cuda)
     res["density+heat: pack kernel"] = timed(pack_density, args.reps, cuda)
     res["density+heat: packed pass (sim.fluid.density_pressure_heat)"] = timed(density_packed, args.reps, cuda)
-    for k in ("old", "new"):  # one more pass each from the same enthalpy, to compare
+    variants = launch_variants(density_pressure_heat, args.max_registers)
+    for label, kern in variants:
+        outs[label] = [wp.zeros_like(a) for a in outs["new"]]
+
+        def density_variant(kern=kern, label=label):
+            wp.launch(kern, (n, lanes), block_dim=block, inputs=head + [s._view_x, s._view_u], outputs=outs[label],
+                      device=dev)
+        res[f"density+heat: packed pass, {label}"] = timed(density_variant, args.reps, cuda)
+    for k in outs:  # one more pass each from the same enthalpy, to compare
         outs[k][3].assign(h0)
         outs[k][4].zero_()
     density_eight_arrays()
     pack_density()
     density_packed()
+    for label, kern in variants:
+        wp.launch(kern, (n, lanes), block_dim=block, inputs=head + [s._view_x, s._view_u], outputs=outs[label],
+                  device=dev)
+        same[f"density+heat, {label}"] = all(np.array_equal(a.numpy(), b.numpy())
+                                             for a, b in zip(outs[label], outs["new"], strict=True))
     same["density+heat"] = all(np.array_equal(a.numpy(), b.numpy()) for a, b in zip(outs["old"], outs["new"],
                                                                                        strict=True))
     rho = outs["old"][0].numpy()
@@ -348,8 +384,10 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
         print(f"  {variant:62s} {ms:8.4f} ms", flush=True)
         rows.append(dict(particles=n, variant=variant, ms_per_pass=f"{ms:.4f}", machine=machine, date=date))
     for k, v in same.items():
-        rows.append(dict(particles=n, variant=f"{k}: packed == before (bit for bit)", ms_per_pass=float(v),
-                         machine=machine, date=date))
+        what = f"{k}: packed == before (bit for bit)" if ", " not in k else f"{k} == the simulator's pass (bit for bit)"
+        rows.append(dict(particles=n, variant=what, ms_per_pass=float(v), machine=machine, date=date))
+        if not v:
+            print(f"  {k}: DIFFER", flush=True)
     return rows
 
 
@@ -361,6 +399,8 @@ def main() -> None:
     ap.add_argument("--warm-substeps", type=int, default=20,
                     help="substeps run first, so that densities, pressures and velocities are not the lattice's")
     ap.add_argument("--lanes", type=int, default=None, help="SimConfig.neighbor_lanes (default: the device's)")
+    ap.add_argument("--max-registers", type=int, nargs="*", default=[64],
+                    help="also time the packed passes compiled with at most this many registers per thread")
     ap.add_argument("--machine", default=None)
     ap.add_argument("--out", default=None, help="folder for gather_layout.csv (default: print only)")
     args = ap.parse_args()

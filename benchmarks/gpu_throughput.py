@@ -52,6 +52,7 @@ import argparse
 import csv
 import datetime as dt
 import gc
+import importlib
 import math
 import os
 import re
@@ -462,12 +463,18 @@ def _nearest(rows: list[dict], impl: str, machine: str, target: int) -> dict | N
     return min(sel, key=lambda r: abs(int(r["particles"]) - target), default=None)
 
 
+#: the simulator's modules that hold kernels (each sets sim.kernels.MODULE_OPTIONS on itself)
+SIM_KERNEL_MODULES = ("sim.emitters", "sim.fluid", "sim.heat", "sim.integrate", "sim.metrics", "sim.neighbors",
+                      "sim.phase", "sim.rigid", "sim.shapes", "sim.surface", "sim.worlds")
+
+
 def icecarve_label(args) -> str:
     """'icecarve' for the defaults, else e.g. 'icecarve_skin0.2_sort16' or 'icecarve_lanes32' (the variant's own
     rows)."""
     return ("icecarve" + (f"_skin{args.skin:g}" if args.skin is not None else "")
             + (f"_sort{args.sort_interval}" if args.sort_interval else "")
-            + (f"_lanes{args.lanes}" if args.lanes is not None else ""))
+            + (f"_lanes{args.lanes}" if args.lanes is not None else "")
+            + ("_gridstride" if args.grid_stride else ""))
 
 
 def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine: str, notes: list[str],
@@ -485,7 +492,8 @@ def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine:
                   f"{r['ms_per_substep']} | {1e3 / ms:.1f} | {float(r['particle_steps_per_s']):.4g} | {r['date']} |")
     md += ["", "## Targets", "", "Per icecarve variant ('icecarve' = the defaults of the commit that wrote the row; "
            "'_skinS' = SimConfig.neighbor_skin S, '_sortN' = Simulation.sort_interval N, "
-           "'_lanesL' = SimConfig.neighbor_lanes L).", ""]
+           "'_lanesL' = SimConfig.neighbor_lanes L, '_gridstride' = the simulator's kernels compiled with Warp's "
+           "grid-stride loop, as before sim.kernels.MODULE_OPTIONS).", ""]
     for m, impl in sorted({(r["machine"], r["implementation"]) for r in rows
                            if r["implementation"].startswith("icecarve")}):
         ice, ex_ = _nearest(rows, impl, m, RATIO_SIZE), _nearest(rows, "warp_example", m, RATIO_SIZE)
@@ -585,6 +593,9 @@ def main() -> None:
     ap.add_argument("--lanes", type=int, default=None,
                     help="icecarve: threads per particle of the fluid passes (SimConfig.neighbor_lanes; default: the "
                          "config's, by scene size on CUDA)")
+    ap.add_argument("--grid-stride", action="store_true",
+                    help="icecarve: compile the simulator's kernels with Warp's grid-stride loop (its default, which "
+                         "sim.kernels.MODULE_OPTIONS turns off), to compare the launches in one run")
     ap.add_argument("--skip-icecarve", action="store_true", help="do not run the icecarve substep")
     ap.add_argument("--import-results", nargs="+", metavar="DIR", default=None,
                     help="measure nothing: merge the CSVs a run elsewhere wrote into DIR(s) into --out, rewrite the md")
@@ -592,6 +603,9 @@ def main() -> None:
     if args.import_results:
         import_results(args.import_results, Path(args.out))
         return
+    if args.grid_stride:
+        for name in SIM_KERNEL_MODULES:
+            wp.set_module_options({"default_grid_stride": True}, importlib.import_module(name))
     device = wp.get_device(args.device)
     args.device = str(device)
     cuda = device.is_cuda

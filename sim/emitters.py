@@ -23,11 +23,13 @@ import numpy as np
 import warp as wp
 
 from .heat import WALL_BODY, finish_heat, pair_heat_flow
-from .kernels import cubic_grad
+from .kernels import MODULE_OPTIONS, cubic_grad
 from .materials import Material
 from .neighbors import min_image
 from .phase import temperature_to_enthalpy
 from .types import LEDGER_AMBIENT, LEDGER_EMITTER
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 AIR = wp.constant(int(Material.AIR))
 ICE = wp.constant(int(Material.ICE))

@@ -48,9 +48,11 @@ import warp as wp
 
 from .air import air_pair_pressure_acceleration, air_rest_density, buoyancy_acceleration, density_weight
 from .heat import WALL_BODY, finish_heat, pair_heat_flow
-from .kernels import cohesion_c, cubic_grad, cubic_w, viscosity_laplacian
+from .kernels import MODULE_OPTIONS, cohesion_c, cubic_grad, cubic_w, viscosity_laplacian
 from .materials import Material
 from .neighbors import min_image
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 AIR = wp.constant(int(Material.AIR))
 WATER = wp.constant(int(Material.WATER))

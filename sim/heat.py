@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import warp as wp
 
-from .kernels import cubic_grad, viscosity_laplacian
+from .kernels import MODULE_OPTIONS, cubic_grad, viscosity_laplacian
 from .materials import Material
 from .neighbors import min_image
 from .types import FLAG_NONFINITE, LEDGER_FIXED, LEDGER_WALL, TANK_WALL_BODY
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 WALL_BODY = wp.constant(TANK_WALL_BODY)
 SOLID = wp.constant(int(Material.SOLID))

@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import warp as wp
 
+from .kernels import MODULE_OPTIONS
 from .materials import Material
 from .types import FLAG_NONFINITE, FLAG_RUNAWAY
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 AIR = wp.constant(int(Material.AIR))
 WATER = wp.constant(int(Material.WATER))

@@ -13,6 +13,17 @@ import warp as wp
 
 PI = wp.constant(math.pi)
 
+#: Warp module options of every simulator module that holds kernels (each sets them on itself at import).
+#: * enable_backward False: nothing in IceCarve is differentiated (no wp.Tape; the passes branch on media and
+#:   write in place), so Warp's adjoint kernels are not generated: it cut sim.fluid's compile from 8.6 to 5.0 s
+#:   on a 2-core CPU, the same again for each CUDA architecture.
+#: * default_grid_stride False: one thread per launch index (Warp's "lean launch") instead of a grid-stride loop.
+#:   Our launches never exceed the grid's limits, and the loop's bookkeeping cost registers: in sm_90 cubins the
+#:   density/heat pass went from 79 to 62 registers (3 to 4 resident 256-thread blocks per SM) and the forces pass
+#:   from 83 to 80 (2 to 3 blocks), the two passes that gather over neighbours and wait on memory. The same
+#:   arithmetic per thread, so results are bit for bit those of the grid-stride launch.
+MODULE_OPTIONS = {"enable_backward": False, "default_grid_stride": False}
+
 
 @wp.func
 def cubic_w(r: float, h: float):

@@ -10,7 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .kernels import MODULE_OPTIONS
 from .materials import Material
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 ICE = wp.constant(int(Material.ICE))
 WALL_BODY = wp.constant(-1)

@@ -16,6 +16,10 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .kernels import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
+
 
 @wp.func
 def min_image(d: wp.vec3, length: wp.vec3, periodic: wp.vec3):

@@ -34,8 +34,11 @@ import warp as wp
 
 from .fluid import artificial_viscosity_term, pair_pressure_acceleration, viscous_acceleration
 from .heat import WALL_BODY
+from .kernels import MODULE_OPTIONS
 from .materials import Material
 from .neighbors import min_image
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 AIR = wp.constant(int(Material.AIR))
 WATER = wp.constant(int(Material.WATER))
@@ -85,7 +88,8 @@ def contact_acceleration(d: wp.vec3, v_rel: wp.vec3, d0: float, omega: float, ze
     return a
 
 
-@wp.kernel
+# Keeps Warp's grid-stride loop: lean, this kernel took 71 registers instead of 62 (sm_90), one resident block less.
+@wp.kernel(grid_stride=True)
 def rigid_particle_forces(
     # Model:
     mass: wp.array[float],

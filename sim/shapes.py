@@ -31,7 +31,9 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from .kernels import PI
+from .kernels import MODULE_OPTIONS, PI
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 __all__ = ["ASSETS", "DEFAULT_MAX_PARTICLES", "MESH_FILE_SUFFIXES", "asset_path", "load_mesh", "voxelize_mesh",
            "winding_numbers"]

@@ -31,8 +31,10 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from .kernels import cubic_w
+from .kernels import MODULE_OPTIONS, cubic_w
 from .materials import Material, parse_material
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
 __all__ = ["MESH_SUFFIXES", "export_mesh", "mesh_volume", "metaball_surface", "particle_surface",
            "particle_weights", "render_mesh"]

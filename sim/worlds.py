@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import warp as wp
 
+from .kernels import MODULE_OPTIONS
+
+wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
+
 
 @wp.kernel
 def restore_worlds(
