@@ -20,9 +20,9 @@
 #   bash benchmarks/gpu_session.sh v13     # CUDA tests of the packed views and of batched == single with fresh lists;
 #                                          # packed views vs the old kernels per pass; env paper rates, reorder or not
 #   bash benchmarks/gpu_session.sh v14a    # after session 8: CUDA tests (lean launches, packed views, batched == single),
-#                                          # packed views / launch variants per pass, env surface_flux rates (~8.5 min)
-#   bash benchmarks/gpu_session.sh v14b    # defaults at 64k..4M vs the example (per pass), grid-stride launches at
-#                                          # 262k / 1M, env paper rates with and without reordering (~8 min)
+#                                          # packed views / launch variants per pass, env surface_flux rates (~8 min)
+#   bash benchmarks/gpu_session.sh v14b [gs]  # defaults at 64k..4M vs the example (per pass), env paper rates with and
+#                                          # without reordering (~7 min); gs: + grid-stride launches at 262k / 1M
 # Only 8 files come back from $OUT: mode v2 writes everything under $OUT/r and packs it into $OUT/results.tgz
 # after every stage (a run cut off by the time limit keeps what it finished).
 set -u
@@ -129,24 +129,25 @@ v14a)  # after session 8: the CUDA tests of the lean launches (sim.kernels.MODUL
     -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
   tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
   timeout 150 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 23000 262144 1048576 --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
+    --particles 262144 1048576 --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
   timeout 70 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput_sf.log" 2>&1
   pack "env surface_flux"
   grep -h -E "FAILED|passed|failed|env-steps|identical|DIFFER| ms$" "$R"/*.log | head -60
   exit 0
   ;;
-v14b)  # after session 8: the defaults at the four sizes against the example (per pass), the same substep
-  # with grid-stride launches at 262k and 1M, env rates at the paper preset (default, then never / every 64 reordered)
+v14b)  # after session 8: the defaults at the four sizes against the example (per pass); env rates at the
+  # paper preset (default, then never / every 64 reordered); with "gs", the substep with grid-stride launches too
   timeout 240 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles 65536 262144 1048576 4194304 > "$R/gpu_throughput.log" 2>&1; pack throughput
-  timeout 90 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/gs" \
-    --particles 262144 1048576 --skip-example --grid-stride > "$R/gpu_throughput_gs.log" 2>&1; pack "grid stride"
-  timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --presets paper --n-envs 1 16 64 256 --steps 6 --max-seconds 5 > "$R/env_throughput.log" 2>&1; pack "env paper"
-  timeout 80 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/sort" \
-    --presets paper --n-envs 16 64 --steps 6 --max-seconds 5 --sort-interval 0 64 > "$R/env_throughput_sort.log" 2>&1
+  timeout 120 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets paper --n-envs 1 16 64 256 --steps 4 --max-seconds 4 > "$R/env_throughput.log" 2>&1; pack "env paper"
+  timeout 60 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/sort" \
+    --presets paper --n-envs 16 64 --steps 4 --max-seconds 3 --sort-interval 0 64 > "$R/env_throughput_sort.log" 2>&1
   pack "env paper sort"
+  [ "${2:-}" = gs ] && { timeout 90 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
+    --out "$R/gs" --particles 262144 1048576 --skip-example --grid-stride > "$R/gpu_throughput_gs.log" 2>&1
+    pack "grid stride"; }
   grep -h -E "ms/substep|env-steps|FAIL|PASS|x \(target" "$R"/*.log "$R"/*.md | head -60
   exit 0
   ;;
