@@ -1,4 +1,4 @@
-"""Does packing what the forces pass reads of each neighbour into three arrays pay? (an experiment, not a test)
+"""Does packing what the neighbour passes read of each neighbour pay, and how should they be compiled? (an experiment)
 
 The forces pass (``sim/fluid.py`` ``compute_accelerations``, 1.01 ms of the 2.42 ms substep at 1M particles on an
 H100 before this change) read, for every neighbour j, seven per-particle arrays: x, active and medium, then mass,
@@ -14,8 +14,12 @@ This script runs the simulator's packed pass and, for comparison, the seven-arra
 line for line), checks that both give the same accelerations (bit for bit: the same arithmetic in the same
 order) and times both and the packing kernel (Warp activity timing on CUDA, wall time on the CPU). On a 2-core
 CPU (2026-12-17) the packed pass took 24 % less time at 3.8k, 23k and 66k particles; the GPU numbers are what
-``bash benchmarks/gpu_session.sh v13`` measures. If packing pays on the GPU too, the density and heat pass
-(0.93 ms at 1M) is the next to try.
+``bash benchmarks/gpu_session.sh v14a`` measures. The density and heat pass reads a packed view too (two arrays
+instead of eight), compared the same way.
+
+It also times the packed passes compiled other ways from the same source (``launch_variants``): with Warp's
+grid-stride loop, as they were before ``sim.kernels.MODULE_OPTIONS`` made the launches lean, and lean with at most
+R registers per thread (``--max-registers``); each must give the simulator's results bit for bit.
 
     python benchmarks/gather_layout.py --device cuda:0 --particles 262144 1048576 --out benchmarks/results
 """
