@@ -19,7 +19,7 @@
 #   bash benchmarks/gpu_session.sh v12     # the reorder-by-cell default for large CUDA scenes: tests, throughput, env
 #   bash benchmarks/gpu_session.sh v13     # CUDA tests of the packed views and of batched == single with fresh lists;
 #                                          # packed views vs the old kernels per pass; env paper rates, reorder or not
-#   bash benchmarks/gpu_session.sh v14     # v14a and v14b's essentials in one call (~9 min), for short device budgets
+#   bash benchmarks/gpu_session.sh v14 [env]  # v14a/b's essentials in one call (~8 min), for short device budgets
 #   bash benchmarks/gpu_session.sh v14a    # after session 8: CUDA tests (lean launches, packed views, batched == single),
 #                                          # packed views / launch variants per pass, env surface_flux rates (~8 min)
 #   bash benchmarks/gpu_session.sh v14b [gs]  # defaults at 64k..4M vs the example (per pass), env paper rates with and
@@ -120,8 +120,9 @@ v12)  # the CUDA default of reordering by cell above 262,144 particles: CUDA tes
   grep -h -E "FAILED|passed|failed|ms/substep|env-steps|sort" "$R"/*.log | head -40
   exit 0
   ;;
-v14)  # v14a and v14b's essentials in one call (~9 min), most wanted first: the defaults at 262k and 1M against the
-  # example (per pass), the packed views and launch variants per pass at 1M, the CUDA tests, env surface_flux rates
+v14)  # v14a and v14b's essentials in one call (~8 min), most wanted first: the defaults at 262k and 1M against the
+  # example (per pass), the packed views and launch variants per pass at 1M, the CUDA tests; "v14 env": + env
+  # surface_flux rates (~1 min more)
   timeout 130 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
   timeout 80 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
@@ -132,9 +133,9 @@ v14)  # v14a and v14b's essentials in one call (~9 min), most wanted first: the 
   ICECARVE_TEST_DEVICE=cuda:0 timeout 100 python3 -m pytest -q -s -p no:cacheprovider \
     -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
   tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
-  timeout 60 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput_sf.log" 2>&1
-  pack "env surface_flux"
+  [ "${2:-}" = env ] && { timeout 60 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
+    --out "$R" --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput_sf.log" 2>&1
+    pack "env surface_flux"; }
   grep -h -E "FAILED|passed|failed|env-steps|identical|DIFFER| ms$|ms/substep" "$R"/*.log | head -60
   exit 0
   ;;
