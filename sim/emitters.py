@@ -22,7 +22,7 @@ import math
 import numpy as np
 import warp as wp
 
-from .heat import WALL_BODY, finish_heat, pair_heat_flow
+from .heat import WALL_BODY, finish_heat, pair_heat_flow_from, pair_heat_geometry
 from .kernels import MODULE_OPTIONS, cubic_grad
 from .materials import Material
 from .neighbors import min_image
@@ -106,6 +106,31 @@ def emit_into_air(
 
 
 @wp.kernel
+def pair_geometry(
+    heat_form: int,
+    h_heat: float,
+    h: float,
+    length: wp.vec3,
+    periodic: wp.vec3,
+    nbr_count: wp.array[wp.int32],
+    nbr_index: wp.array2d[wp.int32],
+    x: wp.array[wp.vec3],
+    # Out:
+    pair_heat: wp.array2d[wp.vec2],
+    pair_grad: wp.array2d[wp.vec3],
+):
+    """Once per scene that never moves (heat-only): for each listed pair (k, i), Eq 1's geometry (w, den)
+    (sim/heat.py pair_heat_geometry) and grad_i W(x_i - x_j, h) [1/m^4], which :func:`surface_flux_heat` then reads
+    instead of computing them every substep."""
+    i = wp.tid()
+    xi = x[i]
+    for n in range(nbr_count[i]):
+        d = min_image(xi - x[nbr_index[n, i]], length, periodic)
+        pair_heat[n, i] = pair_heat_geometry(d, wp.length(d), heat_form, h_heat)
+        pair_grad[n, i] = cubic_grad(d, h)
+
+
+@wp.kernel
 def surface_flux_heat(
     # Model:
     mat_conductivity: wp.array[float],
@@ -135,6 +160,9 @@ def surface_flux_heat(
     periodic: wp.vec3,
     nbr_count: wp.array[wp.int32],
     nbr_index: wp.array2d[wp.int32],
+    static_geometry: int,
+    pair_heat: wp.array2d[wp.vec2],
+    pair_grad: wp.array2d[wp.vec3],
     # Control:
     emitter_position: wp.array[wp.vec3],
     emitter_direction: wp.array[wp.vec3],
@@ -160,6 +188,11 @@ def surface_flux_heat(
     then the surface flux, the order of the two separate kernels, so the result is bit for bit theirs. Fluid
     scenes conduct heat in their density pass and launch this with ``conduct`` = 0.
 
+    With ``static_geometry`` = 1 (scenes that never move) each pair's geometry comes from ``pair_heat`` and
+    ``pair_grad``, which :func:`pair_geometry` wrote once from the same functions: the same values, so the same
+    results bit for bit, without the positions, square roots and kernel gradients of every pair every substep.
+    With 0 (the arrays are then unused) it is computed here.
+
     A draining particle (ice fraction r < 1) keeps the exposed area of its full cell: its surface recedes inside
     the cell rather than shrinking, so the last of it melts in finite time. Its neighbours' exposure grows as
     its volume (which weights the colour gradient) shrinks.
@@ -182,13 +215,24 @@ def surface_flux_heat(
         j = nbr_index[n, i]
         if active[j] == 0:  # lists of static scenes may still hold drained particles
             continue
-        d = min_image(xi - x[j], length, periodic)
+        d = wp.vec3(0.0)
+        if static_geometry == 0:
+            d = min_image(xi - x[j], length, periodic)
         mj = medium[j]
         if do_heat and body[j] != WALL_BODY:
-            q += pair_heat_flow(d, wp.length(d), heat_form, h_heat, vi, volume[j], ki, mat_conductivity[mj], ti,
-                                temperature[j])
+            geometry = wp.vec2(0.0)
+            if static_geometry != 0:
+                geometry = pair_heat[n, i]
+            else:
+                geometry = pair_heat_geometry(d, wp.length(d), heat_form, h_heat)
+            q += pair_heat_flow_from(geometry, heat_form, vi, volume[j], ki, mat_conductivity[mj], ti, temperature[j])
         if do_flux and mj != AIR:
-            g += cubic_grad(d, h) * volume[j]
+            grad = wp.vec3(0.0)
+            if static_geometry != 0:
+                grad = pair_grad[n, i]
+            else:
+                grad = cubic_grad(d, h)
+            g += grad * volume[j]
     if do_heat:
         finish_heat(i, q, xi, vi, ti, mi, world[i], dt, h_wall, wall_coeff, t_amb, tank_lo, tank_hi, periodic,
                     fixed, fixed_enthalpy, enthalpy, heat_log, error_flags)

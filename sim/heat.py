@@ -35,28 +35,41 @@ HEAT_FORM_LAPLACIAN = 1
 
 
 @wp.func
-def heat_flux_gradient(d: wp.vec3, vi: float, vj: float, ki: float, kj: float, ti: float, tj: float, h: float):
+def pair_heat_geometry(d: wp.vec3, r: float, heat_form: int, h_heat: float):
+    """What Eq 1 takes from a pair's geometry, (w, den), for d = x_i - x_j (minimum image) and r = |d|:
+    gradient form w = d . grad_i W(d, h_H) [1/m^2], den = r^2 + 0.01 h_H^2 [m^2]; Laplacian form w = lap W(r, h_H)
+    [1/m^5], den = 1; beyond h_H den = 0 (no heat flows). Scenes that never move compute it once per listed pair
+    (sim/emitters.py pair_geometry); the others per substep, through :func:`pair_heat_flow`."""
+    if r >= h_heat:
+        return wp.vec2(0.0, 0.0)
+    if heat_form == 0:
+        return wp.vec2(wp.dot(d, cubic_grad(d, h_heat)), wp.dot(d, d) + 0.01 * h_heat * h_heat)
+    return wp.vec2(viscosity_laplacian(r, h_heat), 1.0)
+
+
+@wp.func
+def heat_flux_gradient(w: float, den: float, vi: float, vj: float, ki: float, kj: float, ti: float, tj: float):
     """Eq 1, gradient form [Cleary & Monaghan 1999]: heat flow into i from j [W].
 
-    Q_ij = V_i V_j * 4 k_i k_j / (k_i + k_j) * (T_i - T_j) * (r_ij . grad_i W) / (r_ij^2 + 0.01 h^2).
+    Q_ij = V_i V_j * 4 k_i k_j / (k_i + k_j) * (T_i - T_j) * (r_ij . grad_i W) / (r_ij^2 + 0.01 h^2), with the
+    pair's geometry w = r_ij . grad_i W and den = r_ij^2 + 0.01 h^2 from :func:`pair_heat_geometry`.
     Antisymmetric in (i, j); harmonic mean conductivity handles jumps in k.
     """
     ksum = ki + kj
     if ksum <= 0.0:
         return 0.0
     kij = 4.0 * ki * kj / ksum
-    r2 = wp.dot(d, d)
-    return vi * vj * kij * (ti - tj) * wp.dot(d, cubic_grad(d, h)) / (r2 + 0.01 * h * h)
+    return vi * vj * kij * (ti - tj) * w / den
 
 
 @wp.func
-def heat_flux_laplacian(r: float, vi: float, vj: float, ki: float, ti: float, tj: float, h: float):
-    """Eq 1, the paper's Laplacian form: heat flow into i from j [W].
+def heat_flux_laplacian(lap: float, vi: float, vj: float, ki: float, ti: float, tj: float):
+    """Eq 1, the paper's Laplacian form: heat flow into i from j [W], with lap = lap W(r_ij, h_H).
 
     dT_i/dt = alpha_i sum_j m_j (T_j - T_i)/rho_j lap W(r_ij, h_H); times C_i = k_i V_i / alpha_i gives
     Q_ij = k_i V_i V_j (T_j - T_i) lap W. Uses i's own conductivity (not symmetric across media).
     """
-    return ki * vi * vj * (tj - ti) * viscosity_laplacian(r, h)
+    return ki * vi * vj * (tj - ti) * lap
 
 
 @wp.func
@@ -78,20 +91,29 @@ def wall_cooling(x: wp.vec3, vol: float, t: float, t_amb: float, coeff: float, h
 
 
 @wp.func
+def pair_heat_flow_from(geometry: wp.vec2, heat_form: int, vi: float, vj: float, ki: float, kj: float, ti: float,
+                        tj: float):
+    """Eq 1 for one listed neighbour of geometry (w, den) (:func:`pair_heat_geometry`): heat flow into i from j [W]
+    in the configured form, 0 beyond h_H."""
+    if geometry[1] == 0.0:
+        return 0.0
+    if heat_form == 0:
+        return heat_flux_gradient(geometry[0], geometry[1], vi, vj, ki, kj, ti, tj)
+    if kj > 0.0:
+        return heat_flux_laplacian(geometry[0], vi, vj, ki, ti, tj)
+    return 0.0
+
+
+@wp.func
 def pair_heat_flow(d: wp.vec3, r: float, heat_form: int, h_heat: float, vi: float, vj: float, ki: float,
                    kj: float, ti: float, tj: float):
     """Eq 1 for one listed neighbour at d = x_i - x_j (minimum image), r = |d|: heat flow into i from j [W] in
     the configured form, 0 beyond h_H.
 
-    The caller skips wall particles and drained neighbours; shared by :func:`conduct_heat` and the fused
-    density-and-heat pass of the fluid scenes (sim/fluid.py density_pressure_heat), so both use one formula."""
-    if r >= h_heat:
-        return 0.0
-    if heat_form == 0:
-        return heat_flux_gradient(d, vi, vj, ki, kj, ti, tj, h_heat)
-    if kj > 0.0:
-        return heat_flux_laplacian(r, vi, vj, ki, ti, tj, h_heat)
-    return 0.0
+    The caller skips wall particles and drained neighbours; shared by :func:`conduct_heat`, the fused
+    density-and-heat pass of the fluid scenes (sim/fluid.py density_pressure_heat) and the surface-flux pass
+    (sim/emitters.py), so all use one formula."""
+    return pair_heat_flow_from(pair_heat_geometry(d, r, heat_form, h_heat), heat_form, vi, vj, ki, kj, ti, tj)
 
 
 @wp.func

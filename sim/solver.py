@@ -275,6 +275,21 @@ class Simulation:
         self._kappa = em.surface_area_calibration(dx, h) if cfg.air_model == "surface_flux" else 1.0
         #: heat-only surface-flux scenes run heat and surface flux in one kernel (emitters.surface_flux_heat)
         self._fused_surface_flux = cfg.air_model == "surface_flux" and not cfg.fluid_dynamics
+        # Nothing in a heat-only scene moves and its list is never rebuilt, so the geometry of each listed pair (Eq 1's
+        # factors, the kernel gradient of the colour field) is computed once here and read by every substep's pass:
+        # the same values from the same functions, so results are bit for bit those computed per substep, and the
+        # pass took about half the time on a 2-core CPU (benchmarks/results/static_geometry.md). Costs 20 bytes per
+        # listed pair (columns: the longest list).
+        self._static_geometry = self._fused_surface_flux and n * W > 0
+        cols = max(1, int(self.grid.count.numpy().max())) if self._static_geometry else 1
+        rows = n * W if self._static_geometry else 1
+        self._pair_heat = wp.zeros((cols, rows), dtype=wp.vec2, device=dev)
+        self._pair_grad = wp.zeros((cols, rows), dtype=wp.vec3, device=dev)
+        if self._static_geometry:
+            wp.launch(em.pair_geometry, n * W,
+                      inputs=[0 if cfg.heat_form == "gradient" else 1, cfg.heat_support_radius, h, self._length,
+                              self._periodic, self.grid.count, self.grid.index, state.particle_x],
+                      outputs=[self._pair_heat, self._pair_grad], device=dev)
 
         # Packed per-step read-out: flags, ledger, ledger sums, then every depth map, one row per world ----
         self._col_ledger = N_FLAGS
@@ -828,6 +843,7 @@ class Simulation:
                           e.reach, e.nozzle_radius, math.tan(math.radians(e.cone_angle)), e.max_temperature_rise,
                           cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
                           cfg.support_radius, dt, self._length, self._periodic, g.count, g.index,
+                          int(self._static_geometry), self._pair_heat, self._pair_grad,
                           self.control.emitter_position, self.control.emitter_direction, self.control.emitter_power,
                           s.particle_x, s.particle_temperature, s.particle_medium, s.particle_active,
                           s.particle_volume, s.particle_ice_fraction],

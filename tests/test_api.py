@@ -61,6 +61,24 @@ def test_fused_heat_and_surface_flux_equal_the_two_kernels(device, heat_form):
     assert np.array_equal(fused.depth_map(), apart.depth_map())
 
 
+@pytest.mark.parametrize("heat_form", ["gradient", "laplacian"])
+def test_static_pair_geometry_equals_computing_it_every_substep(device, heat_form):
+    """Heat-only scenes compute each listed pair's geometry once (sim.emitters.pair_geometry) and read it every
+    substep: bit for bit the pass that computes it every substep, in both forms of Eq 1, with particles draining
+    (their stale pairs are skipped) and wall cooling on."""
+    kw = dict(heat_form=heat_form, thermal_factor=200.0, wall_heat_transfer=50.0)
+    once, every = _carving_scene(device, "surface_flux", **kw), _carving_scene(device, "surface_flux", **kw)
+    assert once._static_geometry and once._pair_heat.shape[1] == once.n_particles
+    every._static_geometry = False
+    for _ in range(10):
+        once.step(0.5)
+        every.step(0.5)
+    assert (~once.active()).sum() > 0, "nothing drained"
+    assert np.array_equal(once.state.particle_enthalpy.numpy(), every.state.particle_enthalpy.numpy())
+    assert once.energy_ledger() == every.energy_ledger()
+    assert np.array_equal(once.depth_map(), every.depth_map())
+
+
 def test_sph_air_level_has_air_walls_and_fluid_kernels(device):
     """The SPH-air level builds air and wall particles and runs the fluid and emitter stages."""
     s = _carving_scene(device, "sph_air")
