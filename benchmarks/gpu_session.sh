@@ -19,6 +19,7 @@
 #   bash benchmarks/gpu_session.sh v12     # the reorder-by-cell default for large CUDA scenes: tests, throughput, env
 #   bash benchmarks/gpu_session.sh v13     # CUDA tests of the packed views and of batched == single with fresh lists;
 #                                          # packed views vs the old kernels per pass; env paper rates, reorder or not
+#   bash benchmarks/gpu_session.sh v14s    # the least of v14 (~5 min): throughput, views per pass, agreement + API tests
 #   bash benchmarks/gpu_session.sh v14 [env]  # v14a/b's essentials in one call (~8 min), for short device budgets
 #   bash benchmarks/gpu_session.sh v14a    # after session 8: CUDA tests (lean launches, packed views, batched == single),
 #                                          # packed views / launch variants per pass, env surface_flux rates (~8 min)
@@ -118,6 +119,18 @@ v12)  # the CUDA default of reordering by cell above 262,144 particles: CUDA tes
   timeout 150 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets paper --n-envs 16 64 --steps 20 --max-seconds 3 > "$R/env_throughput.log" 2>&1; pack "env paper"
   grep -h -E "FAILED|passed|failed|ms/substep|env-steps|sort" "$R"/*.log | head -40
+  exit 0
+  ;;
+v14s)  # the least of v14 (~5 min): defaults at 262k and 1M against the example, the packed views and launch
+  # variants per pass at 1M, CPU/GPU agreement and the API tests on CUDA
+  timeout 120 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
+  timeout 70 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles 1048576 --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
+  ICECARVE_TEST_DEVICE=cuda:0 timeout 110 python3 -m pytest -q -s -p no:cacheprovider \
+    tests/test_agreement.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+  grep -h -E "FAILED|passed|failed|identical|DIFFER| ms$|ms/substep" "$R"/*.log | head -60
   exit 0
   ;;
 v14)  # v14a and v14b's essentials in one call (~8 min), most wanted first: the defaults at 262k and 1M against the
