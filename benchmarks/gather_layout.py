@@ -61,6 +61,7 @@ from sim.heat import WALL_BODY, finish_heat, pair_heat_flow  # noqa: E402
 from sim.kernels import cohesion_c, cubic_grad, cubic_w  # noqa: E402
 from sim.neighbors import min_image  # noqa: E402
 
+wp.set_module_options({"enable_backward": False})  # nothing here is differentiated: no adjoint kernels
 FIELDS = ["particles", "variant", "ms_per_pass", "machine", "date"]
 
 

@@ -72,6 +72,7 @@ except ImportError:  # run from a checkout without `pip install -e .`
 from sim.config import SPACING_RANGE
 
 RESULTS = Path(__file__).resolve().parent / "results"
+wp.set_module_options({"enable_backward": False})  # nothing here is differentiated: no adjoint kernels
 FIELDS = ["implementation", "particles", "mean_neighbors", "machine", "ms_per_substep", "particle_steps_per_s",
           "date"]
 PASS_FIELDS = ["implementation", "particles", "pass", "ms_per_substep", "machine", "date"]

@@ -41,6 +41,7 @@ from gpu_throughput import _kernel_key, build_icecarve, default_machine  # noqa:
 
 from sim.neighbors import cell_coord, min_image, search_cells  # noqa: E402
 
+wp.set_module_options({"enable_backward": False})  # nothing here is differentiated: no adjoint kernels
 FIELDS = ["particles", "kernel", "ms_per_build", "machine", "date"]
 
 

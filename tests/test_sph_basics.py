@@ -10,6 +10,8 @@ import sim
 from sim.kernels import cubic_grad, cubic_w, viscosity_laplacian
 from sim.neighbors import brute_force_neighbors
 
+wp.set_module_options({"enable_backward": False})  # nothing here is differentiated: no adjoint kernels
+
 
 @wp.kernel
 def _eval_kernels(d: wp.array[wp.vec3], h: float, w: wp.array[float], g: wp.array[wp.vec3], lap: wp.array[float]):
