@@ -37,6 +37,36 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu
 R="$OUT/r"
 case "${1:-part1}" in v*|diag|long) mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/" ;; esac
 pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
+# Stages of the v14 modes; the first argument of each is its kill timeout [s].
+st_throughput() {  # gpu_throughput.py (example included) at the given particle counts
+  local t=$1; shift
+  timeout "$t" python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles "$@" > "$R/gpu_throughput.log" 2>&1; pack throughput
+}
+st_gather() {  # gather_layout.py (packed views, launch variants, 64-register cap) at the given particle counts
+  local t=$1; shift
+  timeout "$t" python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --particles "$@" --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
+}
+st_cuda_tests() {  # the given test files on CUDA
+  local t=$1; shift
+  ICECARVE_TEST_DEVICE=cuda:0 timeout "$t" python3 -m pytest -q -s -p no:cacheprovider "$@" > "$R/gpu_tests.log" 2>&1
+  tail -n 3 "$R/gpu_tests.log"; pack tests
+}
+st_batched_tests() {  # batched == single (fresh lists) and the sort_interval default on CUDA
+  ICECARVE_TEST_DEVICE=cuda:0 timeout "$1" python3 -m pytest -q -s -p no:cacheprovider \
+    -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
+  tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
+}
+st_env_surface_flux() {  # env rates at the surface-flux preset, N = 1..256
+  timeout "$1" python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput_sf.log" 2>&1
+  pack "env surface_flux"
+}
+st_summary() {
+  grep -h -E "FAILED|passed|failed|env-steps|identical|DIFFER| ms$|ms/substep|x \(target" "$R"/*.log "$R"/*.md \
+    2>/dev/null | head -60
+}
 case "${1:-part1}" in
 v6a)  # the fused density+heat pass: CUDA tests, default-config throughput vs the example, env rates (~8 min)
   ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider -k "not sb3" \
@@ -123,56 +153,33 @@ v12)  # the CUDA default of reordering by cell above 262,144 particles: CUDA tes
   ;;
 v14s)  # the least of v14 (~5 min): defaults at 262k and 1M against the example, the packed views and launch
   # variants per pass at 1M, CPU/GPU agreement and the API tests on CUDA
-  timeout 120 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
-  timeout 70 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 1048576 --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 110 python3 -m pytest -q -s -p no:cacheprovider \
-    tests/test_agreement.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
-  tail -n 3 "$R/gpu_tests.log"; pack tests
-  grep -h -E "FAILED|passed|failed|identical|DIFFER| ms$|ms/substep" "$R"/*.log | head -60
-  exit 0
+  st_throughput 120 262144 1048576
+  st_gather 70 1048576
+  st_cuda_tests 110 tests/test_agreement.py tests/test_api.py
+  st_summary; exit 0
   ;;
 v14)  # v14a and v14b's essentials in one call (~8 min), most wanted first: the defaults at 262k and 1M against the
   # example (per pass), the packed views and launch variants per pass at 1M, the CUDA tests; "v14 env": + env
   # surface_flux rates (~1 min more)
-  timeout 130 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 262144 1048576 > "$R/gpu_throughput.log" 2>&1; pack throughput
-  timeout 80 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 1048576 --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 170 python3 -m pytest -q -s -p no:cacheprovider \
-    tests/test_agreement.py tests/test_sph_basics.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
-  tail -n 3 "$R/gpu_tests.log"; pack tests
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 100 python3 -m pytest -q -s -p no:cacheprovider \
-    -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
-  tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
-  [ "${2:-}" = env ] && { timeout 60 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
-    --out "$R" --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput_sf.log" 2>&1
-    pack "env surface_flux"; }
-  grep -h -E "FAILED|passed|failed|env-steps|identical|DIFFER| ms$|ms/substep" "$R"/*.log | head -60
-  exit 0
+  st_throughput 130 262144 1048576
+  st_gather 80 1048576
+  st_cuda_tests 170 tests/test_agreement.py tests/test_sph_basics.py tests/test_api.py
+  st_batched_tests 100
+  [ "${2:-}" = env ] && st_env_surface_flux 60
+  st_summary; exit 0
   ;;
 v14a)  # after session 8: the CUDA tests of the lean launches (sim.kernels.MODULE_OPTIONS), packed views and fused
   # heat + surface flux; batched == single with fresh lists; the packed views against the old kernels and the lean
   # launch against the grid-stride one and a 64-register cap, per pass; env rates at the surface-flux preset
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 170 python3 -m pytest -q -s -p no:cacheprovider \
-    tests/test_agreement.py tests/test_sph_basics.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
-  tail -n 3 "$R/gpu_tests.log"; pack tests
-  ICECARVE_TEST_DEVICE=cuda:0 timeout 120 python3 -m pytest -q -s -p no:cacheprovider \
-    -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
-  tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
-  timeout 150 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 262144 1048576 --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
-  timeout 70 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --presets surface_flux --n-envs 1 16 64 256 --steps 30 --max-seconds 3 > "$R/env_throughput_sf.log" 2>&1
-  pack "env surface_flux"
-  grep -h -E "FAILED|passed|failed|env-steps|identical|DIFFER| ms$" "$R"/*.log | head -60
-  exit 0
+  st_cuda_tests 170 tests/test_agreement.py tests/test_sph_basics.py tests/test_api.py
+  st_batched_tests 120
+  st_gather 150 262144 1048576
+  st_env_surface_flux 70
+  st_summary; exit 0
   ;;
 v14b)  # after session 8: the defaults at the issue's four sizes against the example (per pass); env rates at the
   # paper preset (default, then never / every 64 reordered); with "gs", the substep with grid-stride launches too
-  timeout 240 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles 65536 262144 1048576 4194304 > "$R/gpu_throughput.log" 2>&1; pack throughput
+  st_throughput 240 65536 262144 1048576 4194304
   timeout 120 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --presets paper --n-envs 1 16 64 256 --steps 4 --max-seconds 4 > "$R/env_throughput.log" 2>&1; pack "env paper"
   timeout 60 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R/sort" \
@@ -181,8 +188,7 @@ v14b)  # after session 8: the defaults at the issue's four sizes against the exa
   [ "${2:-}" = gs ] && { timeout 90 python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" \
     --out "$R/gs" --particles 262144 1048576 --skip-example --grid-stride > "$R/gpu_throughput_gs.log" 2>&1
     pack "grid stride"; }
-  grep -h -E "ms/substep|env-steps|FAIL|PASS|x \(target" "$R"/*.log "$R"/*.md | head -60
-  exit 0
+  st_summary; exit 0
   ;;
 v13)  # after session 7 (~10 min): CUDA tests of the packed neighbour views and the fused heat + surface flux
   # (agreement with the CPU, SPH basics, API), of the
