@@ -280,6 +280,8 @@ class Simulation:
         # the same values from the same functions, so results are bit for bit those computed per substep, and the
         # pass took about half the time on a 2-core CPU (benchmarks/results/static_geometry.md). Costs 20 bytes per
         # listed pair (columns: the longest list).
+        #: Eq 1's form as the kernels take it (sim.heat.HEAT_FORM_GRADIENT or HEAT_FORM_LAPLACIAN)
+        self._heat_form = heat.HEAT_FORM_GRADIENT if cfg.heat_form == "gradient" else heat.HEAT_FORM_LAPLACIAN
         self._static_geometry = self._fused_surface_flux and n * W > 0
         cols = max(1, int(self.grid.count.numpy().max())) if self._static_geometry else 1
         rows = n * W if self._static_geometry else 1
@@ -287,7 +289,7 @@ class Simulation:
         self._pair_grad = wp.zeros((cols, rows), dtype=wp.vec3, device=dev)
         if self._static_geometry:
             wp.launch(em.pair_geometry, n * W,
-                      inputs=[0 if cfg.heat_form == "gradient" else 1, cfg.heat_support_radius, h, self._length,
+                      inputs=[self._heat_form, cfg.heat_support_radius, h, self._length,
                               self._periodic, self.grid.count, self.grid.index, state.particle_x],
                       outputs=[self._pair_heat, self._pair_grad], device=dev)
 
@@ -780,7 +782,6 @@ class Simulation:
         # 2-3. Density and pressure (Eq 3, 6, 7), only when something moves, and heat transfer between all media
         # (Eq 1), tank walls, held solids. Fluid scenes run both in one neighbour pass (they read the same inputs
         # and neither reads what the other writes: exact); heat-only scenes run the heat pass alone.
-        heat_form = 0 if cfg.heat_form == "gradient" else 1
         if cfg.fluid_dynamics:
             stages += ["density_pressure", "conduct_heat"]
             self._density_heat_pass(dt, self.neighbor_lanes)
@@ -792,7 +793,7 @@ class Simulation:
             stages.append("conduct_heat")
             wp.launch(heat.conduct_heat, n,
                       inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
-                              m.particle_fixed_enthalpy, heat_form, cfg.heat_support_radius, h,
+                              m.particle_fixed_enthalpy, self._heat_form, cfg.heat_support_radius, h,
                               cfg.wall_heat_transfer, cfg.ambient_temperature, self._tank_lo, self._tank_hi,
                               self._length, self._periodic, dt, g.count, g.index, s.particle_x,
                               s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
@@ -835,10 +836,9 @@ class Simulation:
         """The surface-flux model (sim/emitters.py surface_flux_heat), with the heat pass in the same neighbour
         loop when ``conduct`` (heat-only scenes)."""
         cfg, m, s, g, dev, e = self.config, self.model, self.state, self.grid, self.device, self.config.emitter
-        heat_form = 0 if cfg.heat_form == "gradient" else 1
         wp.launch(em.surface_flux_heat, m.n_particles,
                   inputs=[m.mat_conductivity, m.particle_body, m.particle_world, m.particle_fixed,
-                          m.particle_fixed_enthalpy, int(conduct), heat_form, cfg.heat_support_radius,
+                          m.particle_fixed_enthalpy, int(conduct), self._heat_form, cfg.heat_support_radius,
                           cfg.support_radius, cfg.wall_heat_transfer, self._tank_lo, self._tank_hi, m.n_emitters,
                           e.reach, e.nozzle_radius, math.tan(math.radians(e.cone_angle)), e.max_temperature_rise,
                           cfg.ambient_temperature, cfg.jet_heat_transfer, cfg.ambient_heat_transfer, self._kappa,
@@ -855,7 +855,6 @@ class Simulation:
         when the loop is split: its sums are block reductions)."""
         cfg, m, s, g, dev = self.config, self.model, self.state, self.grid, self.device
         n, h = m.n_particles, cfg.support_radius
-        heat_form = 0 if cfg.heat_form == "gradient" else 1
         block = lanes if lanes > 1 else 256
         wp.launch(fluid.pack_density_view, n,
                   inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, s.particle_x,
@@ -865,7 +864,7 @@ class Simulation:
                   inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity,
                           m.particle_body, m.particle_world, m.particle_fixed, m.particle_fixed_enthalpy,
                           m.particle_boundary_volume, int(cfg.convection), cfg.convection_theta,
-                          int(cfg.interface_pressure), h, heat_form, cfg.heat_support_radius,
+                          int(cfg.interface_pressure), h, self._heat_form, cfg.heat_support_radius,
                           cfg.wall_heat_transfer, cfg.ambient_temperature, self._tank_lo, self._tank_hi,
                           self._length, self._periodic, dt, g.count, g.index, lanes, s.particle_x,
                           s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active,
