@@ -45,20 +45,29 @@ def test_surface_flux_level_models_only_ice(device):
     assert "emit_into_air" not in s.last_stages and "surface_flux_heat" in s.last_stages
 
 
+def _assert_same_run_without(device, heat_form, switch: str):
+    """Two melting surface-flux scenes (drained neighbours and wall cooling in them), the second with the
+    Simulation attribute ``switch`` (a fast path, on in the first) turned off, give bit for bit the same run over
+    10 steps. Returns the first scene."""
+    kw = dict(heat_form=heat_form, thermal_factor=200.0, wall_heat_transfer=50.0)
+    on, off = _carving_scene(device, "surface_flux", **kw), _carving_scene(device, "surface_flux", **kw)
+    assert getattr(on, switch)
+    setattr(off, switch, False)
+    for _ in range(10):
+        on.step(0.5)
+        off.step(0.5)
+    assert (~on.active()).sum() > 0, "nothing drained"
+    assert np.array_equal(on.state.particle_enthalpy.numpy(), off.state.particle_enthalpy.numpy())
+    assert on.energy_ledger() == off.energy_ledger()
+    assert np.array_equal(on.depth_map(), off.depth_map())
+    return on
+
+
 @pytest.mark.parametrize("heat_form", ["gradient", "laplacian"])
 def test_fused_heat_and_surface_flux_equal_the_two_kernels(device, heat_form):
     """Heat-only surface-flux scenes run heat and surface flux as one kernel: bit for bit the two separate kernels
     (the emitter melts particles through, so drained neighbours and wall cooling are in it)."""
-    kw = dict(heat_form=heat_form, thermal_factor=200.0, wall_heat_transfer=50.0)
-    fused, apart = _carving_scene(device, "surface_flux", **kw), _carving_scene(device, "surface_flux", **kw)
-    apart._fused_surface_flux = False
-    for _ in range(10):
-        fused.step(0.5)
-        apart.step(0.5)
-    assert (~fused.active()).sum() > 0, "nothing drained"
-    assert np.array_equal(fused.state.particle_enthalpy.numpy(), apart.state.particle_enthalpy.numpy())
-    assert fused.energy_ledger() == apart.energy_ledger()
-    assert np.array_equal(fused.depth_map(), apart.depth_map())
+    _assert_same_run_without(device, heat_form, "_fused_surface_flux")
 
 
 @pytest.mark.parametrize("heat_form", ["gradient", "laplacian"])
@@ -66,17 +75,8 @@ def test_static_pair_geometry_equals_computing_it_every_substep(device, heat_for
     """Heat-only scenes compute each listed pair's geometry once (sim.emitters.pair_geometry) and read it every
     substep: bit for bit the pass that computes it every substep, in both forms of Eq 1, with particles draining
     (their stale pairs are skipped) and wall cooling on."""
-    kw = dict(heat_form=heat_form, thermal_factor=200.0, wall_heat_transfer=50.0)
-    once, every = _carving_scene(device, "surface_flux", **kw), _carving_scene(device, "surface_flux", **kw)
-    assert once._static_geometry and once._pair_heat.shape[1] == once.n_particles
-    every._static_geometry = False
-    for _ in range(10):
-        once.step(0.5)
-        every.step(0.5)
-    assert (~once.active()).sum() > 0, "nothing drained"
-    assert np.array_equal(once.state.particle_enthalpy.numpy(), every.state.particle_enthalpy.numpy())
-    assert once.energy_ledger() == every.energy_ledger()
-    assert np.array_equal(once.depth_map(), every.depth_map())
+    s = _assert_same_run_without(device, heat_form, "_static_geometry")
+    assert s._pair_heat.shape[1] == s.n_particles
 
 
 def test_sph_air_level_has_air_walls_and_fluid_kernels(device):
