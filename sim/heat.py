@@ -30,8 +30,9 @@ L_WALL = wp.constant(LEDGER_WALL)
 L_FIXED = wp.constant(LEDGER_FIXED)
 F_NONFINITE = wp.constant(FLAG_NONFINITE)
 
-HEAT_FORM_GRADIENT = 0
-HEAT_FORM_LAPLACIAN = 1
+#: Eq 1's two forms, as the kernels take them (the host picks one from SimConfig.heat_form)
+HEAT_FORM_GRADIENT = wp.constant(0)
+HEAT_FORM_LAPLACIAN = wp.constant(1)
 
 
 @wp.func
@@ -42,7 +43,7 @@ def pair_heat_geometry(d: wp.vec3, r: float, heat_form: int, h_heat: float):
     (sim/emitters.py pair_geometry); the others per substep, through :func:`pair_heat_flow`."""
     if r >= h_heat:
         return wp.vec2(0.0, 0.0)
-    if heat_form == 0:
+    if heat_form == HEAT_FORM_GRADIENT:
         return wp.vec2(wp.dot(d, cubic_grad(d, h_heat)), wp.dot(d, d) + 0.01 * h_heat * h_heat)
     return wp.vec2(viscosity_laplacian(r, h_heat), 1.0)
 
@@ -97,7 +98,7 @@ def pair_heat_flow_from(geometry: wp.vec2, heat_form: int, vi: float, vj: float,
     in the configured form, 0 beyond h_H."""
     if geometry[1] == 0.0:
         return 0.0
-    if heat_form == 0:
+    if heat_form == HEAT_FORM_GRADIENT:
         return heat_flux_gradient(geometry[0], geometry[1], vi, vj, ki, kj, ti, tj)
     if kj > 0.0:
         return heat_flux_laplacian(geometry[0], vi, vj, ki, ti, tj)
