@@ -330,7 +330,7 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
 
     # The density, pressure and heat pass: outputs to scratch copies (the pass updates enthalpy in place, so each
     # variant starts from the same enthalpy; the heat log gets the same additions in both).
-    heat_form = 0 if cfg.heat_form == "gradient" else 1
+    heat_form = s._heat_form  # the code Simulation computed from cfg.heat_form (sim.heat.HEAT_FORM_*)
     head = [m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity, m.particle_body,
             m.particle_world, m.particle_fixed, m.particle_fixed_enthalpy, m.particle_boundary_volume,
             int(cfg.convection), cfg.convection_theta, int(cfg.interface_pressure), cfg.support_radius, heat_form,
