@@ -81,7 +81,8 @@ class SimConfig:
         convection_theta: theta of Eq 7 [1/K].
         buoyancy_sigma: sigma of Eq 8 [m K / s^2] (the force per unit mass is sigma/(T_max - T)).
         buoyancy_t_max: T_max of Eq 8 [C]; no temperature in the scene may reach it.
-        wall_heat_transfer: Newton cooling coefficient toward ambient at the tank walls [W/(m^2 K)].
+        wall_heat_transfer: Newton cooling coefficient toward ambient at the tank walls [W/(m^2 K)]; 0 makes the
+            walls adiabatic (tank-wall particles never exchange heat by Eq 1, so nothing crosses them).
         artificial_viscosity: Monaghan alpha between fluid particles (stabilises weakly compressible SPH).
         surface_tension: cohesion coefficient gamma between water particles [m^4/(kg s^2)] [Akinci 2013].
         jet_heat_transfer: surface-flux model: heat-transfer coefficient on the emitter axis [W/(m^2 K)].

@@ -136,6 +136,33 @@ def test_material_overrides_apply_and_unknown_fields_raise(device):
                           stiffness=1)
 
 
+def _warm_water_in_a_cold_tank(device, wall_heat_transfer):
+    """Water at 40 C in a 0 C tank with wall particles (the surface flux's ambient exchange off), 30 substeps."""
+    cfg = sim.SimConfig(spacing=0.004, air_model="surface_flux", melt_water="particles", thermal_factor=100.0,
+                        ambient_temperature=0.0, ambient_heat_transfer=0.0, wall_heat_transfer=wall_heat_transfer)
+    b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.024, 0.024, 0.024)))
+    b.add_box("water", (0.0, 0.0, 0.0), (0.024, 0.024, 0.012), temperature=40.0)
+    s = b.build(device)
+    e0 = s.energy_ledger()["total_enthalpy"]
+    for _ in range(10):
+        s.step(3 * s.dt)
+    return s, e0
+
+
+def test_zero_wall_heat_transfer_makes_the_tank_adiabatic(device):
+    """wall_heat_transfer = 0 is the adiabatic-walls switch: water against the wall particles keeps its enthalpy
+    (to float32 rounding of the sum) and books no wall heat; at 50 W/(m^2 K) the same water loses heat to them."""
+    s, e0 = _warm_water_in_a_cold_tank(device, 0.0)
+    assert (s.bodies() == -1).sum() > 0, "the tank walls must be boundary particles"
+    led = s.energy_ledger()
+    assert led["heat_wall"] == 0.0
+    assert led["total_enthalpy"] == pytest.approx(e0, rel=1e-6)
+    assert s.temperatures()[s.media() == Material.WATER].min() == pytest.approx(40.0, abs=1e-3)
+    cooled, e0 = _warm_water_in_a_cold_tank(device, 50.0)
+    lost = e0 - cooled.energy_ledger()["total_enthalpy"]
+    assert cooled.energy_ledger()["heat_wall"] < 0 and lost > 100 * 1e-6 * e0
+
+
 def test_fixed_temperature_solid_heats_ice_and_ledger_counts_it(device):
     """A heating plate held at 30 C melts the ice on it; the held-solid heat closes the energy balance."""
     cfg = sim.SimConfig.preset("surface_flux", thermal_factor=500.0, ambient_heat_transfer=0.0,
