@@ -151,7 +151,8 @@ def _warm_water_in_a_cold_tank(device, wall_heat_transfer):
 
 def test_zero_wall_heat_transfer_makes_the_tank_adiabatic(device):
     """wall_heat_transfer = 0 is the adiabatic-walls switch: water against the wall particles keeps its enthalpy
-    (to float32 rounding of the sum) and books no wall heat; at 50 W/(m^2 K) the same water loses heat to them."""
+    (to float32 rounding of the sum) and books no wall heat; at 50 W/(m^2 K) the same water loses heat through them
+    to the 0 C ambient (sim.heat.wall_cooling)."""
     s, e0 = _warm_water_in_a_cold_tank(device, 0.0)
     assert (s.bodies() == -1).sum() > 0, "the tank walls must be boundary particles"
     led = s.energy_ledger()
@@ -160,7 +161,7 @@ def test_zero_wall_heat_transfer_makes_the_tank_adiabatic(device):
     assert s.temperatures()[s.media() == Material.WATER].min() == pytest.approx(40.0, abs=1e-3)
     cooled, e0 = _warm_water_in_a_cold_tank(device, 50.0)
     lost = e0 - cooled.energy_ledger()["total_enthalpy"]
-    assert cooled.energy_ledger()["heat_wall"] < 0 and lost > 100 * 1e-6 * e0
+    assert cooled.energy_ledger()["heat_wall"] < 0 and lost > 1e-4 * e0  # 100x the adiabatic run's tolerance
 
 
 def test_fixed_temperature_solid_heats_ice_and_ledger_counts_it(device):
