@@ -8,7 +8,7 @@ streaming pass:
 
     view_x[j] = (x_j, medium_j + 4 active_j)      (the code is exact in float32)
     view_u[j] = (v_j, p_j)                        walls: (wall velocity, boundary volume)
-    view_m[j] = (m_j, rho_j)
+    view_m[j] = (m_j, rho_j, mu_j, sqrt(k_j))      j's medium's viscosity and stiffness: no table look-ups
 
 This script runs the simulator's packed pass and, for comparison, the seven-array pass it replaced (kept here
 line for line), checks that both give the same accelerations (bit for bit: the same arithmetic in the same
@@ -261,10 +261,12 @@ def density_heat_eight_arrays(
 
 def launch_variants(kernel, max_registers: list[int]) -> list[tuple[str, wp.Kernel]]:
     """The simulator's ``kernel`` compiled other ways (same source, same arguments): with Warp's grid-stride loop
-    (the launch before sim.kernels.MODULE_OPTIONS made it lean), and lean with at most R registers per thread for
-    each R of ``max_registers`` (CUDA's __maxnreg__; what does not fit spills to local memory)."""
+    (the launch before sim.kernels.MODULE_OPTIONS made it lean), lean with no register cap, and lean with at most R
+    registers per thread for each R of ``max_registers`` (CUDA's __maxnreg__; what does not fit spills to local
+    memory). The simulator's own kernel may carry a cap already (density_pressure_heat: 64)."""
     out = [("grid-stride launch (Warp's default)", wp.kernel(kernel.func, module="unique", enable_backward=False,
-                                                             grid_stride=True))]
+                                                             grid_stride=True)),
+           ("no register cap", wp.kernel(kernel.func, module="unique", enable_backward=False, grid_stride=False))]
     for r in max_registers:
         out.append((f"at most {r} registers", wp.kernel(kernel.func, module="unique", enable_backward=False,
                                                         grid_stride=False, cuda_max_registers=r)))
@@ -297,9 +299,10 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
 
     def pack():  # the simulator's own arrays and launches (Simulation._forces_pass)
         wp.launch(pack_neighbor_view, n,
-                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, st.particle_x,
-                          st.particle_v, st.particle_medium, st.particle_active, st.particle_density,
-                          st.particle_pressure], outputs=[s._view_x, s._view_u, s._view_m], device=dev)
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, m.mat_viscosity,
+                          m.mat_stiffness, st.particle_x, st.particle_v, st.particle_medium, st.particle_active,
+                          st.particle_density, st.particle_pressure], outputs=[s._view_x, s._view_u, s._view_m],
+                  device=dev)
 
     def packed():
         wp.launch(compute_accelerations, (n, lanes), block_dim=block,
@@ -348,9 +351,9 @@ def measure(target: int, args, cuda: bool, machine: str) -> list[dict]:
 
     def pack_density():
         wp.launch(pack_density_view, n,
-                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, st.particle_x,
-                          st.particle_temperature, st.particle_volume, st.particle_medium, st.particle_active],
-                  outputs=[s._view_x, s._view_u], device=dev)
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, m.mat_conductivity,
+                          st.particle_x, st.particle_temperature, st.particle_volume, st.particle_medium,
+                          st.particle_active], outputs=[s._view_x, s._view_u], device=dev)
 
     def density_packed():
         wp.launch(density_pressure_heat, (n, lanes), block_dim=block, inputs=head + [s._view_x, s._view_u],

@@ -177,6 +177,7 @@ def pack_density_view(
     mass: wp.array[float],
     boundary_volume: wp.array[float],
     body: wp.array[wp.int32],
+    mat_conductivity: wp.array[float],
     # State in:
     x: wp.array[wp.vec3],
     temperature: wp.array[float],
@@ -189,18 +190,27 @@ def pack_density_view(
 ):
     """What :func:`density_pressure_heat` reads of a neighbour j, packed into two arrays once per substep (like
     :func:`pack_neighbor_view` for the forces pass): view_x = (x_j [m], medium_j + 4 active_j + 8 [j is a tank
-    wall]) (exact in float32), view_p = (V_j [m^3], T_j [C], m_j [kg], boundary volume_j [m^3]). Two loads per
-    neighbour instead of eight arrays' worth; on a 2-core CPU the pass took 6 % less time, bit for bit the same."""
+    wall]) (exact in float32), view_p = (V_j [m^3], T_j [C], s_j, k_j [W/(m K)]) with s_j j's boundary volume
+    [m^3] if j is SOLID, else its mass [kg] (the density sum takes one or the other, by j's medium) and k_j its
+    medium's conductivity. Two loads per neighbour instead of eight arrays' and a material table's worth, bit for
+    bit the same."""
     j = wp.tid()
     xj = x[j]
     wall = int(0)
     if body[j] == WALL_BODY:
         wall = 1
-    view_x[j] = wp.vec4(xj[0], xj[1], xj[2], float(medium[j] + 4 * active[j] + 8 * wall))
-    view_p[j] = wp.vec4(volume[j], temperature[j], mass[j], boundary_volume[j])
+    mj = medium[j]
+    view_x[j] = wp.vec4(xj[0], xj[1], xj[2], float(mj + 4 * active[j] + 8 * wall))
+    s = mass[j]
+    if mj == SOLID:
+        s = boundary_volume[j]
+    view_p[j] = wp.vec4(volume[j], temperature[j], s, mat_conductivity[mj])
 
 
-@wp.kernel
+# At most 64 registers per thread on CUDA (ignored on the CPU): compiled for sm_90 the pass needs 65, one over the
+# line at which 4 rather than 3 resident 256-thread blocks fit a multiprocessor; capped it spills nothing and has
+# the same number of instructions (benchmarks/kernel_resources.md). More warps to hide its neighbour loads with.
+@wp.kernel(cuda_max_registers=64)
 def density_pressure_heat(
     # Model:
     mass: wp.array[float],
@@ -288,12 +298,12 @@ def density_pressure_heat(
         mj = code & 3
         qp = view_p[j]
         if do_heat and code < 8:  # j is no tank wall
-            q += pair_heat_flow(d, r, heat_form, h_heat, vi, qp[0], ki, mat_conductivity[mj], ti, qp[1])
+            q += pair_heat_flow(d, r, heat_form, h_heat, vi, qp[0], ki, qp[3], ti, qp[1])
         if do_rho:
             if r >= h:  # lists with a Verlet skin hold pairs up to h (1 + skin)
                 continue
             if mj == SOLID:
-                rho += rho0 * qp[3] * cubic_w(r, h)
+                rho += rho0 * qp[2] * cubic_w(r, h)
             else:
                 # Air sums a number density (sim/air.py): heavy neighbours do not inflate it.
                 rho += density_weight(mi, mass[i], qp[2]) * cubic_w(r, h)
@@ -324,6 +334,8 @@ def pack_neighbor_view(
     mass: wp.array[float],
     boundary_volume: wp.array[float],
     wall_velocity: wp.array[wp.vec3],
+    mat_viscosity: wp.array[float],
+    mat_stiffness: wp.array[float],
     # State in:
     x: wp.array[wp.vec3],
     v: wp.array[wp.vec3],
@@ -334,14 +346,16 @@ def pack_neighbor_view(
     # Out:
     view_x: wp.array[wp.vec4],
     view_u: wp.array[wp.vec4],
-    view_m: wp.array[wp.vec2],
+    view_m: wp.array[wp.vec4],
 ):
     """What :func:`compute_accelerations` reads of a neighbour j, packed into three arrays once per substep:
     view_x = (x_j [m], medium_j + 4 active_j) (the code is exact in float32), view_u = (v_j [m/s], p_j [Pa]) or, for
-    walls, (wall velocity [m/s], boundary volume [m^3]), view_m = (m_j [kg], rho_j [kg/m^3]). The pass then loads
-    three values per neighbour instead of seven arrays' worth (benchmarks/gather_layout.py measures both: on a
-    2-core CPU the pass took 24 % less time; the same arithmetic in the same order, so bit for bit the same).
-    Written after the phase change, which the density and heat pass's view (:func:`pack_density_view`) precedes."""
+    walls, (wall velocity [m/s], boundary volume [m^3]), view_m = (m_j [kg], rho_j [kg/m^3], mu_j [Pa s], c_j =
+    sqrt(k_j) [sqrt(Pa)]) with j's medium's viscosity and stiffness. The pass then loads three values per neighbour
+    instead of seven arrays' and two material tables' worth, and takes no square root per neighbour
+    (benchmarks/gather_layout.py measures it against the seven-array pass; the same arithmetic in the same order,
+    so bit for bit the same). Written after the phase change, which the density and heat pass's view
+    (:func:`pack_density_view`) precedes."""
     j = wp.tid()
     xj = x[j]
     mj = medium[j]
@@ -352,7 +366,7 @@ def pack_neighbor_view(
     else:
         u = v[j]
         view_u[j] = wp.vec4(u[0], u[1], u[2], pressure[j])
-    view_m[j] = wp.vec2(mass[j], density[j])
+    view_m[j] = wp.vec4(mass[j], density[j], mat_viscosity[mj], wp.sqrt(mat_stiffness[mj]))
 
 
 @wp.kernel
@@ -385,7 +399,7 @@ def compute_accelerations(
     pressure: wp.array[float],
     view_x: wp.array[wp.vec4],
     view_u: wp.array[wp.vec4],
-    view_m: wp.array[wp.vec2],
+    view_m: wp.array[wp.vec4],
     lanes: int,
     # Out:
     accel: wp.array[wp.vec3],
@@ -442,8 +456,8 @@ def compute_accelerations(
             vj = m_j / rho_j
             a += pair_pressure_acceleration(d, h, mi, mj, m_i, m_j, rho_i, rho_j, p_i, qu[3])
             u_ji = wp.vec3(qu[0], qu[1], qu[2]) - vi
-            a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
-            c_j = wp.sqrt(mat_stiffness[mj])
+            a += viscous_acceleration(r, rho_i, mu_i, qm[2], u_ji, vj, h)
+            c_j = qm[3]
             if gamma > 0.0 and mi == WATER and mj == WATER and r > 0.0:
                 kij = 2.0 * rho0_i / (rho_i + rho_j)
                 a -= d * (gamma * kij * m_j * cohesion_c(r, h) / r)

@@ -195,7 +195,7 @@ class Simulation:
         # (fluid.pack_neighbor_view: _view_x, _view_u, _view_m); phase change in between moves media
         self._view_x = wp.zeros(nd * W, dtype=wp.vec4, device=dev)
         self._view_u = wp.zeros(nd * W, dtype=wp.vec4, device=dev)
-        self._view_m = wp.zeros(nd * W, dtype=wp.vec2, device=dev)
+        self._view_m = wp.zeros(nd * W, dtype=wp.vec4, device=dev)
 
         # Emitters (Control), world-major: world w owns emitters [w ne, (w + 1) ne) -------------------------
         ne = len(builder.emitters)
@@ -857,8 +857,9 @@ class Simulation:
         n, h = m.n_particles, cfg.support_radius
         block = lanes if lanes > 1 else 256
         wp.launch(fluid.pack_density_view, n,
-                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, s.particle_x,
-                          s.particle_temperature, s.particle_volume, s.particle_medium, s.particle_active],
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, m.mat_conductivity,
+                          s.particle_x, s.particle_temperature, s.particle_volume, s.particle_medium,
+                          s.particle_active],
                   outputs=[self._view_x, self._view_u], device=dev)
         wp.launch(fluid.density_pressure_heat, (n, lanes), block_dim=block,
                   inputs=[m.particle_mass, m.mat_rest_density, m.mat_stiffness, m.mat_conductivity,
@@ -879,8 +880,9 @@ class Simulation:
         n, h = m.n_particles, cfg.support_radius
         block = lanes if lanes > 1 else 256
         wp.launch(fluid.pack_neighbor_view, n,
-                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, s.particle_x,
-                          s.particle_v, s.particle_medium, s.particle_active, s.particle_density, s.particle_pressure],
+                  inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, m.mat_viscosity,
+                          m.mat_stiffness, s.particle_x, s.particle_v, s.particle_medium, s.particle_active,
+                          s.particle_density, s.particle_pressure],
                   outputs=[self._view_x, self._view_u, self._view_m], device=dev)
         wp.launch(fluid.compute_accelerations, (n, lanes), block_dim=block,
                   inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness,

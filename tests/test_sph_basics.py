@@ -263,16 +263,18 @@ def _stepped_scene_with_gaps(device, air_temperature: float | None = None):
 
 def test_packed_neighbor_view_holds_what_the_forces_pass_reads(device):
     """pack_neighbor_view writes, per particle, position + (medium + 4 active), velocity + pressure (walls: wall
-    velocity + boundary volume) and mass + density, exactly: the forces pass reads neighbours only from it."""
+    velocity + boundary volume) and mass, density, its medium's viscosity and sqrt(stiffness), exactly: the forces
+    pass reads neighbours only from it."""
     from sim.fluid import pack_neighbor_view
     from sim.materials import Material
 
     s = _stepped_scene_with_gaps(device)
     m, st = s.model, s.state
     wp.launch(pack_neighbor_view, s.n_particles,
-              inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, st.particle_x,
-                      st.particle_v, st.particle_medium, st.particle_active, st.particle_density,
-                      st.particle_pressure], outputs=[s._view_x, s._view_u, s._view_m], device=device)
+              inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_wall_velocity, m.mat_viscosity,
+                      m.mat_stiffness, st.particle_x, st.particle_v, st.particle_medium, st.particle_active,
+                      st.particle_density, st.particle_pressure], outputs=[s._view_x, s._view_u, s._view_m],
+              device=device)
     vx, vu, vm = s._view_x.numpy(), s._view_u.numpy(), s._view_m.numpy()
     medium, active = st.particle_medium.numpy(), st.particle_active.numpy()
     wall = medium == int(Material.SOLID)
@@ -282,27 +284,35 @@ def test_packed_neighbor_view_holds_what_the_forces_pass_reads(device):
     u = np.where(wall[:, None], m.particle_wall_velocity.numpy(), st.particle_v.numpy())
     last = np.where(wall, m.particle_boundary_volume.numpy(), st.particle_pressure.numpy())
     assert np.array_equal(vu[:, :3], u) and np.array_equal(vu[:, 3], last)
-    assert np.array_equal(vm, np.stack([m.particle_mass.numpy(), st.particle_density.numpy()], axis=1))
+    mu, k = m.mat_viscosity.numpy()[medium], m.mat_stiffness.numpy()[medium]
+    assert len(np.unique(mu)) > 1 and len(np.unique(k)) > 1  # the media differ, so a wrong index would show
+    want = np.stack([m.particle_mass.numpy(), st.particle_density.numpy(), mu, np.sqrt(k)], axis=1)
+    assert np.array_equal(vm, want)
 
 
 def test_packed_density_view_holds_what_the_density_and_heat_pass_reads(device):
     """pack_density_view writes, per particle, position + (medium + 4 active + 8 tank wall) and (volume,
-    temperature, mass, boundary volume), exactly: the density and heat pass reads neighbours only from it."""
+    temperature, boundary volume if SOLID else mass, its medium's conductivity), exactly: the density and heat pass
+    reads neighbours only from it."""
     from sim.fluid import pack_density_view
+    from sim.materials import Material
     from sim.types import TANK_WALL_BODY
 
     s = _stepped_scene_with_gaps(device, air_temperature=30.0)
     m, st = s.model, s.state
     wp.launch(pack_density_view, s.n_particles,
-              inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, st.particle_x,
-                      st.particle_temperature, st.particle_volume, st.particle_medium, st.particle_active],
-              outputs=[s._view_x, s._view_u], device=device)
+              inputs=[m.particle_mass, m.particle_boundary_volume, m.particle_body, m.mat_conductivity,
+                      st.particle_x, st.particle_temperature, st.particle_volume, st.particle_medium,
+                      st.particle_active], outputs=[s._view_x, s._view_u], device=device)
     vx, vp = s._view_x.numpy(), s._view_u.numpy()
     medium, active = st.particle_medium.numpy(), st.particle_active.numpy()
     wall = m.particle_body.numpy() == TANK_WALL_BODY
     assert wall.any() and (~wall).any() and (active == 0).any()
     assert np.array_equal(vx[:, :3], st.particle_x.numpy())
     assert np.array_equal(vx[:, 3], (medium + 4 * active + 8 * wall).astype(np.float32))
-    want = np.stack([st.particle_volume.numpy(), st.particle_temperature.numpy(), m.particle_mass.numpy(),
-                     m.particle_boundary_volume.numpy()], axis=1)
+    solid = medium == int(Material.SOLID)
+    k = m.mat_conductivity.numpy()[medium]
+    assert solid.any() and (~solid).any() and len(np.unique(k)) > 1
+    mass_or_psi = np.where(solid, m.particle_boundary_volume.numpy(), m.particle_mass.numpy())
+    want = np.stack([st.particle_volume.numpy(), st.particle_temperature.numpy(), mass_or_psi, k], axis=1)
     assert np.array_equal(vp, want)
