@@ -18,8 +18,10 @@ CPU (2026-12-17) the packed pass took 24 % less time at 3.8k, 23k and 66k partic
 instead of eight), compared the same way.
 
 It also times the packed passes compiled other ways from the same source (``launch_variants``): with Warp's
-grid-stride loop, as they were before ``sim.kernels.MODULE_OPTIONS`` made the launches lean, and lean with at most
-R registers per thread (``--max-registers``); each must give the simulator's results bit for bit.
+grid-stride loop, as they were before ``sim.kernels.MODULE_OPTIONS`` made the launches lean, lean without the
+64-register cap that both carry (``benchmarks/kernel_resources.md`` says what the cap does to their registers and
+spills), and lean with at most R registers per thread (``--max-registers``); each must give the simulator's results
+bit for bit.
 
     python benchmarks/gather_layout.py --device cuda:0 --particles 262144 1048576 --out benchmarks/results
 """
@@ -407,8 +409,9 @@ def main() -> None:
     ap.add_argument("--warm-substeps", type=int, default=20,
                     help="substeps run first, so that densities, pressures and velocities are not the lattice's")
     ap.add_argument("--lanes", type=int, default=None, help="SimConfig.neighbor_lanes (default: the device's)")
-    ap.add_argument("--max-registers", type=int, nargs="*", default=[64],
-                    help="also time the packed passes compiled with at most this many registers per thread")
+    ap.add_argument("--max-registers", type=int, nargs="*", default=[],
+                    help="also time the packed passes compiled with at most this many registers per thread (their "
+                         "own cap is 64; they are always timed without one too)")
     ap.add_argument("--machine", default=None)
     ap.add_argument("--out", default=None, help="folder for gather_layout.csv (default: print only)")
     args = ap.parse_args()

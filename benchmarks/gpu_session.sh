@@ -43,10 +43,11 @@ st_throughput() {  # gpu_throughput.py (example included) at the given particle 
   timeout "$t" python3 benchmarks/gpu_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles "$@" > "$R/gpu_throughput.log" 2>&1; pack throughput
 }
-st_gather() {  # gather_layout.py (packed views, launch variants, 64-register cap) at the given particle counts
+st_gather() {  # gather_layout.py (packed views; launch variants: grid-stride, no register cap against the passes'
+  # own 64-register cap) at the given particle counts
   local t=$1; shift
   timeout "$t" python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
-    --particles "$@" --max-registers 64 > "$R/gather_layout.log" 2>&1; pack "gather layout"
+    --particles "$@" --max-registers > "$R/gather_layout.log" 2>&1; pack "gather layout"
 }
 st_cuda_tests() {  # the given test files on CUDA
   local t=$1; shift

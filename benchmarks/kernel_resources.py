@@ -13,7 +13,8 @@ Kernels compiled:
   lean launches, no adjoints) and the default 256-thread block;
 * ``variant``: the two neighbour passes that dominate a large scene's substep (``sim.fluid.compute_accelerations``,
   ``density_pressure_heat``) compiled the ways ``benchmarks/gather_layout.py`` times them on a GPU: with Warp's
-  grid-stride loop, lean with no register cap, and lean with at most R registers per thread (``--max-registers``);
+  grid-stride loop, lean without the 64-register cap they carry, and lean with at most R registers per thread
+  (``--max-registers``);
 * ``example``: Warp's ``warp/examples/core/example_sph.py`` kernels, unmodified (what ``gpu_throughput.py`` compares
   the substep with).
 
@@ -204,8 +205,9 @@ def write_markdown(rows: list[dict], path: Path, arch: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--arch", type=int, default=90, help="CUDA compute capability x 10 (90: H100 / H200)")
-    ap.add_argument("--max-registers", type=int, nargs="*", default=[64],
-                    help="also compile the two neighbour passes with at most this many registers per thread")
+    ap.add_argument("--max-registers", type=int, nargs="*", default=[],
+                    help="also compile the two neighbour passes with at most this many registers per thread (their "
+                         "own cap is 64)")
     ap.add_argument("--cuobjdump", default=None, help="path of cuobjdump (default: PATH, then the pip wheel's)")
     ap.add_argument("--out", default=None, help="folder for kernel_resources.csv / .md (default: print only)")
     args = ap.parse_args()

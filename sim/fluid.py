@@ -369,7 +369,11 @@ def pack_neighbor_view(
     view_m[j] = wp.vec4(mass[j], density[j], mat_viscosity[mj], wp.sqrt(mat_stiffness[mj]))
 
 
-@wp.kernel
+# At most 64 registers per thread on CUDA (ignored on the CPU), like density_pressure_heat: compiled for sm_90 the
+# pass asks for 74 (3 resident 256-thread blocks per multiprocessor); capped, 4 fit, and what it spills (16 bytes)
+# is stored before the neighbour loop and read after it, never inside (benchmarks/kernel_resources.md). The
+# artificial viscosity sits in each branch so that the branch's values need not live past it (80 -> 74 registers).
+@wp.kernel(cuda_max_registers=64)
 def compute_accelerations(
     # Model:
     mass: wp.array[float],
@@ -446,9 +450,8 @@ def compute_accelerations(
             # Mirror image of i across the solid surface: velocity 2 U_w - v_i (no-slip on the surface).
             u_ji = 2.0 * (wp.vec3(qu[0], qu[1], qu[2]) - vi)
             a += viscous_acceleration(r, rho_i, mu_i, mu_i, u_ji, rho0_i * vb / rho_i, h)
-            m_j = rho0_i * vb
-            rho_j = rho_i
-            c_j = c_i
+            if art_visc > 0.0:  # with the wall's mirror values: m_j = rho0_i V_b, rho_j = rho_i, c_j = c_i
+                a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, c_i, rho_i, rho_i, rho0_i * vb)
         else:
             qm = view_m[j]
             m_j = qm[0]
@@ -457,12 +460,11 @@ def compute_accelerations(
             a += pair_pressure_acceleration(d, h, mi, mj, m_i, m_j, rho_i, rho_j, p_i, qu[3])
             u_ji = wp.vec3(qu[0], qu[1], qu[2]) - vi
             a += viscous_acceleration(r, rho_i, mu_i, qm[2], u_ji, vj, h)
-            c_j = qm[3]
             if gamma > 0.0 and mi == WATER and mj == WATER and r > 0.0:
                 kij = 2.0 * rho0_i / (rho_i + rho_j)
                 a -= d * (gamma * kij * m_j * cohesion_c(r, h) / r)
-        if art_visc > 0.0:
-            a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, c_j, rho_i, rho_j, m_j)
+            if art_visc > 0.0:
+                a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, qm[3], rho_i, rho_j, m_j)
     if lanes > 1:
         a = lane_sum_vec3(a)
         if lane != 0:
