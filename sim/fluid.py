@@ -207,9 +207,10 @@ def pack_density_view(
     view_p[j] = wp.vec4(volume[j], temperature[j], s, mat_conductivity[mj])
 
 
-# At most 64 registers per thread on CUDA (ignored on the CPU): compiled for sm_90 the pass needs 65, one over the
-# line at which 4 rather than 3 resident 256-thread blocks fit a multiprocessor; capped it spills nothing and has
-# the same number of instructions (benchmarks/kernel_resources.md). More warps to hide its neighbour loads with.
+# At most 64 registers per thread on CUDA (ignored on the CPU): compiled for sm_90 (Warp 1.20.1) the pass needs 65,
+# one over the line at which 4 rather than 3 resident 256-thread blocks fit a multiprocessor; capped it spills
+# nothing and has the same number of instructions (benchmarks/kernel_resources.md). More warps to hide its
+# neighbour loads with; not yet timed on a GPU (benchmarks/gather_layout.py times it against the uncapped kernel).
 @wp.kernel(cuda_max_registers=64)
 def density_pressure_heat(
     # Model:
@@ -369,10 +370,11 @@ def pack_neighbor_view(
     view_m[j] = wp.vec4(mass[j], density[j], mat_viscosity[mj], wp.sqrt(mat_stiffness[mj]))
 
 
-# At most 64 registers per thread on CUDA (ignored on the CPU), like density_pressure_heat: compiled for sm_90 the
-# pass asks for 74 (3 resident 256-thread blocks per multiprocessor); capped, 4 fit, and what it spills (16 bytes)
-# is stored before the neighbour loop and read after it, never inside (benchmarks/kernel_resources.md). The
-# artificial viscosity sits in each branch so that the branch's values need not live past it (80 -> 74 registers).
+# At most 64 registers per thread on CUDA (ignored on the CPU), like density_pressure_heat: compiled for sm_90
+# (Warp 1.20.1) the pass asks for 74 (3 resident 256-thread blocks per multiprocessor); capped, 4 fit, and what it
+# spills (16 bytes) is stored before the neighbour loop and read after it, never inside
+# (benchmarks/kernel_resources.md). The artificial viscosity sits in each branch so that the branch's values need
+# not live past it (80 -> 74 registers). Not yet timed on a GPU, like the density pass's cap.
 @wp.kernel(cuda_max_registers=64)
 def compute_accelerations(
     # Model:
