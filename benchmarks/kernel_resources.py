@@ -18,9 +18,10 @@ Kernels compiled:
 * ``example``: Warp's ``warp/examples/core/example_sph.py`` kernels, unmodified (what ``gpu_throughput.py`` compares
   the substep with).
 
-``blocks_per_sm`` is how many 256-thread blocks fit one sm_90 multiprocessor by registers alone (65,536 registers,
-allocated per warp in units of 256; at most 64 warps, 32 blocks): the resident threads that hide a gather's memory
-latency. A static count, not a time: ``gather_layout.py`` and ``gpu_throughput.py`` measure on the GPU.
+``blocks_per_sm`` is how many 256-thread blocks fit one multiprocessor by registers alone (65,536 registers,
+allocated per warp in units of 256; on sm_90 at most 64 warps and 32 blocks, other architectures' limits in
+``SM_LIMITS``): the resident threads that hide a gather's memory latency. A static count, not a time:
+``gather_layout.py`` and ``gpu_throughput.py`` measure on the GPU.
 
     python benchmarks/kernel_resources.py --out benchmarks/results        # ~20 s on a 2-core CPU (compiles)
 
@@ -54,16 +55,23 @@ FIELDS = ["source", "module", "kernel", "arch", "registers", "stack_bytes", "loc
           "blocks_per_sm", "sass_instructions", "ldg_32", "ldg_64", "ldg_128", "ldl", "stl", "loop_local", "warp",
           "date"]
 
-#: sm_90 multiprocessor limits used for blocks_per_sm (CUDA occupancy rules for compute capability 9.0)
-REGS_PER_SM, REG_UNIT, MAX_WARPS, MAX_BLOCKS, BLOCK = 65536, 256, 64, 32, 256
+#: Registers per multiprocessor and their allocation unit per warp, the same for every architecture below
+REGS_PER_SM, REG_UNIT, BLOCK = 65536, 256, 256
+#: (resident warps, resident blocks) per multiprocessor by compute capability x 10 (CUDA C++ Programming Guide,
+#: "Technical Specifications per Compute Capability")
+SM_LIMITS = {75: (32, 16), 80: (64, 32), 86: (48, 16), 89: (48, 24), 90: (64, 32), 100: (64, 32), 120: (48, 32)}
 
 
-def blocks_per_sm(registers: int, block: int = BLOCK) -> int:
-    """Resident ``block``-thread blocks per sm_90 multiprocessor allowed by ``registers`` per thread (shared memory
-    and other limits aside): each warp takes registers * 32 rounded up to 256."""
+def blocks_per_sm(registers: int, block: int = BLOCK, arch: int = 90) -> int:
+    """Resident ``block``-thread blocks per multiprocessor of compute capability ``arch`` / 10 allowed by
+    ``registers`` per thread (shared memory and other limits aside): each warp takes registers * 32 rounded up to
+    256, within the architecture's limits on resident warps and blocks."""
+    if arch not in SM_LIMITS:
+        raise ValueError(f"arch must be one of {sorted(SM_LIMITS)}, got {arch}")
+    max_warps, max_blocks = SM_LIMITS[arch]
     warps = -(-block // 32)
     per_warp = -(-max(registers, 1) * 32 // REG_UNIT) * REG_UNIT
-    return min(REGS_PER_SM // (per_warp * warps), MAX_BLOCKS, MAX_WARPS // warps)
+    return min(REGS_PER_SM // (per_warp * warps), max_blocks, max_warps // warps)
 
 
 def find_cuobjdump(given: str | None) -> str:
@@ -153,7 +161,7 @@ def compile_rows(source: str, label: str, module, arch: int, cuobjdump: str, wor
             rows.append({"source": source, "module": label, "kernel": short_name(fn), "arch": f"sm_{arch}",
                          "registers": u.get("REG", 0), "stack_bytes": u.get("STACK", 0),
                          "local_bytes": u.get("LOCAL", 0), "shared_bytes": u.get("SHARED", 0),
-                         "blocks_per_sm": blocks_per_sm(u.get("REG", 0)),
+                         "blocks_per_sm": blocks_per_sm(u.get("REG", 0), arch=arch),
                          "sass_instructions": c["instructions"], "ldg_32": c["ldg_32"], "ldg_64": c["ldg_64"],
                          "ldg_128": c["ldg_128"], "ldl": c["ldl"], "stl": c["stl"], "loop_local": c["loop_local"],
                          "warp": wp.__version__,
@@ -204,15 +212,16 @@ def write_markdown(rows: list[dict], path: Path, arch: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--arch", type=int, default=90, help="CUDA compute capability x 10 (90: H100 / H200)")
+    ap.add_argument("--arch", type=int, default=90,
+                    help=f"CUDA compute capability x 10, one of {sorted(SM_LIMITS)} (90: H100 / H200)")
     ap.add_argument("--max-registers", type=int, nargs="*", default=[],
                     help="also compile the two neighbour passes with at most this many registers per thread (their "
                          "own cap is 64)")
     ap.add_argument("--cuobjdump", default=None, help="path of cuobjdump (default: PATH, then the pip wheel's)")
     ap.add_argument("--out", default=None, help="folder for kernel_resources.csv / .md (default: print only)")
     args = ap.parse_args()
-    if args.arch < 50:
-        raise SystemExit(f"--arch must be a CUDA compute capability x 10 (e.g. 90), got {args.arch}")
+    if args.arch not in SM_LIMITS:
+        raise SystemExit(f"--arch must be a CUDA compute capability x 10, one of {sorted(SM_LIMITS)}; got {args.arch}")
     cuobjdump = find_cuobjdump(args.cuobjdump)
     wp.init()
     import warp.examples.core.example_sph as example

@@ -19,6 +19,14 @@ def test_blocks_per_sm_follows_the_sm90_register_rule(registers, blocks):
     assert kr.blocks_per_sm(registers) == blocks
 
 
+def test_blocks_per_sm_uses_each_architectures_warp_and_block_limits():
+    assert kr.blocks_per_sm(32, arch=86) == 6  # 48 resident warps on sm_86: 6 blocks of 8, though registers allow 8
+    assert kr.blocks_per_sm(16, block=32, arch=86) == 16  # and at most 16 blocks
+    assert kr.blocks_per_sm(64, arch=80) == kr.blocks_per_sm(64, arch=90) == 4
+    with pytest.raises(ValueError, match="arch must be one of"):
+        kr.blocks_per_sm(64, arch=91)
+
+
 def test_blocks_per_sm_of_small_blocks_is_capped_by_the_block_limit():
     assert kr.blocks_per_sm(16, block=32) == 32  # 32 blocks per SM at most, whatever the registers allow
     assert kr.blocks_per_sm(80, block=32) == 25  # one warp of 80 * 32 = 2,560 registers: 65,536 / 2,560 = 25.6
