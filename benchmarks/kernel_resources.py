@@ -16,7 +16,8 @@ Kernels compiled:
   grid-stride loop, lean without the 64-register cap they carry, and lean with at most R registers per thread
   (``--max-registers``);
 * ``example``: Warp's ``warp/examples/core/example_sph.py`` kernels, unmodified (what ``gpu_throughput.py`` compares
-  the substep with).
+  the substep with), and its two neighbour passes lean as ``variant`` rows: without the grid-stride loop around the
+  kernel body, their longest loop is the loop over neighbour candidates, comparable with the simulator's passes'.
 
 ``blocks_per_sm`` is how many 256-thread blocks fit one multiprocessor by registers alone (65,536 registers,
 allocated per warp in units of 256; on sm_90 at most 64 warps and 32 blocks, other architectures' limits in
@@ -26,8 +27,8 @@ allocated per warp in units of 256; on sm_90 at most 64 warps and 32 blocks, oth
     python benchmarks/kernel_resources.py --out benchmarks/results        # ~20 s on a 2-core CPU (compiles)
 
 Writes ``kernel_resources.csv`` (one row per kernel: source, module, kernel, arch, registers, stack_bytes,
-local_bytes, shared_bytes, blocks_per_sm, sass_instructions, ldg_32/64/128, ldl, stl, loop_local, warp, date) and
-``kernel_resources.md``.
+local_bytes, shared_bytes, blocks_per_sm, sass_instructions, loop_body, ldg_32/64/128, ldl, stl, loop_local, warp,
+date) and ``kernel_resources.md``.
 """
 
 from __future__ import annotations
@@ -52,8 +53,8 @@ import sim  # noqa: E402
 from sim import fluid  # noqa: E402
 
 FIELDS = ["source", "module", "kernel", "arch", "registers", "stack_bytes", "local_bytes", "shared_bytes",
-          "blocks_per_sm", "sass_instructions", "ldg_32", "ldg_64", "ldg_128", "ldl", "stl", "loop_local", "warp",
-          "date"]
+          "blocks_per_sm", "sass_instructions", "loop_body", "ldg_32", "ldg_64", "ldg_128", "ldl", "stl", "loop_local",
+          "warp", "date"]
 
 #: Registers per multiprocessor and their allocation unit per warp, the same for every architecture below
 REGS_PER_SM, REG_UNIT, BLOCK = 65536, 256, 256
@@ -115,8 +116,9 @@ def resource_usage(cuobjdump: str, cubin: Path) -> dict[str, dict[str, int]]:
 
 def sass_counts(cuobjdump: str, cubin: Path) -> dict[str, Counter]:
     """Per function of ``cubin``: instruction count, global loads by width and local-memory instructions in its
-    SASS, and ``loop_local``: the local-memory instructions inside a loop (between a backward branch and its
-    target), where a spill costs once per neighbour rather than once per thread."""
+    SASS, ``loop_local``: the local-memory instructions inside a loop (between a backward branch and its target),
+    where a spill costs once per neighbour rather than once per thread, and ``loop_body``: the longest loop's static
+    length in instructions (every branch of it; a neighbour loop's per-neighbour code)."""
     out = subprocess.run([cuobjdump, "-sass", str(cubin)], check=True, capture_output=True, text=True).stdout
     counts, fn, local, loops = {}, None, {}, {}
     for line in out.splitlines():
@@ -144,6 +146,8 @@ def sass_counts(cuobjdump: str, cubin: Path) -> dict[str, Counter]:
                 loops[fn].append((int(target.group(1), 16), addr))
     for fn, c in counts.items():
         c["loop_local"] = sum(any(lo <= a <= hi for lo, hi in loops[fn]) for a in local[fn])
+        # the longest loop's static size (SASS instructions are 16 bytes on sm_70 and later)
+        c["loop_body"] = max(((hi - lo) // 16 + 1 for lo, hi in loops[fn]), default=0)
     return counts
 
 
@@ -162,7 +166,8 @@ def compile_rows(source: str, label: str, module, arch: int, cuobjdump: str, wor
                          "registers": u.get("REG", 0), "stack_bytes": u.get("STACK", 0),
                          "local_bytes": u.get("LOCAL", 0), "shared_bytes": u.get("SHARED", 0),
                          "blocks_per_sm": blocks_per_sm(u.get("REG", 0), arch=arch),
-                         "sass_instructions": c["instructions"], "ldg_32": c["ldg_32"], "ldg_64": c["ldg_64"],
+                         "sass_instructions": c["instructions"], "loop_body": c["loop_body"],
+                         "ldg_32": c["ldg_32"], "ldg_64": c["ldg_64"],
                          "ldg_128": c["ldg_128"], "ldl": c["ldl"], "stl": c["stl"], "loop_local": c["loop_local"],
                          "warp": wp.__version__,
                          "date": dt.date.today().isoformat()})
@@ -196,17 +201,18 @@ def variants(max_registers: list[int]) -> list[tuple[str, wp.Kernel]]:
 
 def write_markdown(rows: list[dict], path: Path, arch: int) -> None:
     head = ("| source | module | kernel | registers | blocks/SM | stack [B] | LDG 32/64/128 | LDL/STL | in loops "
-            "| SASS |\n|---|---|---|---|---|---|---|---|---|---|")
+            "| SASS | longest loop |\n|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [f"# Kernel resources, sm_{arch} (offline: wp.compile_aot_module + cuobjdump; no GPU)", "",
              f"Warp {wp.__version__}, {dt.date.today().isoformat()}, `python benchmarks/kernel_resources.py`. "
              "blocks/SM: 256-thread blocks per multiprocessor allowed by registers alone; in loops: local-memory "
-             "instructions inside a loop (a spill there costs per neighbour). Static counts, not times.", "", head]
+             "instructions inside a loop (a spill there costs per neighbour); SASS: instructions in the kernel; "
+             "longest loop: instructions in its longest loop, all branches. Static counts, not times.", "", head]
     for r in rows:
         kernel = r["kernel"] if r["source"] != "variant" else r["module"]
         lines.append(f"| {r['source']} | {r['module'] if r['source'] != 'variant' else 'own'} | {kernel} | "
                      f"{r['registers']} | {r['blocks_per_sm']} | {r['stack_bytes']} | "
                      f"{r['ldg_32']}/{r['ldg_64']}/{r['ldg_128']} | {r['ldl']}/{r['stl']} | {r['loop_local']} | "
-                     f"{r['sass_instructions']} |")
+                     f"{r['sass_instructions']} | {r['loop_body']} |")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -234,6 +240,10 @@ def main() -> None:
         for label, kern in variants(args.max_registers):
             rows += compile_rows("variant", label, kern.module, args.arch, cuobjdump, work)
         rows += compile_rows("example", "warp.examples.core.example_sph", example, args.arch, cuobjdump, work)
+        for kern in (example.compute_density, example.get_acceleration):  # lean: "longest loop" = the pair loop
+            lean = wp.kernel(kern.func, module="unique", enable_backward=False, grid_stride=False)
+            rows += compile_rows("variant", f"example {kern.func.__name__} [lean]", lean.module, args.arch,
+                                 cuobjdump, work)
     for r in rows:
         print(f"{r['source']:8s} {r['module'] if r['source'] == 'variant' else r['kernel']:55s} "
               f"reg {r['registers']:3d}  blocks/SM {r['blocks_per_sm']:2d}  stack {r['stack_bytes']:4d}  "

@@ -81,4 +81,5 @@ def test_sass_parser_counts_loads_by_width_and_local_memory_in_and_out_of_loops(
     c = kr.sass_counts("cuobjdump", tmp_path / "x.cubin")["density_pressure_heat_c22d833f_cuda_kernel_forward"]
     assert (c["instructions"], c["ldg_32"], c["ldg_64"], c["ldg_128"], c["ldl"], c["stl"]) == (10, 1, 1, 1, 2, 2)
     assert c["loop_local"] == 2  # the two loads at 0x50 and 0x60, inside the loop that branches back from 0x70
+    assert c["loop_body"] == 3  # 0x50, 0x60 and the branch at 0x70
     assert kr.short_name("density_pressure_heat_c22d833f_cuda_kernel_forward") == "density_pressure_heat"
