@@ -13,8 +13,9 @@ counts, over warps of 32 consecutive particle slots:
 
 for four orders: the lists as built in the builder's particle order (the CPU default), each particle's in-range
 neighbours sorted by kind (fluid first, walls last: a candidate change to the list build), the particles reordered
-by cell of size h (what ``Simulation.sort_interval`` does on CUDA for worlds of more than 262,144 particles), and
-both. No GPU, no timing: it says how much a kind-sorted list could save before anyone builds one.
+by cell through the simulator's own ``Simulation.sort_interval`` (its CUDA default for worlds of more than 262,144
+particles) and one more substep, and both. No GPU, no timing: it says how much a kind-sorted list could save before
+anyone builds one.
 
     python benchmarks/branch_divergence.py --particles 65536 262144 1048576 --out benchmarks/results
 """
@@ -64,14 +65,6 @@ def sorted_by_kind(kind: np.ndarray) -> np.ndarray:
     return np.where(s == 9, NONE, np.where(s == 5, WALL, s)).astype(np.int8)
 
 
-def cell_order(s) -> np.ndarray:
-    """Particle permutation by cell of size h (x fastest), like the simulator's reorder by cell."""
-    x, h = s.state.particle_x.numpy(), s.config.support_radius
-    c = np.floor((x - x.min(0)) / h).astype(np.int64)
-    dims = c.max(0) + 1
-    return np.argsort((c[:, 2] * dims[1] + c[:, 1]) * dims[0] + c[:, 0], kind="stable")
-
-
 def warp_stats(kind: np.ndarray) -> tuple[int, float, float]:
     """(warp_iterations, mixed_kinds, wall_and_fluid) over warps of 32 consecutive particle slots."""
     k_max, n = kind.shape
@@ -102,9 +95,11 @@ def main() -> None:
         s.step(args.warm_substeps * s.dt)
         print(desc, flush=True)
         kind = pair_kinds(s)
-        by_kind = sorted_by_kind(kind)
-        perm = cell_order(s)
-        for order, k in zip(ORDERS, (kind, by_kind, kind[:, perm], by_kind[:, perm]), strict=True):
+        # the simulator's own reorder by cell (Simulation.sort_interval), then one more substep on the new order
+        s.sort_interval = 1
+        s.step(s.dt)
+        cell = pair_kinds(s)
+        for order, k in zip(ORDERS, (kind, sorted_by_kind(kind), cell, sorted_by_kind(cell)), strict=True):
             total, mixed, wall_fluid = warp_stats(k)
             print(f"  {order:30s} warp-iterations {total:8d}  mixed {mixed:.3f}  wall + fluid {wall_fluid:.3f}")
             lines.append(f"| {s.n_particles:,} particles | {order} | {total:,} | {mixed:.1%} | {wall_fluid:.1%} |")
