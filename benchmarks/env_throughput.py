@@ -5,7 +5,10 @@ in one simulation, one set of Warp launches per step), where one batched step co
 actions, autoreset included; the first steps (kernel compilation, CUDA graph capture) are not timed.
 
 Writes benchmarks/results/env_throughput.csv (format in DESIGN.md: preset, n_envs, device, machine,
-env_steps_per_s, date), replacing rows of the same (preset, n_envs, machine, device).
+env_steps_per_s, date), replacing rows of the same (preset, n_envs, machine, device), and
+env_host_time.csv: of the same timed steps, the wall time per (batched) step, the part spent inside
+``Simulation.step`` (the simulation, and on CUDA the wait for the device and the one read-back) and the rest,
+the env's own host work (actions, rewards, observations, infos, autoreset), which no GPU makes faster.
 
     python benchmarks/env_throughput.py --presets surface_flux paper --n-envs 1 16 64 256 --device cuda:0
 """
@@ -28,12 +31,14 @@ from icecarve_env.vector import IceCarveVectorEnv
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["preset", "n_envs", "device", "machine", "env_steps_per_s", "date"]
+HOST_FIELDS = ["preset", "n_envs", "device", "machine", "ms_per_step", "ms_in_simulation", "ms_env_host", "date"]
 
 
 def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: str | None,
-            sort_interval: int | None = None, **task) -> tuple[float, str, int]:
-    """(env steps per second, device, particles) driving ``n_envs`` envs with random actions; ``sort_interval``
-    (None: the simulation's default) sets Simulation.sort_interval before the first step."""
+            sort_interval: int | None = None, **task) -> tuple[float, str, int, float, float]:
+    """(env steps per second, device, particles, ms per batched step, of it ms inside Simulation.step) driving
+    ``n_envs`` envs with random actions; ``sort_interval`` (None: the simulation's default) sets
+    Simulation.sort_interval before the first step."""
     if n_envs == 1:
         env = gym.make("IceCarve-v0", preset=preset, target="random", device=device, **task)
         env.reset(seed=0)
@@ -56,13 +61,24 @@ def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: st
         sim.sort_interval = sort_interval
     for _ in range(2):  # compile (eager), then capture and replay the graphs (CUDA)
         step()
+    in_sim = [0.0]
+    sim_step = sim.step
+
+    def timed_sim_step(duration):  # the env calls it once per step; two clock reads are all this adds
+        t = time.perf_counter()
+        try:
+            return sim_step(duration)
+        finally:
+            in_sim[0] += time.perf_counter() - t
+
+    sim.step = timed_sim_step
     t0 = time.perf_counter()
     done = 0
     while done < steps and (done == 0 or time.perf_counter() - t0 < max_seconds):
         step()
         done += 1
-    rate = done * n_envs / (time.perf_counter() - t0)
-    out = (rate, sim.device, sim.n_particles)
+    wall = time.perf_counter() - t0
+    out = (done * n_envs / wall, sim.device, sim.n_particles, 1e3 * wall / done, 1e3 * in_sim[0] / done)
     env.close()
     return out
 
@@ -81,31 +97,40 @@ def main() -> None:
                          "value other than the default is recorded as preset '<preset>_sortN'")
     args = ap.parse_args()
     path = Path(args.out) / "env_throughput.csv"
+    host_path = Path(args.out) / "env_host_time.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
 
     # the sort variants of a point run back to back, so that they share the card's state
     for base, n, sort in itertools.product(args.presets, args.n_envs, args.sort_interval):
         preset = base if sort is None else f"{base}_sort{sort}"
         try:
-            rate, dev, particles = measure(base, n, args.steps, args.max_seconds, args.device, sort)
+            rate, dev, particles, ms, ms_sim = measure(base, n, args.steps, args.max_seconds, args.device, sort)
         except Exception as exc:  # e.g. out of device memory at the largest batch: report, go on
             print(f"{preset:20s} N={n:4d} failed: {type(exc).__name__}: {exc}", flush=True)
             continue
-        print(f"{preset:20s} N={n:4d} {rate:10.1f} env-steps/s on {dev} ({args.machine}, {particles} particles)",
-              flush=True)
-        row = dict(preset=preset, n_envs=n, device=dev, machine=args.machine, env_steps_per_s=f"{rate:.2f}",
-                   date=dt.date.today().isoformat())
-        old = []
-        if path.exists():  # merged and written after every point, so a run cut short keeps what it measured
-            with path.open() as f:
-                old = [r for r in csv.DictReader(f)
-                       if (r["preset"], str(r["n_envs"]), r["machine"], r["device"]) != (preset, str(n),
-                                                                                         args.machine, dev)]
-        with path.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=FIELDS)
-            w.writeheader()
-            w.writerows(old + [row])
-    print(f"wrote {path}")
+        print(f"{preset:20s} N={n:4d} {rate:10.1f} env-steps/s on {dev} ({args.machine}, {particles} particles); "
+              f"{ms:.3f} ms per step, {ms - ms_sim:.3f} ms of it outside Simulation.step", flush=True)
+        date = dt.date.today().isoformat()
+        merge(path, FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
+                                 env_steps_per_s=f"{rate:.2f}", date=date))
+        merge(host_path, HOST_FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
+                                           ms_per_step=f"{ms:.4f}", ms_in_simulation=f"{ms_sim:.4f}",
+                                           ms_env_host=f"{ms - ms_sim:.4f}", date=date))
+    print(f"wrote {path} and {host_path}")
+
+
+def merge(path: Path, fields: list[str], row: dict) -> None:
+    """Write ``row`` into the CSV at ``path``, replacing a row of the same (preset, n_envs, machine, device); merged
+    and written after every point, so a run cut short keeps what it measured."""
+    key = ("preset", "n_envs", "machine", "device")
+    old = []
+    if path.exists():
+        with path.open() as f:
+            old = [r for r in csv.DictReader(f) if tuple(str(r[k]) for k in key) != tuple(str(row[k]) for k in key)]
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(old + [row])
 
 
 if __name__ == "__main__":

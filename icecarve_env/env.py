@@ -15,7 +15,7 @@ from gymnasium import spaces
 import sim
 
 from .config import EnvConfig
-from .rewards import carved_iou, match_score, off_target_volume, reward_terms
+from .rewards import TargetMaps, reward_terms
 from .targets import make_target
 
 #: Horizontal margin of air around the block in SPH-air presets [m] (room for the jet to leave).
@@ -173,6 +173,9 @@ class IceCarveEnv(gym.Env):
         make_target(target, (self._nx, self._ny), np.random.default_rng(0), min_stroke=self._min_stroke_cells)
 
         self.sim = self._build_scene(device)
+        self._maps = TargetMaps(1, (self._ny, self._nx), self.cfg.target_depth,
+                                self.cfg.iou_depth_fraction * self.cfg.target_depth)
+        self._lo, self._hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
         self.action_space, self.observation_space = make_spaces(self.cfg)
         self._renderer = None
         self._target_mask = None
@@ -196,21 +199,20 @@ class IceCarveEnv(gym.Env):
         if options:
             raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['target']")
         mask, name = make_target(spec, (self._nx, self._ny), self.np_random, min_stroke=self._min_stroke_cells)
-        self._target_mask = mask.astype(np.float32)
+        self._maps.set([0], mask[None])
+        self._target_mask = self._maps.mask[0]
         self._target_name = name
-        self._target_depth_map = self._target_mask.astype(np.float64) * self.cfg.target_depth
-        self._target_sum = float(self._target_depth_map.sum())
+        self._target_sum = float(self._maps.norm[0])
         cell_area = self._cell[0] * self._cell[1]
         self._heat_ref = self._heat_per_volume * self._target_sum * cell_area / self.cfg.thermal_factor
 
         self.sim.reset()
-        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
-        self._emitter_xy = self.np_random.uniform(lo, hi, size=(self.cfg.n_emitters, 2))
+        self._emitter_xy = self.np_random.uniform(self._lo, self._hi, size=(self.cfg.n_emitters, 2))
         self._power = np.zeros(self.cfg.n_emitters)
         for k in range(self.cfg.n_emitters):
             self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=0.0)
         self._carved = np.zeros((self._ny, self._nx))
-        self._score = match_score(self._carved, self._target_depth_map)
+        self._measure()
         self._off = 0.0
         self._heat = 0.0
         self._melted = 0.0
@@ -225,17 +227,16 @@ class IceCarveEnv(gym.Env):
         a = self._check_action(action)
         ne = self.cfg.n_emitters
         a = a.reshape(ne, 3)
-        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
         # The work area is the block's footprint: emitters stop at its edge.
         self._emitter_xy = np.clip(self._emitter_xy + a[:, :2] * self.cfg.max_emitter_speed * self.cfg.step_duration,
-                                   lo, hi)
+                                   self._lo, self._hi)
         self._power = (a[:, 2] + 1.0) / 2.0
         for k in range(ne):
             self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=float(self._power[k]))
         try:
             self.sim.step(self.cfg.step_duration)
             carved = self.sim.depth_map()
-            ledger = self.sim.energy_ledger()
+            ledger = {k: float(v[0]) for k, v in self.sim.ledger_arrays().items()}  # = energy_ledger(), one world
             if not (np.isfinite(carved).all() and all(np.isfinite(v) for v in ledger.values())):
                 raise sim.UnstableSimulationError("non-finite carved depth or ledger")
         except sim.UnstableSimulationError:
@@ -244,14 +245,14 @@ class IceCarveEnv(gym.Env):
             return self._copy_obs(self._last_obs), 0.0, False, True, info
         self._steps += 1
         self._carved = carved
-        score = match_score(carved, self._target_depth_map)
-        off = off_target_volume(carved, self._target_mask)
+        prev_score = self._score
+        score, off = self._measure()
         heat = ledger["heat_emitter"] - self._heat  # the ledger is cumulative: no extra read before the step
         self._heat = ledger["heat_emitter"]
         self._melted = ledger["melted_mass"]
-        terms = reward_terms(self.cfg.reward, score, self._score, heat, self._heat_ref, off, self._off,
+        terms = reward_terms(self.cfg.reward, score, prev_score, heat, self._heat_ref, off, self._off,
                              self._target_sum)
-        self._score, self._off = score, off
+        self._off = off
         reward = float(sum(terms.values()))
         # Drained mass also counts the last unmelted slivers that break off with the melt water.
         ice_gone = max(ledger["melted_mass"], ledger["drained_mass"]) >= 0.999 * self._ice_mass
@@ -272,6 +273,9 @@ class IceCarveEnv(gym.Env):
     def restore(self, snap) -> None:
         """Continue from a :meth:`snapshot` of an env made with the same arguments and reset with the same seed."""
         restore_env(self, snap, self._SNAPSHOT_FIELDS)
+        score = self._score
+        self._measure()
+        self._score = score  # as snapshotted (the same map gives the same score)
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -289,9 +293,14 @@ class IceCarveEnv(gym.Env):
     def _check_action(self, action) -> np.ndarray:
         return check_action(action, self.action_space.shape)
 
+    def _measure(self) -> tuple[float, float]:
+        """Score, IoU and depth error of the carved map into the env's state; returns (score, off-target)."""
+        m = self._maps.evaluate(self._carved[None])
+        self._score, self._iou, self._depth_error = float(m["score"][0]), float(m["iou"][0]), float(m["depth_error"][0])
+        return self._score, float(m["off_target"][0])
+
     def _emitter_vector(self) -> np.ndarray:
-        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
-        xy = 2.0 * (self._emitter_xy - lo) / (hi - lo) - 1.0
+        xy = 2.0 * (self._emitter_xy - self._lo) / (self._hi - self._lo) - 1.0
         return np.concatenate([xy, 2.0 * self._power[:, None] - 1.0], axis=1).reshape(-1).astype(np.float32)
 
     def _observation(self):
@@ -301,7 +310,7 @@ class IceCarveEnv(gym.Env):
             return np.concatenate([depth.reshape(-1), self._target_mask.reshape(-1), emit]).astype(np.float32)
         return {
             "depth": depth.astype(np.float32)[None],
-            "target": np.clip(self._target_mask, 0.0, 1.0).astype(np.float32)[None],
+            "target": self._maps.mask_obs[:1].copy(),
             "emitters": emit,
         }
 
@@ -312,11 +321,10 @@ class IceCarveEnv(gym.Env):
         return obs.copy()
 
     def _info(self, reward_terms: dict, unstable: bool) -> dict:
-        thr = self.cfg.iou_depth_fraction * self.cfg.target_depth
-        return {
+        return {  # the map measures are those of the last step or reset (_measure)
             "score": float(self._score),
-            "iou": carved_iou(self._carved, self._target_mask, thr),
-            "depth_error": float(np.abs(self._carved - self._target_depth_map).mean()),
+            "iou": self._iou,
+            "depth_error": self._depth_error,
             "melted_mass": float(self._melted),
             "heat_injected": float(self._heat * self.cfg.thermal_factor),
             "sim_time": float(self.sim.time),

@@ -73,6 +73,65 @@ def off_target_volumes(carved: np.ndarray, target_mask: np.ndarray) -> np.ndarra
     return np.where(target_mask < 0.5, carved, 0.0).sum(axis=(1, 2))
 
 
+class TargetMaps:
+    """The targets of ``n_worlds`` episodes and the task's measures of carved maps against them, per world.
+
+    What depends only on the target (depth map, its sum, the cells inside and outside it, the observation's
+    target image) is computed once per episode in :meth:`set`; :meth:`evaluate` measures a step's carved maps
+    (W, ny, nx) [m] into buffers allocated once, sharing |carved - target| between the score and the depth
+    error. Its results equal :func:`match_score`, :func:`carved_iou`, :func:`off_target_volume` and the mean
+    absolute depth error per world (tests/test_rewards.py), which are the definitions; both envs use this class,
+    whose point is the env's host time per step (``benchmarks/results/env_host_time.csv``).
+    """
+
+    def __init__(self, n_worlds: int, shape: tuple[int, int], target_depth: float, iou_threshold: float):
+        W, (ny, nx) = n_worlds, shape
+        self.target_depth, self.iou_threshold = float(target_depth), float(iou_threshold)
+        self.mask = np.zeros((W, ny, nx), dtype=np.float32)  #: target masks in [0, 1]
+        self.mask_obs = np.zeros((W, ny, nx), dtype=np.float32)  #: the observation's target image (clipped)
+        self.depth_map = np.zeros((W, ny, nx))  #: depth wanted per cell [m]
+        self.norm = np.ones(W)  #: sum of the depth map (the score's normaliser) [m]
+        self._outside = np.zeros((W, ny, nx))  # 1.0 on cells outside the target (mask < 0.5), else 0.0
+        self._inside = np.zeros((W, ny, nx), dtype=bool)  # mask >= 0.5
+        self._n_inside = np.zeros(W, dtype=np.int64)
+        self._diff = np.empty((W, ny, nx))
+        self._hit = np.empty((W, ny, nx), dtype=bool)
+
+    def set(self, idx, masks: np.ndarray) -> None:
+        """New targets for worlds ``idx`` (an index array), ``masks`` (len(idx), ny, nx) in [0, 1]."""
+        m = np.asarray(masks, dtype=np.float32)
+        depth = m.astype(np.float64) * self.target_depth
+        norm = depth.sum(axis=(1, 2))
+        if (norm <= 0.0).any():
+            raise ValueError("the target carves nothing: its depth map sums to 0")
+        self.mask[idx], self.mask_obs[idx], self.depth_map[idx], self.norm[idx] = m, np.clip(m, 0.0, 1.0), depth, norm
+        self._inside[idx] = m >= 0.5
+        self._outside[idx] = m < 0.5
+        self._n_inside[idx] = self._inside[idx].sum(axis=(1, 2))
+
+    def evaluate(self, carved: np.ndarray, idx=None) -> dict[str, np.ndarray]:
+        """``score``, ``off_target`` [m], ``iou`` and ``depth_error`` [m] of carved maps, each (W,), of every world
+        (``carved`` (W, ny, nx)) or of worlds ``idx`` (``carved`` (len(idx), ny, nx))."""
+        if idx is None:
+            sel, diff, hit = slice(None), self._diff, self._hit
+        else:
+            sel = idx
+            diff, hit = np.empty(carved.shape), np.empty(carved.shape, dtype=bool)
+        np.subtract(carved, self.depth_map[sel], out=diff)
+        np.abs(diff, out=diff)
+        err = diff.sum(axis=(1, 2))
+        out = dict(score=np.clip(1.0 - err / self.norm[sel], 0.0, 1.0), depth_error=err / (diff.shape[1] * diff.shape[2]))
+        np.multiply(carved, self._outside[sel], out=diff)
+        out["off_target"] = diff.sum(axis=(1, 2))
+        np.greater_equal(carved, self.iou_threshold, out=hit)
+        n_hit = np.count_nonzero(hit, axis=(1, 2))
+        np.logical_and(hit, self._inside[sel], out=hit)
+        inter = np.count_nonzero(hit, axis=(1, 2))
+        union = n_hit + self._n_inside[sel] - inter
+        out["iou"] = np.where(union > 0, inter / np.maximum(union, 1), 0.0)
+        return out
+
+
 def reward_terms_batch(weights: RewardWeights, score, prev_score, heat, heat_ref, off_target, prev_off_target,
                        target_sum) -> dict[str, np.ndarray]:
     """:func:`reward_terms` per world (every argument an array of shape (W,))."""

@@ -29,7 +29,7 @@ import sim
 from . import DEFAULT_MAX_EPISODE_STEPS
 from .config import EnvConfig
 from .env import build_scene, check_action, make_spaces, restore_env, snapshot_env
-from .rewards import carved_ious, match_scores, off_target_volumes, reward_terms_batch
+from .rewards import TargetMaps, reward_terms_batch
 from .targets import make_target
 
 _INFO_KEYS = ("score", "iou", "depth_error", "melted_mass", "heat_injected", "sim_time", "unstable", "target")
@@ -86,15 +86,16 @@ class IceCarveVectorEnv(VectorEnv):
         W, ne = self.num_envs, self.cfg.n_emitters
         self._rngs: list[np.random.Generator] | None = None
         self._targets: list[Any] = [target] * W
-        self._target_mask = np.zeros((W, self._ny, self._nx), dtype=np.float32)
-        self._target_depth_map = np.zeros((W, self._ny, self._nx))
-        self._target_sum = np.zeros(W)
+        self._maps = TargetMaps(W, (self._ny, self._nx), self.cfg.target_depth,
+                                self.cfg.iou_depth_fraction * self.cfg.target_depth)
         self._heat_ref = np.zeros(W)
+        self._lo, self._hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
         self._target_name = np.empty(W, dtype=object)
         self._emitter_xy = np.zeros((W, ne, 2))
         self._power = np.zeros((W, ne))
         self._carved = np.zeros((W, self._ny, self._nx))
         self._score, self._off, self._heat, self._melted = (np.zeros(W) for _ in range(4))
+        self._iou, self._depth_error = np.zeros(W), np.zeros(W)
         self._elapsed = np.zeros(W, dtype=np.int64)
         self._last_obs = None
         self._ready = False
@@ -133,9 +134,8 @@ class IceCarveVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         W, ne = self.num_envs, self.cfg.n_emitters
         a = self._check_actions(actions).reshape(W, ne, 3)
-        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
         self._emitter_xy = np.clip(self._emitter_xy + a[..., :2] * self.cfg.max_emitter_speed * self.cfg.step_duration,
-                                   lo, hi)
+                                   self._lo, self._hi)
         self._power = (a[..., 2] + 1.0) / 2.0
         self.sim.set_emitters(position=self._positions(), power=self._power)
         unstable = np.zeros(W, dtype=bool)
@@ -152,13 +152,14 @@ class IceCarveVectorEnv(VectorEnv):
         ok = ~unstable
         self._elapsed += 1
 
-        score = np.where(ok, match_scores(np.where(ok[:, None, None], carved, 0.0), self._target_depth_map),
-                         self._score)
-        carved = np.where(ok[:, None, None], carved, self._carved)
-        off = off_target_volumes(carved, self._target_mask)
+        if unstable.any():  # an unstable world keeps its last finite map, so its measures stay those of that map
+            carved = np.where(ok[:, None, None], carved, self._carved)
+        m = self._maps.evaluate(carved)
+        score, off = np.where(ok, m["score"], self._score), m["off_target"]
+        self._iou, self._depth_error = m["iou"], m["depth_error"]
         heat_now = np.where(ok, led["heat_emitter"], self._heat)
         terms = reward_terms_batch(self.cfg.reward, score, self._score, heat_now - self._heat, self._heat_ref, off,
-                                   self._off, self._target_sum)
+                                   self._off, self._maps.norm)
         terms = {k: np.where(ok, v, 0.0) for k, v in terms.items()}
         reward = sum(terms.values())
         self._carved, self._score, self._off, self._heat = carved, score, off, heat_now
@@ -200,6 +201,8 @@ class IceCarveVectorEnv(VectorEnv):
     def restore(self, snap: dict) -> None:
         """Continue from a :meth:`snapshot` of an env made with the same arguments and reset with the same seed."""
         restore_env(self, snap, self._SNAPSHOT_FIELDS)
+        m = self._maps.evaluate(self._carved)
+        self._iou, self._depth_error = m["iou"], m["depth_error"]
 
     def close(self, **kwargs) -> None:
         self.sim = None
@@ -208,23 +211,23 @@ class IceCarveVectorEnv(VectorEnv):
     def _reset_worlds(self, idx: np.ndarray) -> None:
         """New episode in worlds ``idx``: target and emitter start from each world's own generator."""
         cfg = self.cfg
-        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
         cell_area = self._cell[0] * self._cell[1]
-        for i in idx:
+        masks = np.empty((len(idx), self._ny, self._nx), dtype=np.float32)
+        for k, i in enumerate(idx):
             specs = self._target_list(self._targets[i])
             spec = specs[0] if len(specs) == 1 else specs[int(self._rngs[i].integers(len(specs)))]
             mask, name = make_target(spec, (self._nx, self._ny), self._rngs[i], min_stroke=self._min_stroke_cells)
-            self._target_mask[i] = mask.astype(np.float32)
+            masks[k] = mask
             self._target_name[i] = name
-            self._target_depth_map[i] = self._target_mask[i].astype(np.float64) * cfg.target_depth
-            self._target_sum[i] = float(self._target_depth_map[i].sum())
-            self._heat_ref[i] = self._heat_per_volume * self._target_sum[i] * cell_area / cfg.thermal_factor
-            self._emitter_xy[i] = self._rngs[i].uniform(lo, hi, size=(cfg.n_emitters, 2))
+            self._emitter_xy[i] = self._rngs[i].uniform(self._lo, self._hi, size=(cfg.n_emitters, 2))
+        self._maps.set(idx, masks)
+        self._heat_ref[idx] = self._heat_per_volume * self._maps.norm[idx] * cell_area / cfg.thermal_factor
         self.sim.reset(worlds=idx)
         self._power[idx] = 0.0
         self.sim.set_emitters(position=self._positions(), power=self._power)
         self._carved[idx] = 0.0
-        self._score[idx] = match_scores(self._carved[idx], self._target_depth_map[idx])
+        m = self._maps.evaluate(self._carved[idx], idx)
+        self._score[idx], self._iou[idx], self._depth_error[idx] = m["score"], m["iou"], m["depth_error"]
         self._off[idx] = self._heat[idx] = self._melted[idx] = 0.0
         self._elapsed[idx] = 0
 
@@ -245,28 +248,27 @@ class IceCarveVectorEnv(VectorEnv):
         return check_action(actions, self.action_space.shape)
 
     def _emitter_vector(self) -> np.ndarray:
-        lo, hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
-        xy = 2.0 * (self._emitter_xy - lo) / (hi - lo) - 1.0
+        xy = 2.0 * (self._emitter_xy - self._lo) / (self._hi - self._lo) - 1.0
         v = np.concatenate([xy, 2.0 * self._power[..., None] - 1.0], axis=-1)
         return v.reshape(self.num_envs, -1).astype(np.float32)
 
     def _observation(self):
-        depth = np.clip(self._carved / (2.0 * self.cfg.target_depth), 0.0, 1.0).astype(np.float32)
+        depth = np.divide(self._carved, 2.0 * self.cfg.target_depth)
+        np.clip(depth, 0.0, 1.0, out=depth)
+        depth = depth.astype(np.float32)
         emit = np.clip(self._emitter_vector(), -1.0, 1.0)
-        target = np.clip(self._target_mask, 0.0, 1.0).astype(np.float32)
         if self.cfg.obs_mode == "flat":
             W = self.num_envs
-            return np.concatenate([depth.reshape(W, -1), self._target_mask.reshape(W, -1), emit],
+            return np.concatenate([depth.reshape(W, -1), self._maps.mask.reshape(W, -1), emit],
                                   axis=1).astype(np.float32)
-        return {"depth": depth[:, None], "target": target[:, None], "emitters": emit}
+        return {"depth": depth[:, None], "target": self._maps.mask_obs[:, None].copy(), "emitters": emit}
 
     def _infos(self, unstable: np.ndarray, terms: dict, terms_mask: np.ndarray | None = None) -> dict:
         W = self.num_envs
-        thr = self.cfg.iou_depth_fraction * self.cfg.target_depth
-        info = {
+        info = {  # the map measures are those of the last step or reset (TargetMaps.evaluate)
             "score": self._score.copy(),
-            "iou": carved_ious(self._carved, self._target_mask, thr),
-            "depth_error": np.abs(self._carved - self._target_depth_map).mean(axis=(1, 2)),
+            "iou": self._iou.copy(),
+            "depth_error": self._depth_error.copy(),
             "melted_mass": self._melted.copy(),
             "heat_injected": self._heat * self.cfg.thermal_factor,
             "sim_time": self.sim.world_time.copy(),

@@ -1030,7 +1030,8 @@ class Simulation:
         if not (0 <= block < len(self.depth_blocks)):
             raise ValueError(f"block must be in [0, {len(self.depth_blocks)}), got {block!r}")
         blk = self.depth_blocks[block]
-        return np.maximum(blk.initial_top - self._map_from(self._current(), blk), 0.0)
+        d = np.subtract(blk.initial_top, self._map_from(self._current(), blk))
+        return np.maximum(d, 0.0, out=d)  # in place: the env calls this every step, on maps of every world
 
     def depth_map(self, block: int = 0, world: int = 0) -> np.ndarray:
         """Carved depth [m] of an ice block's top face, shape (ny, nx): initial minus current column top."""

@@ -12,6 +12,7 @@ import pytest
 import icecarve_env  # noqa: F401
 import sim
 import sim.config as sim_config
+from icecarve_env.rewards import carved_iou
 from icecarve_env.vector import IceCarveVectorEnv
 
 N = 3
@@ -177,6 +178,14 @@ def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset, monk
                 o, inf = env.reset()
             else:
                 assert info["score"][i] == pytest.approx(inf["score"], abs=1e-9)
+                # the measures each env keeps from its step are those of its map now (the rewards.py definitions)
+                thr = venv.cfg.iou_depth_fraction * venv.cfg.target_depth
+                target = obs["target"][i, 0].astype(np.float64)
+                for measured, carved in ((info, venv.sim.depth_map(world=i)), (None, env.unwrapped.sim.depth_map())):
+                    iou, err = (info["iou"][i], info["depth_error"][i]) if measured else (inf["iou"], inf["depth_error"])
+                    assert iou == carved_iou(carved, target, thr), (t, i)
+                    assert err == pytest.approx(np.abs(carved - target * venv.cfg.target_depth).mean(), rel=1e-12,
+                                                abs=1e-18), (t, i)
                 assert info["melted_mass"][i] == pytest.approx(inf["melted_mass"], rel=1e-6, abs=1e-12)
                 assert info["reward_terms"]["energy"][i] == pytest.approx(inf["reward_terms"]["energy"], abs=1e-9)
             _compare_obs({k: v[i] for k, v in obs.items()}, o, f"t={t}")
