@@ -56,7 +56,7 @@ st_cuda_tests() {  # the given test files on CUDA
 }
 st_batched_tests() {  # batched == single (fresh lists) and the sort_interval default on CUDA
   ICECARVE_TEST_DEVICE=cuda:0 timeout "$1" python3 -m pytest -q -s -p no:cacheprovider \
-    -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
+    -k "match_single or same_seeds or sort_interval or graph_replay" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
   tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
 }
 st_env_surface_flux() {  # env rates at the surface-flux preset, N = 1..256
@@ -156,7 +156,8 @@ v14s)  # the least of v14 (~5 min): defaults at 262k and 1M against the example,
   # variants per pass at 1M, CPU/GPU agreement and the API tests on CUDA
   st_throughput 120 262144 1048576
   st_gather 70 1048576
-  st_cuda_tests 110 tests/test_agreement.py tests/test_api.py
+  st_cuda_tests 110 tests/test_agreement.py tests/test_api.py \
+    tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps
   st_summary; exit 0
   ;;
 v14)  # v14a and v14b's essentials in one call (~8 min), most wanted first: the defaults at 262k and 1M against the
@@ -200,7 +201,7 @@ v13)  # after session 7 (~10 min): CUDA tests of the packed neighbour views and 
     tests/test_agreement.py tests/test_sph_basics.py tests/test_api.py > "$R/gpu_tests.log" 2>&1
   tail -n 3 "$R/gpu_tests.log"; pack tests
   ICECARVE_TEST_DEVICE=cuda:0 timeout 150 python3 -m pytest -q -s -p no:cacheprovider \
-    -k "match_single or same_seeds or sort_interval" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
+    -k "match_single or same_seeds or sort_interval or graph_replay" tests/test_batched.py > "$R/gpu_tests_batched.log" 2>&1
   tail -n 3 "$R/gpu_tests_batched.log"; pack "batched tests"
   timeout 120 python3 benchmarks/gather_layout.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     --particles 23000 262144 1048576 > "$R/gather_layout.log" 2>&1; pack "gather layout"

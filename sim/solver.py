@@ -328,13 +328,13 @@ class Simulation:
         self.n_substeps = 0
         self._last_emitter_heat = np.zeros(W)
         self._emitter_power = np.zeros(W)
-        # CUDA graphs of the substep loop (one per substep length): captured on the second step of a given dt,
+        # CUDA graphs of the substep loop (per substep length): captured on the second step of a given dt,
         # after the first has loaded every module, then replayed with no Python launches and no host sync.
         self.use_graph = bool(self.device.startswith("cuda") if use_graph is None else use_graph)
         self._sort_interval = 0
         self._perm: wp.array | None = None  # slot -> particle id as built, once reordered
         self._since_sort = 0
-        self._graphs: dict[float, tuple] = {}
+        self._graphs: dict[tuple, wp.Graph] = {}
         self._graph_seen: set[float] = set()
         self.graph_error: str | None = None
         every = default_sort_interval(self.device, cfg.fluid_dynamics, self.particles_per_world)
@@ -569,7 +569,8 @@ class Simulation:
         """Largest stable substep [s] (from the stability limits times cfl)."""
         return self.limits.dt
 
-    #: substeps per captured block graph (a step of n substeps replays it n // GRAPH_BLOCK times)
+    #: substeps per captured block graph (a step of n substeps replays it n // GRAPH_BLOCK times, then one graph of
+    #: the remaining n % GRAPH_BLOCK substeps)
     GRAPH_BLOCK = 64
 
     def step(self, duration: float) -> int:
@@ -577,7 +578,8 @@ class Simulation:
 
         The substeps make no host round trip; at the end one packed buffer (error flags, ledger, ledger sums
         and every depth map, per world) is copied to the host. On CUDA devices the substeps replay captured
-        graphs from the second step of a given substep length on. Returns the substep count.
+        graphs from the second step of a given substep length on: n // GRAPH_BLOCK launches of the block graph,
+        one of a graph of the other n % GRAPH_BLOCK substeps, one of the end of step. Returns the substep count.
 
         Raises:
             UnstableSimulationError: if non-finite values or runaway speeds appeared, or neighbours overflowed,
@@ -592,18 +594,18 @@ class Simulation:
             self.control.emitter_direction.assign(self._emit_dir.reshape(-1, 3))
             self.control.emitter_power.assign(self._emit_pow.reshape(-1))
             self._control_dirty = False
-        graphs = self._graphs_for(dt) if self.use_graph else None
+        q, r = divmod(n_sub, self.GRAPH_BLOCK)
+        graphs = self._graphs_for(dt, q > 0, r) if self.use_graph else None
         if graphs is None:
             for _ in range(n_sub):
                 self._substep(dt, reorder=self._wants_sort())
             self._finish_step()
         else:
-            one, block, finish = graphs
-            q, r = divmod(n_sub, self.GRAPH_BLOCK)
+            block, rest, finish = graphs
             for _ in range(q):
                 wp.capture_launch(block)
-            for _ in range(r):
-                wp.capture_launch(one)
+            if rest is not None:
+                wp.capture_launch(rest)
             wp.capture_launch(finish)
         out = self._read()
         self.time += duration
@@ -617,28 +619,34 @@ class Simulation:
             self._split_bodies()
         return n_sub
 
-    def _graphs_for(self, dt: float):
-        """The (one substep, GRAPH_BLOCK substeps, finish) graphs for this dt; None while not yet captured."""
-        g = self._graphs.get(dt)
-        if g is not None:
-            return g
+    def _graphs_for(self, dt: float, block: bool, rest: int):
+        """The (GRAPH_BLOCK substeps if ``block``, ``rest`` substeps if rest > 0, end of step) graphs for substeps
+        of ``dt``, captured when first needed (None for those not asked for); None while dt has not been stepped.
+
+        The block reorders every sort_interval substeps; the rest graph (fewer than GRAPH_BLOCK substeps) does not,
+        so a step of n substeps reorders (n // GRAPH_BLOCK) * (GRAPH_BLOCK // sort_interval) times."""
         if dt not in self._graph_seen:  # first step of this length runs eagerly: it loads every module
             self._graph_seen.add(dt)
             return None
+        every = self.sort_interval if self.config.fluid_dynamics else 0
         try:
-            with wp.ScopedCapture(device=self.device) as c1:
-                self._substep(dt)
-            every = self.sort_interval if self.config.fluid_dynamics else 0
-            with wp.ScopedCapture(device=self.device) as cb:  # a block reorders every sort_interval substeps
-                for k in range(self.GRAPH_BLOCK):
-                    self._substep(dt, reorder=bool(every) and (k + 1) % every == 0)
-            with wp.ScopedCapture(device=self.device) as cf:
-                self._finish_step()
+            b = self._graph(("block", dt), lambda: [self._substep(dt, reorder=bool(every) and (k + 1) % every == 0)
+                                                    for k in range(self.GRAPH_BLOCK)]) if block else None
+            r = self._graph(("rest", dt, rest), lambda: [self._substep(dt) for _ in range(rest)]) if rest else None
+            f = self._graph(("finish",), self._finish_step)
         except Exception as exc:  # e.g. a driver without graph support: run eagerly, and say why
             self.graph_error = f"{type(exc).__name__}: {exc}"
             self.use_graph = False
             return None
-        self._graphs[dt] = g = (c1.graph, cb.graph, cf.graph)
+        return b, r, f
+
+    def _graph(self, key: tuple, record):
+        """The CUDA graph stored under ``key``, captured from what ``record()`` launches if there is none yet."""
+        g = self._graphs.get(key)
+        if g is None:
+            with wp.ScopedCapture(device=self.device) as c:
+                record()
+            self._graphs[key] = g = c.graph
         return g
 
     def _finish_step(self) -> None:
@@ -712,7 +720,7 @@ class Simulation:
         scenes that move fluid reorder. Default: SORT_CUDA_INTERVAL on CUDA for scenes whose worlds have more than
         SORT_CUDA_MIN_PARTICLES particles each, else 0. Accepted: 0 or a divisor of GRAPH_BLOCK, because a
         CUDA graph replays blocks of GRAPH_BLOCK substeps with the reorders captured inside (a step's remaining
-        n mod GRAPH_BLOCK substeps replay the one-substep graph, which does not reorder); eager steps count
+        n mod GRAPH_BLOCK substeps replay a graph of that many, which does not reorder); eager steps count
         substeps across steps. Setting it drops captured CUDA graphs (they are recaptured)."""
         return self._sort_interval
 

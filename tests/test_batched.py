@@ -18,7 +18,7 @@ from icecarve_env.vector import IceCarveVectorEnv
 N = 3
 
 
-def _scene(preset, device, n_worlds=1):
+def _scene(preset, device, n_worlds=1, use_graph=None):
     """Ice in a small tank with one emitter; SPH presets fill the rest with air (water forms as it melts)."""
     cfg = sim.SimConfig.preset(preset)
     b = sim.SceneBuilder(cfg, ((0, 0, 0), (0.04, 0.04, 0.04)))
@@ -26,7 +26,7 @@ def _scene(preset, device, n_worlds=1):
     if cfg.air_model == "sph":
         b.add_air()
     b.add_emitter((0.02, 0.02, 0.03), power=1.0)
-    return b.build(device, n_worlds=n_worlds)
+    return b.build(device, n_worlds=n_worlds, use_graph=use_graph)
 
 
 def _emitters(w):
@@ -119,6 +119,33 @@ def test_instability_stays_in_its_world(device):
     batch.reset(worlds=[1])
     batch.step(batch.dt)  # world 1 restored: no error any more
     assert np.isfinite(batch.state.particle_enthalpy.numpy()).all()
+
+
+@pytest.mark.parametrize("preset", ["surface_flux", "sph_air"])
+def test_cuda_graph_replay_matches_eager_steps(device, preset, monkeypatch):
+    """Steps replayed from CUDA graphs (64-substep blocks, one graph of the other substeps, the end of step) give
+    what eager launches give, for steps of fewer than 64 substeps and of 64 + 5 (each length: eager, capture,
+    replay). A lost or repeated substep would show in every field and in the emitter heat."""
+    if not device.startswith("cuda"):
+        pytest.skip("CUDA graphs need a CUDA device")
+    _fresh_lists(monkeypatch)  # the same pairs in the same order in both (see _fresh_lists)
+    graph, eager = (_scene(preset, device, 2, use_graph=g) for g in (True, False))
+    position = np.array([[_emitters(w)["position"]] for w in range(2)])  # (world, emitter, 3)
+    power = np.array([[_emitters(w)["power"]] for w in range(2)])
+    for s in (graph, eager):
+        s.set_emitters(position=position, power=power)
+    for n_sub in (12, 69):
+        for _ in range(3):
+            duration = (n_sub - 0.5) * eager.dt
+            assert graph.step(duration) == eager.step(duration) == n_sub
+        for f in FIELDS:
+            g, e = getattr(graph.state, f).numpy(), getattr(eager.state, f).numpy()
+            err = float(np.abs(g - e).max()) / max(float(np.abs(e).max()), 1e-12)
+            assert err <= 1e-5, f"{n_sub} substeps per step, {f}: max |graph - eager| / max |eager| = {err:.2e}"
+        np.testing.assert_allclose(graph.ledger_arrays()["heat_emitter"], eager.ledger_arrays()["heat_emitter"],
+                                   rtol=1e-6)
+    assert graph.use_graph and graph.graph_error is None
+    assert {k[0] for k in graph._graphs} == {"block", "rest", "finish"}
 
 
 def test_batch_arguments_are_checked(device):
