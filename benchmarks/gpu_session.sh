@@ -19,6 +19,7 @@
 #   bash benchmarks/gpu_session.sh v12     # the reorder-by-cell default for large CUDA scenes: tests, throughput, env
 #   bash benchmarks/gpu_session.sh v13     # CUDA tests of the packed views and of batched == single with fresh lists;
 #                                          # packed views vs the old kernels per pass; env paper rates, reorder or not
+#   bash benchmarks/gpu_session.sh v14t    # tests of the untried GPU paths + 1M vs the example (~4 min)
 #   bash benchmarks/gpu_session.sh v14s    # the least of v14 (~5 min): throughput, views per pass, agreement + API tests
 #   bash benchmarks/gpu_session.sh v14 [env]  # v14a/b's essentials in one call (~8 min), for short device budgets
 #   bash benchmarks/gpu_session.sh v14a    # after session 8: CUDA tests (lean launches, packed views, batched == single),
@@ -158,6 +159,13 @@ v14s)  # the least of v14 (~5 min): defaults at 262k and 1M against the example,
   st_gather 70 1048576
   st_cuda_tests 110 tests/test_agreement.py tests/test_api.py \
     tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps
+  st_summary; exit 0
+  ;;
+v14t)  # the least that still says something (~4 min): CUDA tests of what no GPU has run yet (agreement with
+  # the CPU, API, graph replay against eager steps), then the defaults at 1M against the example (per pass)
+  st_cuda_tests 130 tests/test_agreement.py tests/test_api.py \
+    tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps
+  st_throughput 100 1048576
   st_summary; exit 0
   ;;
 v14)  # v14a and v14b's essentials in one call (~8 min), most wanted first: the defaults at 262k and 1M against the
