@@ -94,6 +94,7 @@ class TargetMaps:
         self._outside = np.zeros((W, ny, nx))  # 1.0 on cells outside the target (mask < 0.5), else 0.0
         self._inside = np.zeros((W, ny, nx), dtype=bool)  # mask >= 0.5
         self._n_inside = np.zeros(W, dtype=np.int64)
+        self._cells = ny * nx
         self._diff = np.empty((W, ny, nx))
         self._hit = np.empty((W, ny, nx), dtype=bool)
 
@@ -120,7 +121,7 @@ class TargetMaps:
         np.subtract(carved, self.depth_map[sel], out=diff)
         np.abs(diff, out=diff)
         err = diff.sum(axis=(1, 2))
-        out = dict(score=np.clip(1.0 - err / self.norm[sel], 0.0, 1.0), depth_error=err / (diff.shape[1] * diff.shape[2]))
+        out = dict(score=np.clip(1.0 - err / self.norm[sel], 0.0, 1.0), depth_error=err / self._cells)
         np.multiply(carved, self._outside[sel], out=diff)
         out["off_target"] = diff.sum(axis=(1, 2))
         np.greater_equal(carved, self.iou_threshold, out=hit)

@@ -208,8 +208,8 @@ def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset, monk
                 # the measures each env keeps from its step are those of its map now (the rewards.py definitions)
                 thr = venv.cfg.iou_depth_fraction * venv.cfg.target_depth
                 target = obs["target"][i, 0].astype(np.float64)
-                for measured, carved in ((info, venv.sim.depth_map(world=i)), (None, env.unwrapped.sim.depth_map())):
-                    iou, err = (info["iou"][i], info["depth_error"][i]) if measured else (inf["iou"], inf["depth_error"])
+                for (iou, err), carved in (((info["iou"][i], info["depth_error"][i]), venv.sim.depth_map(world=i)),
+                                           ((inf["iou"], inf["depth_error"]), env.unwrapped.sim.depth_map())):
                     assert iou == carved_iou(carved, target, thr), (t, i)
                     assert err == pytest.approx(np.abs(carved - target * venv.cfg.target_depth).mean(), rel=1e-12,
                                                 abs=1e-18), (t, i)
