@@ -49,30 +49,7 @@ def reward_terms(weights: RewardWeights, score: float, prev_score: float, heat: 
     }
 
 
-# Batched forms (vector env): the same formulas over a leading world axis, maps (W, ny, nx) -> (W,).
-def match_scores(carved: np.ndarray, target_depth_map: np.ndarray) -> np.ndarray:
-    """:func:`match_score` per world."""
-    norm = target_depth_map.sum(axis=(1, 2))
-    if (norm <= 0.0).any():
-        raise ValueError("the target carves nothing: its depth map sums to 0")
-    err = np.abs(carved - target_depth_map).sum(axis=(1, 2))
-    return np.clip(1.0 - err / norm, 0.0, 1.0)
-
-
-def carved_ious(carved: np.ndarray, target_mask: np.ndarray, depth_threshold: float) -> np.ndarray:
-    """:func:`carved_iou` per world."""
-    a = carved >= depth_threshold
-    b = target_mask >= 0.5
-    union = np.logical_or(a, b).sum(axis=(1, 2))
-    inter = np.logical_and(a, b).sum(axis=(1, 2))
-    return np.where(union > 0, inter / np.maximum(union, 1), 0.0)
-
-
-def off_target_volumes(carved: np.ndarray, target_mask: np.ndarray) -> np.ndarray:
-    """:func:`off_target_volume` per world."""
-    return np.where(target_mask < 0.5, carved, 0.0).sum(axis=(1, 2))
-
-
+# Batched forms (vector env and, with one world, the single env): maps (W, ny, nx) -> (W,).
 class TargetMaps:
     """The targets of ``n_worlds`` episodes and the task's measures of carved maps against them, per world.
 
