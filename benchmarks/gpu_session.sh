@@ -20,6 +20,7 @@
 #   bash benchmarks/gpu_session.sh v13     # CUDA tests of the packed views and of batched == single with fresh lists;
 #                                          # packed views vs the old kernels per pass; env paper rates, reorder or not
 #   bash benchmarks/gpu_session.sh v14t    # tests of the untried GPU paths + 1M vs the example (~4 min)
+#   bash benchmarks/gpu_session.sh v15b    # after v14t: views per pass, batched/graph/SPH tests, env rates (~7 min)
 #   bash benchmarks/gpu_session.sh v14s    # the least of v14 (~5 min): throughput, views per pass, agreement + API tests
 #   bash benchmarks/gpu_session.sh v14 [env]  # v14a/b's essentials in one call (~8 min), for short device budgets
 #   bash benchmarks/gpu_session.sh v14a    # after session 8: CUDA tests (lean launches, packed views, batched == single),
@@ -166,6 +167,17 @@ v14t)  # the least that still says something (~4 min): CUDA tests of what no GPU
   st_cuda_tests 130 tests/test_agreement.py tests/test_api.py \
     tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps
   st_throughput 100 1048576
+  st_summary; exit 0
+  ;;
+v15b)  # after v14t, in a second call (~7 min): the packed views and launch variants per pass at 1M, batched ==
+  # single and graph replay on CUDA, SPH basics on CUDA, env rates at the surface-flux preset (with the host-time
+  # split) and at the paper preset
+  st_gather 80 1048576
+  st_batched_tests 100
+  st_cuda_tests 90 tests/test_sph_basics.py
+  st_env_surface_flux 60
+  timeout 80 python3 benchmarks/env_throughput.py --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets paper --n-envs 1 16 64 256 --steps 4 --max-seconds 4 > "$R/env_throughput.log" 2>&1; pack "env paper"
   st_summary; exit 0
   ;;
 v14)  # v14a and v14b's essentials in one call (~8 min), most wanted first: the defaults at 262k and 1M against the
