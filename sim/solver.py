@@ -204,7 +204,7 @@ class Simulation:
         # The control lives in one float32 buffer, [positions | directions | powers], on the host and on the device,
         # so that a step uploads it in one copy, not three (each a small pageable copy on CUDA). The host arrays
         # below are views of the host buffer and are only ever written in place; Control's arrays are views of the
-        # device buffer (kept alive by self._control_buf; graphs capture their fixed addresses).
+        # device buffer (Control.packed, which keeps their memory alive; graphs capture their fixed addresses).
         k = max(W * ne, 1)
         self._control_host = np.zeros(7 * k, dtype=np.float32)
         self._emit_pos = self._control_host[:3 * W * ne].reshape(W, ne, 3)
@@ -215,11 +215,12 @@ class Simulation:
         self._emit_pow[:] = one("power").reshape(1, -1)
         for i in range(ne):
             self._check_emitter_position(i, self._emit_pos[0, i])
-        self._control_buf = wp.zeros(7 * k, dtype=wp.float32, device=dev)
-        ptr = self._control_buf.ptr
+        packed = wp.zeros(7 * k, dtype=wp.float32, device=dev)
+        ptr = packed.ptr
         self.control = Control(emitter_position=wp.array(ptr=ptr, dtype=wp.vec3, shape=(k,), device=dev),
                                emitter_direction=wp.array(ptr=ptr + 12 * k, dtype=wp.vec3, shape=(k,), device=dev),
-                               emitter_power=wp.array(ptr=ptr + 24 * k, dtype=wp.float32, shape=(k,), device=dev))
+                               emitter_power=wp.array(ptr=ptr + 24 * k, dtype=wp.float32, shape=(k,), device=dev),
+                               packed=packed)
         self._control_dirty = True
 
         # Neighbour grid over the tank plus its walls ---------------------------------------------
@@ -601,7 +602,7 @@ class Simulation:
         n_sub = max(1, int(math.ceil(duration / self.limits.dt - 1e-9)))
         dt = duration / n_sub
         if self._control_dirty and self.n_emitters:
-            self._control_buf.assign(self._control_host)
+            self.control.packed.assign(self._control_host)
             self._control_dirty = False
         q, r = divmod(n_sub, self.GRAPH_BLOCK)
         graphs = self._graphs_for(dt, q > 0, r) if self.use_graph else None

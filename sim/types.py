@@ -140,3 +140,6 @@ class Control:
     emitter_direction: wp.array = None
     #: power level in [0, 1]; outlet temperature T_amb + power * max_temperature_rise
     emitter_power: wp.array = None
+    #: the float32 buffer the three arrays above are views of, [positions | directions | powers], each part
+    #: max(n_worlds * n_emitters, 1) long: one upload per step sets them all, and it keeps their memory alive
+    packed: wp.array = None

@@ -148,6 +148,35 @@ def test_cuda_graph_replay_matches_eager_steps(device, preset, monkeypatch):
     assert {k[0] for k in graph._graphs} == {"block", "rest", "finish"}
 
 
+def test_one_upload_sets_every_worlds_emitters(device):
+    """The control is uploaded as one packed buffer: after a step, the device's positions, directions and powers
+    are what set_emitters / set_emitter set, world-major, for two emitters in each of three worlds; a scene without
+    emitters steps too."""
+    b = sim.SceneBuilder(sim.SimConfig.preset("surface_flux"), ((0, 0, 0), (0.04, 0.04, 0.04)))
+    b.add_box("ice", (0.01, 0.01, 0.0), (0.03, 0.03, 0.015), temperature=-0.5)
+    b.add_emitter((0.02, 0.02, 0.03), power=1.0)
+    b.add_emitter((0.01, 0.01, 0.03), power=0.5)
+    batch = b.build(device, n_worlds=3)
+    rng = np.random.default_rng(0)
+    position = rng.uniform(0.005, 0.035, (3, 2, 3))
+    direction = rng.normal(size=(3, 2, 3))
+    power = rng.uniform(0.0, 1.0, (3, 2))
+    batch.set_emitters(position=position, direction=direction, power=power)
+    batch.set_emitter(1, power=0.25, world=2)
+    power[2, 1] = 0.25
+    batch.step(batch.dt)
+    c = batch.control
+    np.testing.assert_allclose(c.emitter_position.numpy(), position.reshape(-1, 3), rtol=1e-6)
+    unit = direction / np.linalg.norm(direction, axis=-1, keepdims=True)
+    np.testing.assert_allclose(c.emitter_direction.numpy(), unit.reshape(-1, 3), rtol=1e-6)
+    np.testing.assert_allclose(c.emitter_power.numpy(), power.reshape(-1), rtol=1e-6)
+    b0 = sim.SceneBuilder(sim.SimConfig.preset("surface_flux"), ((0, 0, 0), (0.04, 0.04, 0.04)))
+    b0.add_box("ice", (0.01, 0.01, 0.0), (0.03, 0.03, 0.015), temperature=-0.5)
+    bare = b0.build(device, n_worlds=2)
+    bare.step(bare.dt)
+    assert bare.n_emitters == 0 and np.isfinite(bare.state.particle_enthalpy.numpy()).all()
+
+
 def test_batch_arguments_are_checked(device):
     with pytest.raises(ValueError, match="n_worlds"):
         _scene("surface_flux", device, 0)
