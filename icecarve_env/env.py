@@ -236,7 +236,7 @@ class IceCarveEnv(gym.Env):
         try:
             self.sim.step(self.cfg.step_duration)
             carved = self.sim.depth_map()
-            ledger = {k: float(v[0]) for k, v in self.sim.ledger_arrays().items()}  # = energy_ledger(), one world
+            ledger = self.sim.energy_ledger()
             if not (np.isfinite(carved).all() and all(np.isfinite(v) for v in ledger.values())):
                 raise sim.UnstableSimulationError("non-finite carved depth or ledger")
         except sim.UnstableSimulationError:
@@ -273,9 +273,7 @@ class IceCarveEnv(gym.Env):
     def restore(self, snap) -> None:
         """Continue from a :meth:`snapshot` of an env made with the same arguments and reset with the same seed."""
         restore_env(self, snap, self._SNAPSHOT_FIELDS)
-        score = self._score
-        self._measure()
-        self._score = score  # as snapshotted (the same map gives the same score)
+        self._measure()  # IoU and depth error of the restored map (its score is the snapshotted one)
 
     def render(self):
         if self.render_mode != "rgb_array":
