@@ -105,6 +105,11 @@ class SimConfig:
             warp.config.enable_cpu_blocks is set (tests use it to check the split sums).
         ice_friction: Coulomb friction coefficient of free ice (Sec 5.3) on the tank, solids, anchored ice and
             other bodies (wet ice is slippery: 0.02-0.1 measured; sim/rigid.py).
+        ice_contact_damping: damping ratio zeta of the spring-dashpot between a free ice particle and what it
+            touches (Sec 5.3's damping force; sim/rigid.py). A body resting on N_c contacts with mass M = k N_c m
+            sees about zeta / sqrt(k) of it, so how much a dropped block bounces depends on its shape: a 4-layer
+            cube dropped flat on the floor at 0.5 m/s rebounds with 0.99 / 0.69 / 0.27 / 0.03 of its impact speed
+            at zeta = 0 / 0.25 / 1 / 4 (tests/test_rigid.py). [0, 10]; 0 = elastic contacts.
     """
 
     spacing: float = 0.005
@@ -133,6 +138,7 @@ class SimConfig:
     neighbor_skin: float | None = None
     neighbor_lanes: int | None = None
     ice_friction: float = 0.1
+    ice_contact_damping: float = 1.0
     emitter: EmitterConfig = field(default_factory=EmitterConfig)
 
     def __post_init__(self) -> None:
@@ -160,6 +166,7 @@ class SimConfig:
         if not (8 <= int(self.max_neighbors) <= 512):
             raise ValueError(f"max_neighbors must be in [8, 512], got {self.max_neighbors!r}")
         check_range("ice_friction", self.ice_friction, 0.0, 2.0)
+        check_range("ice_contact_damping", self.ice_contact_damping, 0.0, 10.0)
         if self.neighbor_skin is not None:
             check_range("neighbor_skin", self.neighbor_skin, 0.0, 0.5)
         if self.neighbor_lanes is not None and (type(self.neighbor_lanes) is not int

@@ -48,9 +48,6 @@ SOLID = wp.constant(int(Material.SOLID))
 #: contact spring: omega_c dt_max = this (explicit spring integration is stable for omega dt < 2; a body resting
 #: on its bottom layer then sinks (n_layers g / omega_c^2) into it, 0.3 % of a spacing for a 10-layer block)
 CONTACT_OMEGA_DT = 0.3
-#: damping ratio of the normal spring per particle pair (a body resting on N_c contacts with M = k N_c m sees
-#: 1 / sqrt(k) of it: a dropped 4-layer cube bounces back with ~a third of its speed, tests/test_rigid.py)
-CONTACT_DAMPING = 1.0
 #: per-body sums are spread over this many slots (particle i adds to lane i mod LANES) and added up by the body's
 #: own thread: float atomics from every particle of a large body on one address serialise on a GPU (removing the
 #: heat ledger's single-address atomics took the heat pass from 1.70 to 0.47 ms per substep at 1M particles,

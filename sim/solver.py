@@ -918,7 +918,7 @@ class Simulation:
         wp.launch(rigid_mod.rigid_particle_forces, n,
                   inputs=[m.particle_mass, m.mat_viscosity, m.mat_stiffness, m.particle_wall_velocity, self._gravity,
                           cfg.artificial_viscosity, cfg.support_radius, cfg.spacing, rb.omega,
-                          rigid_mod.CONTACT_DAMPING, cfg.ice_friction, self._length, self._periodic,
+                          cfg.ice_contact_damping, cfg.ice_friction, self._length, self._periodic,
                           self._tank_lo, self._tank_hi, g.count, g.index, rb.rigid, m.particle_body, s.particle_x,
                           s.particle_v, s.particle_medium, s.particle_active, s.particle_density,
                           s.particle_pressure],

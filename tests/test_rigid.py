@@ -96,6 +96,32 @@ def test_block_slides_on_the_floor_with_coulomb_friction(device, friction):
         assert slid == pytest.approx(0.3**2 / (2 * friction * 9.81), rel=0.03)
 
 
+def test_contact_damping_sets_how_far_a_dropped_block_bounces(device):
+    """A 4-layer cube dropped flat on the floor rebounds like one damped spring: its 16 bottom contacts (damping
+    ratio zeta each) carry 4 layers, so the body sees zeta / sqrt(4) and the restitution is
+    exp(-pi zeta_b / sqrt(1 - zeta_b^2)) (0.673 at zeta = 0.25; the contacts never pull, which adds a little).
+    Without damping the contact gives the speed back; heavy damping leaves it at rest on the floor."""
+    rebound = {}
+    for zeta in (0.0, 0.25, 4.0):
+        b = sim.SceneBuilder(_cfg(ice_contact_damping=zeta), ((0, 0, 0), (0.04, 0.04, 0.04)))
+        b.add_box("ice", (0.012, 0.012, 0.008), (0.028, 0.028, 0.024), temperature=-5.0, anchored=False,
+                  velocity=(0.0, 0.0, -0.3))
+        s = b.build(device)
+        vz = []
+        for _ in range(40):
+            s.step(0.001)
+            vz.append(s.rigid_body_states()["velocity"][0, 2])
+        vz = np.array(vz)
+        assert vz[:5].max() < -0.3 and vz[-1] > vz.min()  # falls, then hits the floor within 40 ms
+        rebound[zeta] = vz.max() / -vz.min()
+    zeta_b = 0.25 / 2.0
+    assert rebound[0.0] > 0.95
+    assert rebound[0.25] == pytest.approx(np.exp(-np.pi * zeta_b / np.sqrt(1.0 - zeta_b**2)), rel=0.05)
+    assert rebound[4.0] < 0.05
+    with pytest.raises(ValueError, match="ice_contact_damping"):
+        sim.SimConfig(ice_contact_damping=-0.5)
+
+
 def test_ice_floats_in_water(device):
     """A block dropped into water of the same density class floats (Archimedes: 917 / 1000 of it under the
     water line) instead of sinking to the floor; measured 0.87-0.89 at this coarse spacing (3 ice layers)."""
