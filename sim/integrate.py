@@ -1,7 +1,7 @@
 """Leap-frog time integration (Sec 5.2) with tank walls, plus the finiteness / runaway guard.
 
-v_{n+1/2} = v_{n-1/2} + a_n dt,  x_{n+1} = x_n + v_{n+1/2} dt. Only WATER and AIR move here (ice is
-anchored until rigid bodies land; solids are static). The boundary particles keep fluid off the
+v_{n+1/2} = v_{n-1/2} + a_n dt,  x_{n+1} = x_n + v_{n+1/2} dt. Only WATER and AIR move here (anchored ice
+and solids are static; free ice moves as rigid bodies, sim/rigid.py). The boundary particles keep fluid off the
 walls; the clamp below is the last line of defence so that no particle ever leaves the tank, and it
 removes the outward velocity of a particle that reaches it.
 """
