@@ -23,9 +23,8 @@ export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # the benchmarks import sim
 gpu="$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr ' ' '-')"
 export ICECARVE_MACHINE="${ICECARVE_MACHINE:-$gpu}"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
-# The v modes write under $OUT/r and pack it into $OUT/results.tgz after every stage.
 R="$OUT/r"
-case "${1:-v14t}" in v*|long) mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/" ;; esac
+mkdir -p "$R"; cp "$OUT/gpu.txt" "$R/"
 pack() { tar czf "$OUT/results.tgz" -C "$R" . ; echo "[$(date +%T)] packed after $1"; }
 # Stages of the v14 modes; the first argument of each is its kill timeout [s].
 st_throughput() {  # gpu_throughput.py (example included) at the given particle counts

@@ -118,8 +118,6 @@ def test_contact_damping_sets_how_far_a_dropped_block_bounces(device):
     assert rebound[0.0] > 0.95
     assert rebound[0.25] == pytest.approx(np.exp(-np.pi * zeta_b / np.sqrt(1.0 - zeta_b**2)), rel=0.05)
     assert rebound[4.0] < 0.05
-    with pytest.raises(ValueError, match="ice_contact_damping"):
-        sim.SimConfig(ice_contact_damping=-0.5)
 
 
 def test_ice_floats_in_water(device):
@@ -218,6 +216,8 @@ def test_free_ice_arguments_are_checked():
         b.add_box("ice", (0, 0, 0), (0.04, 0.04, 0.01), temperature=-1.0, angular_velocity=(0, 0, 1))
     with pytest.raises(ValueError, match="ice_friction"):
         sim.SimConfig(ice_friction=-0.1)
+    with pytest.raises(ValueError, match="ice_contact_damping"):
+        sim.SimConfig(ice_contact_damping=-0.5)
     with pytest.raises(ValueError, match="anchored must be True or False"):
         b.add_box("ice", (0, 0, 0), (0.04, 0.04, 0.01), temperature=-1.0, anchored="no")
     static = sim.SceneBuilder(sim.SimConfig(spacing=DX, fluid_dynamics=False, air_model="surface_flux"),
