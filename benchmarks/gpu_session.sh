@@ -57,19 +57,20 @@ st_summary() {
   grep -h -E "FAILED|passed|failed|env-steps|identical|DIFFER| ms$|ms/substep|x \(target" "$R"/*.log "$R"/*.md \
     2>/dev/null | head -60
 }
+# The CUDA tests of what no GPU has run yet (agreement with the CPU, API, graph replay against eager steps), which
+# v14t, v16 and v14s run.
+UNTRIED=(tests/test_agreement.py tests/test_api.py tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps)
 case "${1:-v14t}" in
 v14t)  # the least that still says something (~4 min): CUDA tests of what no GPU has run yet (agreement with
   # the CPU, API, graph replay against eager steps), then the defaults at 1M against the example (per pass)
-  st_cuda_tests 130 tests/test_agreement.py tests/test_api.py \
-    tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps
+  st_cuda_tests 130 "${UNTRIED[@]}"
   st_throughput 100 1048576
   st_summary; exit 0
   ;;
 v16)  # v14t with the measurement first, for a call with little device time left: the defaults at 1M against the
   # example (per pass), then the CUDA tests of the untried GPU paths (~4 min)
   st_throughput 100 1048576
-  st_cuda_tests 130 tests/test_agreement.py tests/test_api.py \
-    tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps
+  st_cuda_tests 130 "${UNTRIED[@]}"
   st_summary; exit 0
   ;;
 v15b)  # after v14t, in a second call (~7 min): the packed views and launch variants per pass at 1M, batched ==
@@ -87,8 +88,7 @@ v14s)  # the least of v14 (~5 min): defaults at 262k and 1M against the example,
   # variants per pass at 1M, CPU/GPU agreement and the API tests on CUDA
   st_throughput 120 262144 1048576
   st_gather 70 1048576
-  st_cuda_tests 110 tests/test_agreement.py tests/test_api.py \
-    tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps
+  st_cuda_tests 110 "${UNTRIED[@]}"
   st_summary; exit 0
   ;;
 v14)  # v14a and v14b's essentials in one call (~8 min), most wanted first: the defaults at 262k and 1M against the
