@@ -8,8 +8,9 @@ thin air layer stuck to the ice, with a void beyond it). Eq 6 removes the suctio
 it the air still settled 1.55 spacings off the ice (tests/test_air.py), which weakens the heat flow from the air
 into the ice (the emitter scene there melted 5.7x less ice). So an air particle sums a *number* density,
 counting every fluid or ice neighbour with its own mass, rho_i = m_i sum_j W_ij [Solenthaler & Pajarola 2008;
-Hu & Adams 2006]: next to ice it reads what it reads in bulk air. Water and ice keep the paper's mass summation,
-so droplets and their free surface are unchanged (the paper's reason not to use SP08 everywhere).
+Hu & Adams 2006]: next to ice it reads what it reads in bulk air. Water and ice keep the paper's mass summation
+among themselves (water and ice count each other by rest volume, sim/fluid.py pair_density_weight) and count air
+by its mass, so droplets and their free surface are unchanged (the paper's reason not to use SP08 everywhere).
 
 The pressure force of a pair that involves air, :func:`air_pair_pressure_acceleration`, is then the exact negative
 gradient of the pressure energy sum_k m_k e(rho_k), de/drho = p / rho^2, for these mixed density sums, so pressure

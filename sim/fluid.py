@@ -1,12 +1,23 @@
 """Weakly compressible multiphase SPH (Sec 5.2, 6.1): density, pressure (Eq 3, 6), forces (Eq 2, 5).
 
-Fluids are WATER and AIR; anchored ICE takes part in density and pressure like water (Sec 5.3: "we
-treat an ice particle as if it were a water particle") but does not move here. SOLID particles are
-static boundary particles [Akinci et al. 2012]: they add rho0_i V_b W to a fluid's density, push it
-back with its own pressure, and are left out of the density-ratio question.
+Fluids are WATER and AIR; ICE takes part in density, pressure and cohesion like water (Sec 5.3: "we
+treat an ice particle as if it were a water particle") but does not move here (free ice moves as rigid
+bodies, sim/rigid.py, with the same pair terms). SOLID particles are static boundary particles [Akinci et
+al. 2012]: they add rho0_i V_b W to a fluid's density, push it back with its own pressure, and are left out
+of the density-ratio question.
 
-Four choices here go beyond the paper's equations; each removes an artefact that kept still water
-from coming to rest or put a wall in the wrong place (tests/test_fluid.py measures them):
+Five choices here go beyond the paper's equations; each removes an artefact that kept still water
+from coming to rest, put a wall in the wrong place or floated ice at the wrong depth (tests/test_fluid.py
+and tests/test_floating.py measure them):
+
+* Water and ice count each other by rest volume (:func:`pair_density_weight`): i counts j as
+  rho0_i m_j / rho0_j, the number density of Solenthaler & Pajarola 2008 for particles of equal volume,
+  with the volume generalised as in Akinci et al. 2012's rho0_i Psi_b. "As if it were a water particle"
+  read with the plain m_j instead makes an ice particle at lattice contact with water read 929 kg/m^3
+  against its rest density 917 (a 12 kPa kick that holds water ~0.03 spacings off its faces), while the water
+  beside it reads ~4 % under rest density and, having no tension, pushes with no pressure of its own, so
+  the ice carried the whole interface pressure. The pair pressure force is the matching energy-conserving
+  form (:func:`pair_pressure_acceleration`).
 
 * Pressure force. Eq 2 is used in its variational form m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W (see
   :func:`pressure_acceleration`): as printed, Eq 2 recovers half of grad p and is not the gradient of
@@ -30,16 +41,23 @@ from coming to rest or put a wall in the wrong place (tests/test_fluid.py measur
   boundary layer, half a spacing inside the solid on either wall.
 
 Surface tension is the cohesion force of Akinci et al. 2013 between water particles, a_i = -gamma K_ij
-m_j C(r) r_hat. Integrated over two half-spaces it gives sigma = 4 rho0^2 gamma h^2 J with
-J = int_0^1 q^4 c(q) dq = 7.457e-4 (c the dimensionless cohesion spline); sigma scales with h^2 at fixed
-gamma. The default gamma = 0.05 gives sigma ~ 0.015 N/m at the default spacing 0.005 m (h = 0.01 m), a
-fifth of water's 0.072 N/m (gamma = 0.24): at that resolution the capillary length of water (2.7 mm) is
-below one spacing, so surface tension matters only for droplets, while the cohesive "intrinsic pressure"
-it adds under a free surface (k (rho - rho0) ~ 0.1-0.2 rho0 g H in a 6 cm column at gamma = 0.24, and
-twice the residual motion) is an artefact that ice, which feels water's pressure but no cohesion,
-would take as a load. At gamma = 0.05 the column stays within 5 % of hydrostatic and a cube of water
-still rounds off on the capillary time of its sigma (tests/test_fluid.py). There is no adhesion term:
-walls and ice are not wetted, and cohesion pulls water off a wall that nothing presses it against.
+m_j C(r) r_hat, and between water and ice, which water wets (:func:`cohesion_acceleration`). Integrated over
+two half-spaces it gives sigma = 4 rho0^2 gamma h^2 J with J = int_0^1 q^4 c(q) dq = 7.457e-4 (c the
+dimensionless cohesion spline); sigma scales with h^2 at fixed gamma. The default gamma = 0.05 gives
+sigma ~ 0.015 N/m at the default spacing 0.005 m (h = 0.01 m), a fifth of water's 0.072 N/m (gamma = 0.24):
+at that resolution the capillary length of water (2.7 mm) is below one spacing, so surface tension matters
+only for droplets and for the meniscus on floating ice. Every pair attracts, so the water under a free
+surface is held in tension by it, which the equation-of-state pressure balances by reading higher (the
+"intrinsic pressure"; a lattice sum across one layer gives 0.056 gamma rho0^2 dx = 14 Pa at the defaults, the
+same share of rho0 g H at every spacing for a column of given layer count): after settling, still water's EOS
+pressure reads +0.4..+3.1 % of rho0 g H above hydrostatic in a 6 cm column at the defaults, +6..+9 % in a 3 cm
+one and +11..+12 % in 6 cm at gamma = 0.24. The mechanical pressure, EOS pressure plus the virial of the
+cohesion pairs (:func:`mechanical_pressure`, ``Simulation.pressures(mechanical=True)``), is hydrostatic in all
+three within 4 % (tests/test_fluid.py). Ice takes the water's cohesion
+like water, so the stress is balanced on its faces too: without that, it and a non-wetting meniscus floated
+a 4-layer block 3 % high and tilted it (tests/test_floating.py). A cube of water still rounds off on the
+capillary time of its sigma (tests/test_fluid.py). There is no adhesion to walls: cohesion pulls water off
+a wall that nothing presses it against.
 """
 
 from __future__ import annotations
@@ -50,7 +68,7 @@ from .air import air_pair_pressure_acceleration, air_rest_density, buoyancy_acce
 from .heat import finish_heat, pair_conductivity, pair_heat_flow
 from .kernels import MODULE_OPTIONS, cohesion_c, cubic_grad, cubic_w, viscosity_laplacian
 from .neighbors import min_image
-from .types import AIR, SOLID, WALL_BODY, WATER
+from .types import AIR, ICE, SOLID, WALL_BODY, WATER
 
 wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
 
@@ -90,14 +108,70 @@ def viscous_acceleration(r: float, rho_i: float, mu_i: float, mu_j: float, u_ji:
 
 
 @wp.func
+def ice_water_pair(mi: int, mj: int):
+    """Whether i and j are water and ice, in either order: the pairs that count each other by rest volume."""
+    return (mi == WATER and mj == ICE) or (mi == ICE and mj == WATER)
+
+
+@wp.func
+def pair_density_weight(mi: int, mj: int, m_i: float, m_j: float, rho0_i: float, mat_rest_density: wp.array[float]):
+    """Mass [kg] that particle i counts for a fluid or ice neighbour j in its summation density.
+
+    Between water and ice, j's rest volume at i's rest density, rho0_i m_j / rho0_j: an ice particle is counted
+    "as if it were a water particle" (Sec 5.3) of its own volume, and water by ice the same way, so both sides of
+    the interface read their rest density where the particles sit at the spacing of the bulk (Solenthaler &
+    Pajarola 2008's number density for particles of equal volume, with the volume generalised as in Akinci et al.
+    2012's rho0_i Psi_b). With the plain m_j an ice particle counts water 9 % heavier than ice and the water
+    beside it reads ~4 % under rest density (module docstring). Air counts its own mass (sim/air.py); every other
+    pair counts m_j, as in the paper."""
+    if ice_water_pair(mi, mj):
+        return rho0_i * (m_j / mat_rest_density[mj])
+    return density_weight(mi, m_i, m_j)
+
+
+@wp.func
 def pair_pressure_acceleration(d: wp.vec3, h: float, mi: int, mj: int, m_i: float, m_j: float, rho_i: float,
-                               rho_j: float, p_i: float, p_j: float):
+                               rho_j: float, p_i: float, p_j: float, mat_rest_density: wp.array[float]):
     """Pressure acceleration of i from a fluid or ice neighbour j [m/s^2]: the energy-conserving air pair force
-    (sim/air.py) when either is air, Eq 2 in its variational form otherwise. Shared by the fluid kernel and the
-    free-ice kernel (sim/rigid.py), so both sides of a pair use one formula."""
+    (sim/air.py) when either is air, its twin for the rest-volume weights of a water-ice pair
+    (:func:`pair_density_weight`), Eq 2 in its variational form otherwise. Shared by the fluid kernel and the
+    free-ice kernel (sim/rigid.py), so both sides of a pair use one formula.
+
+    For a pair whose density sums weigh each other with w_ij and w_ji, a_i = -[w_ij p_i / rho_i^2 + (m_j / m_i)
+    w_ji p_j / rho_j^2] grad W is -(1/m_i) d/dx_i of the pressure energy sum_k m_k e(rho_k), and m_i a_i = -m_j
+    a_j: energy and momentum are conserved across the interface (the derivation in sim/air.py)."""
     if mi == AIR or mj == AIR:
         return air_pair_pressure_acceleration(d, h, mi, mj, m_i, m_j, rho_i, rho_j, p_i, p_j)
+    if ice_water_pair(mi, mj):
+        r0i = mat_rest_density[mi]
+        r0j = mat_rest_density[mj]
+        s = r0i * (m_j / r0j) * p_i / (rho_i * rho_i) + (m_j / m_i) * r0j * (m_i / r0i) * p_j / (rho_j * rho_j)
+        return cubic_grad(d, h) * (-s)
     return pressure_acceleration(d, m_j, rho_i, rho_j, p_i, p_j, h)
+
+
+@wp.func
+def cohesion_acceleration(d: wp.vec3, r: float, h: float, gamma: float, mi: int, mj: int, m_j: float, rho_i: float,
+                          rho_j: float, mat_rest_density: wp.array[float]):
+    """Cohesion of i from j [m/s^2] [Akinci et al. 2013]: -gamma K_ij m_j C(r) r_hat between water particles, with
+    K_ij = 2 rho0 / (rho_i + rho_j); zero unless both are water or one is water and the other ice.
+
+    Ice takes part "as if it were a water particle" (Sec 5.3) of its own volume, mass rho0_w m_j / rho0_ice, with
+    K_ij = 2 / (rho_i / rho0_i + rho_j / rho0_j): water wets ice (contact angle ~0). The water-ice force is equal
+    and opposite (m_i a_i = -m_j a_j), so free ice (sim/rigid.py) takes the reaction. Without it the bulk's cohesive
+    intrinsic pressure (module docstring) pushed on submerged ice faces that nothing pulled on: a 4-layer block
+    floated ~0.1 spacings high and tilted."""
+    if r <= 0.0 or gamma <= 0.0:
+        return wp.vec3(0.0)
+    if mi == WATER and mj == WATER:
+        kij = 2.0 * mat_rest_density[WATER] / (rho_i + rho_j)
+        return d * (-(gamma * kij * m_j * cohesion_c(r, h) / r))
+    if ice_water_pair(mi, mj):
+        r0w = mat_rest_density[WATER]
+        r0i = mat_rest_density[ICE]
+        kij = 2.0 / (rho_i / mat_rest_density[mi] + rho_j / mat_rest_density[mj])
+        return d * (-(gamma * kij * m_j * (r0w / r0i) * cohesion_c(r, h) / r))
+    return wp.vec3(0.0)
 
 
 @wp.func
@@ -306,8 +380,9 @@ def density_pressure_heat(
             if mj == SOLID:
                 rho += rho0 * qp[2] * cubic_w(r, h)
             else:
-                # Air sums a number density (sim/air.py): heavy neighbours do not inflate it.
-                rho += density_weight(mi, mass[i], qp[2]) * cubic_w(r, h)
+                # Air sums a number density (sim/air.py): heavy neighbours do not inflate it; water and ice count
+                # each other by rest volume.
+                rho += pair_density_weight(mi, mj, mass[i], qp[2], rho0, mat_rest_density) * cubic_w(r, h)
                 if mj != mi:
                     on_interface = 1
     if lanes > 1:
@@ -459,12 +534,11 @@ def compute_accelerations(
             m_j = qm[0]
             rho_j = qm[1]
             vj = m_j / rho_j
-            a += pair_pressure_acceleration(d, h, mi, mj, m_i, m_j, rho_i, rho_j, p_i, qu[3])
+            a += pair_pressure_acceleration(d, h, mi, mj, m_i, m_j, rho_i, rho_j, p_i, qu[3], mat_rest_density)
             u_ji = wp.vec3(qu[0], qu[1], qu[2]) - vi
             a += viscous_acceleration(r, rho_i, mu_i, qm[2], u_ji, vj, h)
-            if gamma > 0.0 and mi == WATER and mj == WATER and r > 0.0:
-                kij = 2.0 * rho0_i / (rho_i + rho_j)
-                a -= d * (gamma * kij * m_j * cohesion_c(r, h) / r)
+            if gamma > 0.0 and mi == WATER:
+                a += cohesion_acceleration(d, r, h, gamma, mi, mj, m_j, rho_i, rho_j, mat_rest_density)
             if art_visc > 0.0:
                 a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, qm[3], rho_i, rho_j, m_j)
     if lanes > 1:
@@ -474,3 +548,58 @@ def compute_accelerations(
     if mi == AIR and convection != 0:
         a += wp.vec3(0.0, 0.0, buoyancy_acceleration(temperature[i], t_amb, t_max, sigma))
     accel[i] = a
+
+
+@wp.func
+def cohesive_virial_pressure(rho_i: float, virial: float):
+    """Cohesion's share of particle i's mechanical pressure [Pa]: rho_i / (3 m_i) * (1/2) sum_j r_ij . F_ij, the
+    virial of its pair forces (half of each pair to either side) per particle volume m_i / rho_i, with ``virial``
+    = sum_j r_ij . a_ij [m^2/s^2] of the cohesion accelerations a_ij = F_ij / m_i. Negative: cohesion pulls."""
+    return rho_i * virial / 6.0
+
+
+@wp.kernel
+def mechanical_pressure(
+    # Model:
+    mass: wp.array[float],
+    mat_rest_density: wp.array[float],
+    h: float,
+    gamma: float,
+    length: wp.vec3,
+    periodic: wp.vec3,
+    nbr_count: wp.array[wp.int32],
+    nbr_index: wp.array2d[wp.int32],
+    # State in:
+    x: wp.array[wp.vec3],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    density: wp.array[float],
+    pressure: wp.array[float],
+    # Out:
+    p_mech: wp.array[float],
+):
+    """Mechanical pressure [Pa] of each particle: its equation-of-state pressure (Eq 3) plus the virial of the
+    cohesion pairs it takes part in (:func:`cohesive_virial_pressure`), the isotropic stress a gauge in the fluid
+    would read. The pairwise attraction holds the bulk in tension, which the equation-of-state pressure balances
+    by reading higher (the module docstring's intrinsic pressure); their sum is what obeys hydrostatics and what
+    the fluid exerts on a wall. Reads the current positions and the neighbour lists of the last substep (their
+    Verlet skin covers the motion since)."""
+    i = wp.tid()
+    mi = medium[i]
+    p_mech[i] = pressure[i]
+    if gamma <= 0.0 or active[i] == 0 or (mi != WATER and mi != ICE):
+        return
+    xi = x[i]
+    rho_i = density[i]
+    virial = float(0.0)
+    for n in range(nbr_count[i]):
+        j = nbr_index[n, i]
+        if active[j] == 0:
+            continue
+        d = min_image(xi - x[j], length, periodic)
+        r = wp.length(d)
+        if r >= h:
+            continue
+        virial += wp.dot(d, cohesion_acceleration(d, r, h, gamma, mi, medium[j], mass[j], rho_i, density[j],
+                                                  mat_rest_density))
+    p_mech[i] = pressure[i] + cohesive_virial_pressure(rho_i, virial)

@@ -6,8 +6,9 @@ particles ... we treat an ice particle as if it were a water particle. The total
 is the sum of forces coming from all its particles [TSK07]." Per substep, for every free ice particle i:
 
 * fluid forces from water and air neighbours with the very pair terms the fluid kernels apply to the fluid
-  side (sim/fluid.py, sim/air.py: pressure, viscosity, artificial viscosity), so m_i a_i = -m_j a_j pair by
-  pair and the fluid-ice exchange conserves momentum;
+  side (sim/fluid.py, sim/air.py: pressure with water and ice counting each other by rest volume, viscosity,
+  artificial viscosity, and the water's cohesion, which wets ice), so m_i a_i = -m_j a_j pair by pair and the
+  fluid-ice exchange conserves momentum;
 * collisions with the tank's boundary particles, anchored ice and the particles of other bodies: the
   repulsive, damping and frictional forces the paper lists, as a particle-pair spring-dashpot with Coulomb
   friction [Harada 2007; TSK07] (:func:`contact_acceleration`);
@@ -32,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .fluid import artificial_viscosity_term, pair_pressure_acceleration, viscous_acceleration
+from .fluid import artificial_viscosity_term, cohesion_acceleration, pair_pressure_acceleration, viscous_acceleration
 from .kernels import MODULE_OPTIONS
 from .materials import Material
 from .neighbors import min_image
@@ -85,11 +86,13 @@ def contact_acceleration(d: wp.vec3, v_rel: wp.vec3, d0: float, omega: float, ze
 def rigid_particle_forces(
     # Model:
     mass: wp.array[float],
+    mat_rest_density: wp.array[float],
     mat_viscosity: wp.array[float],
     mat_stiffness: wp.array[float],
     wall_velocity: wp.array[wp.vec3],
     gravity: wp.vec3,
     art_visc: float,
+    gamma: float,
     h: float,
     d0: float,
     omega: float,
@@ -148,12 +151,15 @@ def rigid_particle_forces(
             continue
         # A water or air neighbour: the fluid kernel's pair terms with i as the ice side.
         vj = mass[j] / density[j]
-        a += pair_pressure_acceleration(d, h, ICE, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
+        a += pair_pressure_acceleration(d, h, ICE, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j],
+                                        mat_rest_density)
         u_ji = v[j] - vi
         a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
         if art_visc > 0.0:
             a -= artificial_viscosity_term(d, r, u_ji, art_visc, h, c_i, wp.sqrt(mat_stiffness[mj]), rho_i, density[j],
                                            mass[j])
+        if gamma > 0.0:  # water wets ice: the reaction of the water's cohesion to this particle
+            a += cohesion_acceleration(d, r, h, gamma, ICE, mj, mass[j], rho_i, density[j], mat_rest_density)
     for k in range(3):  # the tank's faces
         if periodic[k] == 0.0:
             e = wp.vec3(0.0)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import warp as wp
 
+from . import fluid as fluid_mod
 from . import integrate, metrics
 from . import worlds as worlds_mod
 from .finalize import finalize
@@ -616,9 +617,26 @@ class Simulation:
         """SPH densities [kg/m^3], (n,); empty for heat-only scenes (fluid_dynamics off), which compute none."""
         return self._as_built(self.state.particle_density)
 
-    def pressures(self) -> np.ndarray:
-        """SPH pressures [Pa] (Eq 3, Eq 6 at interfaces), (n,) in build order; empty for heat-only scenes."""
-        return self._as_built(self.state.particle_pressure)
+    def pressures(self, mechanical: bool = False) -> np.ndarray:
+        """SPH pressures [Pa], (n,) in build order; empty for heat-only scenes.
+
+        By default the equation-of-state pressure the solver uses (Eq 3, Eq 6 at interfaces). With
+        ``mechanical=True`` water and ice add the virial of their cohesion pairs (sim/fluid.py
+        ``mechanical_pressure``): cohesion holds the water in tension, which the equation-of-state pressure balances
+        by reading higher under a free surface; the sum is the pressure a gauge reads, the one that is hydrostatic in
+        still water (tests/test_fluid.py). The two agree where ``surface_tension`` is 0 and for air."""
+        if not isinstance(mechanical, (bool, np.bool_)):
+            raise TypeError(f"mechanical must be a bool, got {type(mechanical).__name__}")
+        if not mechanical or self.state.particle_pressure.shape[0] == 0:
+            return self._as_built(self.state.particle_pressure)
+        cfg, m, s, g = self.config, self.model, self.state, self.solver.grid
+        out = wp.empty_like(s.particle_pressure)
+        wp.launch(fluid_mod.mechanical_pressure, m.n_particles,
+                  inputs=[m.particle_mass, m.mat_rest_density, cfg.support_radius, cfg.surface_tension, g.length,
+                          g.periodic, g.count, g.index, s.particle_x, s.particle_medium, s.particle_active,
+                          s.particle_density, s.particle_pressure],
+                  outputs=[out], device=self.device)
+        return self._as_built(out)
 
     def bodies(self) -> np.ndarray:
         """Body id (box index; -1 for tank walls), (n,)."""

@@ -233,8 +233,9 @@ class Solver:
         cfg, m, s, g, rb, dev = self.config, self.model, state, self.grid, self.rigid, self.device
         n = m.n_particles
         wp.launch(rigid_mod.rigid_particle_forces, n,
-                  inputs=[m.particle_mass, m.mat_viscosity, m.mat_stiffness, m.particle_wall_velocity, self.gravity,
-                          cfg.artificial_viscosity, cfg.support_radius, cfg.spacing, rb.omega,
+                  inputs=[m.particle_mass, m.mat_rest_density, m.mat_viscosity, m.mat_stiffness,
+                          m.particle_wall_velocity, self.gravity, cfg.artificial_viscosity, cfg.surface_tension,
+                          cfg.support_radius, cfg.spacing, rb.omega,
                           cfg.ice_contact_damping, cfg.ice_friction, g.length, g.periodic,
                           self.tank_lo, self.tank_hi, g.count, g.index, rb.rigid, m.particle_body, s.particle_x,
                           s.particle_v, s.particle_medium, s.particle_active, s.particle_density,

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 import sim
 from sim import Material
@@ -119,6 +120,85 @@ def test_hydrostatic_column_comes_to_rest(device):
     assert vrms[-1] <= HYDRO_RMS_FRACTION * v_ref, f"rms speed {vrms[-1]:.4f} m/s at rest"
     assert vrms[-1] <= HYDRO_RMS_DECAY * vrms.max(), (
         f"rms speed did not decay: {vrms[-1]:.4f} m/s at the end vs peak {vrms.max():.4f} m/s")
+
+
+#: Still water with the default cohesion: from these times on [s] (the release from the unloaded lattice rings for
+#: ~0.1 s, longer in a shallow column, where more of the water lies under the surface's cohesive stress) the
+#: mechanical pressure must be hydrostatic at every read-out, every 5 ms.
+STILL_SETTLED = {0.03: 0.25, 0.06: 0.15}
+#: Water's real surface tension at the default spacing (module docstring of sim/fluid.py): sigma 0.072 N/m.
+GAMMA_WATER = 0.24
+STILL_TOLERANCE = 0.05  #: of rho0 g H
+
+
+def _still_column(device, height: float, t_end: float, gamma: float | None = None) -> np.ndarray:
+    """(time, mechanical, equation-of-state) deviations of a still water column with the default cohesion in a
+    4 x 4 cm tank: the mean pressure of the water more than h from the side walls, the floor and the top particle,
+    minus the weight of the water above each particle per tank area (exact hydrostatics, free of any choice of
+    surface height), over rho0 g H."""
+    lx = 0.04
+    extra = {} if gamma is None else dict(surface_tension=gamma)
+    cfg = sim.SimConfig.preset("paper", spacing=DX, convection=False, wall_heat_transfer=0.0,
+                               air_model="surface_flux", **extra)
+    assert cfg.surface_tension > 0.0
+    b = sim.SceneBuilder(cfg, tank=((0.0, 0.0, 0.0), (lx, lx, height + 4 * DX)))
+    b.add_box("water", (0.0, 0.0, 0.0), (lx, lx, height), temperature=20.0)
+    s = b.build(device)
+    water = s.media() == Material.WATER
+    rho0, h = b.materials[Material.WATER].rest_density, cfg.support_radius
+    weight = rho0 * DX**3 * G / lx**2  # [Pa] per particle above
+    out = []
+    while s.time < t_end - 1e-9:
+        s.step(0.005)
+        x = s.positions()[water]
+        z = np.sort(x[:, 2])
+        hydro = weight * (len(z) - np.searchsorted(z, x[:, 2], side="right"))
+        inner = ((x[:, :2] > h) & (x[:, :2] < lx - h)).all(1) & (x[:, 2] > h) & (x[:, 2] < z[-1] - h)
+        row = [s.time]
+        for p in (s.pressures(mechanical=True)[water], s.pressures()[water]):
+            row.append((p[inner].mean() - hydro[inner].mean()) / (rho0 * G * height))
+        out.append(row)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("height,gamma", [(0.03, None), (0.06, None), (0.06, GAMMA_WATER)])
+def test_still_water_with_cohesion_stays_hydrostatic(device, height, gamma):
+    """Still columns of 6 and 12 layers with the default cohesion, and of 12 with water's real one: the mechanical
+    pressure (equation of state plus cohesion's virial, ``pressures(mechanical=True)``) is within 5 % of rho0 g H of
+    hydrostatic at every read-out after settling. The equation-of-state pressure alone reads higher by cohesion's
+    intrinsic pressure, a larger share of the shallow column (measured: +6.2..+8.5 % at 3 cm, +0.4..+3.1 % at 6 cm
+    after settling; the mechanical one +1.4..+3.7 % and -2.0..+0.8 %; at gamma = 0.24: +11..+12 % and
+    +0.05..+0.9 %)."""
+    settled = STILL_SETTLED[height]
+    dev = _still_column(device, height, settled + 0.15, gamma)
+    late = dev[dev[:, 0] > settled + 1e-9]
+    print(f"\n{height * 100:.0f} cm column after {settled} s: mechanical {late[:, 1].min():+.4f}.."
+          f"{late[:, 1].max():+.4f}, "
+          f"equation of state {late[:, 2].min():+.4f}..{late[:, 2].max():+.4f} rho0 g H off hydrostatic")
+    worst = late[np.argmax(np.abs(late[:, 1]))]
+    assert abs(worst[1]) <= STILL_TOLERANCE, f"t={worst[0]:.3f} s: mean pressure {worst[1]:+.4f} rho0 g H off"
+    # The intrinsic pressure the mechanical read-out takes off: cohesion pulls, so the EOS pressure reads higher.
+    assert (late[:, 2] > late[:, 1]).all()
+
+
+def test_mechanical_pressure_is_the_eos_pressure_without_cohesion(device):
+    """With surface_tension = 0 there is no pair virial to add: both read-outs are the same array; with cohesion,
+    only water (and ice) change, by a negative virial."""
+    for gamma in (0.0, 0.05):
+        cfg = sim.SimConfig.preset("paper", spacing=DX, surface_tension=gamma)
+        b = sim.SceneBuilder(cfg, tank=((0.0, 0.0, 0.0), (0.03, 0.03, 0.03)))
+        b.add_box("water", (0.0, 0.0, 0.0), (0.03, 0.03, 0.01), temperature=20.0)
+        b.add_air()
+        s = b.build(device)
+        s.step(0.002)
+        p, pm, water = s.pressures(), s.pressures(mechanical=True), s.media() == Material.WATER
+        if gamma == 0.0:
+            np.testing.assert_array_equal(pm, p)
+        else:
+            np.testing.assert_array_equal(pm[~water], p[~water])
+            assert (pm[water] <= p[water]).all() and (pm[water] < p[water]).mean() > 0.9
+    with pytest.raises(TypeError, match="mechanical"):
+        s.pressures(mechanical="yes")
 
 
 # 2. Viscosity ------------------------------------------------------------------------------------------

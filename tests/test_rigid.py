@@ -122,8 +122,12 @@ def test_contact_damping_sets_how_far_a_dropped_block_bounces(device):
 
 
 def test_ice_floats_in_water(device):
-    """A block dropped into water of the same density class floats (Archimedes: 917 / 1000 of it under the
-    water line) instead of sinking to the floor; measured 0.87-0.89 at this coarse spacing (3 ice layers)."""
+    """A block dropped into water of the same density class floats instead of sinking to the floor (3 ice layers).
+
+    Archimedes puts 917 / 1000 of it under the water line; measured 0.96 from the top water particle (0.89 before
+    water wetted ice), the meniscus pull and the water line's definition included: tests/test_floating.py checks
+    the draft against Archimedes.
+    """
     b = sim.SceneBuilder(_cfg(), ((0, 0, 0), (0.048, 0.048, 0.064)))
     b.add_box("water", (0, 0, 0), (0.048, 0.048, 0.032), temperature=0.5)
     b.add_box("ice", (0.016, 0.016, 0.028), (0.032, 0.032, 0.044), temperature=-0.5, anchored=False)

@@ -39,7 +39,7 @@ import numpy as np
 import warp as wp
 
 from benchmarks.common import build_icecarve, default_machine, kernel_times
-from sim.air import buoyancy_acceleration, density_weight
+from sim.air import buoyancy_acceleration
 from sim.fluid import (
     AIR,
     SOLID,
@@ -53,6 +53,7 @@ from sim.fluid import (
     lane_sum_vec3,
     pack_density_view,
     pack_neighbor_view,
+    pair_density_weight,
     pair_pressure_acceleration,
     rest_density,
     viscous_acceleration,
@@ -139,7 +140,8 @@ def accelerations_seven_arrays(
             c_j = c_i
         else:
             vj = mass[j] / density[j]
-            a += pair_pressure_acceleration(d, h, mi, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j])
+            a += pair_pressure_acceleration(d, h, mi, mj, m_i, mass[j], rho_i, density[j], p_i, pressure[j],
+                                            mat_rest_density)
             u_ji = v[j] - vi
             a += viscous_acceleration(r, rho_i, mu_i, mat_viscosity[mj], u_ji, vj, h)
             m_j = mass[j]
@@ -237,7 +239,7 @@ def density_heat_eight_arrays(
                 rho += rho0 * boundary_volume[j] * cubic_w(r, h)
             else:
                 # Air sums a number density (sim/air.py): heavy neighbours do not inflate it.
-                rho += density_weight(mi, mass[i], mass[j]) * cubic_w(r, h)
+                rho += pair_density_weight(mi, mj, mass[i], mass[j], rho0, mat_rest_density) * cubic_w(r, h)
                 if mj != mi:
                     on_interface = 1
     if lanes > 1:
