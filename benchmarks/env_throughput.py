@@ -1,6 +1,6 @@
-"""Env-steps per second of IceCarve-v0 per preset and batch size on the current device (not a timed test).
+"""Env-steps per second of IceCarve-v1 per preset and batch size on the current device (not a timed test).
 
-``n_envs = 1`` is one ``gym.make("IceCarve-v0")`` env; larger N is the batched ``IceCarveVectorEnv`` (N worlds
+``n_envs = 1`` is one ``gym.make("IceCarve-v1")`` env; larger N is the batched ``IceCarveVectorEnv`` (N worlds
 in one simulation, one set of Warp launches per step), where one batched step counts as N env steps. Random
 actions, autoreset included; the first steps (kernel compilation, CUDA graph capture) are not timed.
 
@@ -40,7 +40,7 @@ def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: st
     ``n_envs`` envs with random actions; ``sort_interval`` (None: the simulation's default) sets
     Simulation.sort_interval before the first step."""
     if n_envs == 1:
-        env = gym.make("IceCarve-v0", preset=preset, target="random", device=device, **task)
+        env = gym.make("IceCarve-v1", preset=preset, target="random", device=device, **task)
         env.reset(seed=0)
         env.action_space.seed(0)
         sim = env.unwrapped.sim

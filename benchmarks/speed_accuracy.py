@@ -1,6 +1,6 @@
 """Speed versus accuracy: the same carving task at every level of the preset ladder.
 
-Runs IceCarve-v0 with one target and one scripted action sequence (the emitter traces the target's stroke
+Runs IceCarve-v1 with one target and one scripted action sequence (the emitter traces the target's stroke
 at a fixed pace, full power) at each level and reports, per level: particle count, seconds per env step and
 per simulated second, and the error of the final carved-depth map against the finest level (mean
 |d - d_ref| / target depth over the map), plus the level's own score and IoU.
@@ -29,7 +29,7 @@ import numpy as np
 import icecarve_env  # noqa: F401
 
 RESULTS = Path(__file__).resolve().parent / "results"
-LADDER = ["surface_flux", "surface_flux:jet_heat_transfer=5.1", "sph_air", "sph_air_convection", "paper", "reference"]
+LADDER = ["surface_flux", "sph_air", "sph_air_convection", "paper", "reference"]
 FIELDS = ["level", "particles", "device", "machine", "s_per_env_step", "s_per_sim_second",
           "depth_error_vs_reference", "score", "iou", "steps", "date", "melted_g", "heat_kj"]
 #: The task: small enough that the finest level can run on one CPU core (its cost is in speed_accuracy.csv), so the
@@ -46,7 +46,7 @@ def scripted_actions(steps: int) -> np.ndarray:
 
 
 def parse_level(level: str) -> tuple[str, dict]:
-    """``"preset"`` or ``"preset:key=value,..."`` (e.g. ``surface_flux:jet_heat_transfer=5.1``) -> (preset, kwargs)."""
+    """``"preset"`` or ``"preset:key=value,..."`` (e.g. ``surface_flux:jet_heat_scale=0.5``) -> (preset, kwargs)."""
     preset, _, rest = level.partition(":")
     kw = {}
     for item in filter(None, rest.split(",")):
@@ -57,7 +57,7 @@ def parse_level(level: str) -> tuple[str, dict]:
 
 def run_level(level: str, steps: int, device: str | None) -> dict:
     preset, extra = parse_level(level)
-    env = gym.make("IceCarve-v0", preset=preset, device=device, **TASK, **extra)
+    env = gym.make("IceCarve-v1", preset=preset, device=device, **TASK, **extra)
     obs, info = env.reset(seed=0)
     u = env.unwrapped
     # Start the emitter at the line's left end, centred in y (same for every level).

@@ -44,7 +44,9 @@ class EnvConfig:
         emitter_height: height of the nozzles above the block's top face [m].
         max_emitter_speed: emitter speed at action +-1 [m/s].
         step_duration: simulated time per env step [s]; the same for every preset so presets are comparable.
-        thermal_factor: F of the simulator (heat capacities / F): carving runs ~F times faster than in reality.
+        thermal_factor: the ice's speed-up G (sim.SimConfig.ice_thermal_factor): its latent heat and heat capacity
+            are divided by G, so it melts G times faster for the heat it receives; the air, the melt water and the
+            emitters' jets keep their physical heat capacities and flows (docs/physics.md, "Time scale").
         ambient_temperature: room temperature [C]; the default cold workshop leaves melting to the emitters.
         ice_temperature: initial temperature of the block [C].
         max_temperature_rise: emitter outlet temperature at full power above ambient [K].
@@ -56,10 +58,8 @@ class EnvConfig:
         target_min_stroke: minimum stroke width of drawn glyphs [m] (wider than the emitter's footprint).
         obs_mode: "dict" (images + emitter vector, for MultiInputPolicy) or "flat" (one float vector, for MLPs).
         reward: weights of the reward terms.
-        jet_heat_transfer: surface-flux level only: the jet's heat-transfer coefficient [W/(m^2 K)]; None keeps the
-            preset's 25 (the order of magnitude of laminar impinging air jets at this nozzle and speed). 5.1 makes
-            the ice absorb what the SPH reference's does at this emitter (benchmarks/results/
-            surface_flux_calibration.md): SPH air under-resolves the 3 mm nozzle and delivers ~6x less heat.
+        jet_heat_scale: surface-flux level only: factor on the jet's heat-transfer coefficient, which comes from the
+            impinging-jet correlations for this nozzle, speed and emitter height (sim/jet.py); None keeps 1.
         free_ice: the block is a free rigid body resting on the tank floor (Sec 5.3: it can slide, tip, and split
             where it is melted through) instead of anchored; presets with fluid dynamics only (not surface_flux).
     """
@@ -71,11 +71,11 @@ class EnvConfig:
     emitter_height: float = 0.012
     max_emitter_speed: float = 0.04
     step_duration: float = 0.25
-    thermal_factor: float = 200.0
+    thermal_factor: float = 50.0
     ambient_temperature: float = -2.0
     ice_temperature: float = -2.0
     max_temperature_rise: float = 300.0
-    nozzle_radius: float = 0.003
+    nozzle_radius: float = 0.0015
     cone_angle: float = 10.0
     target_depth: float = 0.003
     iou_depth_fraction: float = 0.5
@@ -83,7 +83,7 @@ class EnvConfig:
     target_min_stroke: float = 0.018
     obs_mode: str = "dict"
     reward: RewardWeights = dataclasses.field(default_factory=RewardWeights)
-    jet_heat_transfer: float | None = None
+    jet_heat_scale: float | None = None
     free_ice: bool = False
 
     def __post_init__(self) -> None:
@@ -113,10 +113,10 @@ class EnvConfig:
         check_range("iou_depth_fraction", self.iou_depth_fraction, 0.01, 1.0)
         check_range("score_threshold", self.score_threshold, 0.0, 1.0)
         check_range("target_min_stroke", self.target_min_stroke, 0.0, min(self.block_size[:2]) / 2)
-        if self.jet_heat_transfer is not None:
-            check_range("jet_heat_transfer", self.jet_heat_transfer, 0.0, 1.0e6)
+        if self.jet_heat_scale is not None:
+            check_range("jet_heat_scale", self.jet_heat_scale, 0.0, 100.0)
             if self.preset != "surface_flux":
-                raise ValueError(f"jet_heat_transfer applies to the surface_flux preset only (preset={self.preset!r} "
+                raise ValueError(f"jet_heat_scale applies to the surface_flux preset only (preset={self.preset!r} "
                                  f"models the air with particles)")
         if not isinstance(self.free_ice, bool):
             raise ValueError(f"free_ice must be True or False, got {self.free_ice!r}")
@@ -142,11 +142,12 @@ class EnvConfig:
     def sim_config(self) -> sim.SimConfig:
         """The simulator configuration of this task."""
         emitter = sim.EmitterConfig(max_temperature_rise=self.max_temperature_rise, nozzle_radius=self.nozzle_radius,
-                                    cone_angle=self.cone_angle)
-        overrides = dict(thermal_factor=self.thermal_factor, ambient_temperature=self.ambient_temperature,
-                         emitter=emitter)
-        if self.jet_heat_transfer is not None:
-            overrides["jet_heat_transfer"] = self.jet_heat_transfer
+                                    cone_angle=self.cone_angle, standoff=self.emitter_height)
+        # The speed-up is the ice's alone: air, water and solids keep their heat capacities (F = 1).
+        overrides = dict(thermal_factor=1.0, ice_thermal_factor=self.thermal_factor,
+                         ambient_temperature=self.ambient_temperature, emitter=emitter)
+        if self.jet_heat_scale is not None:
+            overrides["jet_heat_scale"] = self.jet_heat_scale
         t_peak = self.ambient_temperature + self.max_temperature_rise
         base = sim.SimConfig.preset(self.preset)
         if base.convection and t_peak >= base.buoyancy_t_max - 1.0:

@@ -1,4 +1,4 @@
-"""IceCarve-v0: move and power heat emitters over a block of ice to melt a target symbol into its top face.
+"""IceCarve-v1: move and power heat emitters over a block of ice to melt a target symbol into its top face.
 
 The paper's Fig. 12 task, over the ``sim`` simulator. See ``IceCarveEnv`` for the spaces and the reward.
 """
@@ -93,7 +93,7 @@ def restore_env(env, snap, fields: tuple[str, ...]) -> None:
 
 
 def make_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Space]:
-    """(action space, observation space) of one IceCarve-v0 env (see :class:`IceCarveEnv`)."""
+    """(action space, observation space) of one IceCarve-v1 env (see :class:`IceCarveEnv`)."""
     ne = cfg.n_emitters
     nx, ny = cfg.resolution
     action = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
@@ -148,9 +148,9 @@ class IceCarveEnv(gym.Env):
 
     ## Info
     ``score``, ``iou`` (cells carved >= iou_depth_fraction * target_depth vs target cells), ``depth_error``
-    (mean |carved - target| [m]), ``melted_mass`` [kg], ``heat_injected`` [J, physical: simulated joules x F],
-    ``sim_time`` [s], ``reward_terms``, ``unstable``, ``target``. After an unstable step they hold the values
-    of the last finite step.
+    (mean |carved - target| [m]), ``melted_mass`` [kg], ``heat_injected`` [J, the emitters' heat so far, physical
+    joules: only the ice's storage is sped up], ``sim_time`` [s], ``reward_terms``, ``unstable``, ``target``. After
+    an unstable step they hold the values of the last finite step.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -160,7 +160,7 @@ class IceCarveEnv(gym.Env):
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
         bad = set(task) - valid
         if bad:
-            raise ValueError(f"unknown IceCarve-v0 keyword(s) {sorted(bad)}; valid: "
+            raise ValueError(f"unknown IceCarve-v1 keyword(s) {sorted(bad)}; valid: "
                              f"{sorted(valid | {'preset', 'target', 'n_emitters', 'render_mode', 'device'})}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
@@ -204,6 +204,7 @@ class IceCarveEnv(gym.Env):
         self._target_name = name
         self._target_sum = float(self._maps.norm[0])
         cell_area = self._cell[0] * self._cell[1]
+        # The heat that melts the target's volume of the sped-up ice (its storage / G).
         self._heat_ref = self._heat_per_volume * self._target_sum * cell_area / self.cfg.thermal_factor
 
         self.sim.reset()
@@ -324,7 +325,7 @@ class IceCarveEnv(gym.Env):
             "iou": self._iou,
             "depth_error": self._depth_error,
             "melted_mass": float(self._melted),
-            "heat_injected": float(self._heat * self.cfg.thermal_factor),
+            "heat_injected": float(self._heat),
             "sim_time": float(self.sim.time),
             "reward_terms": dict(reward_terms),
             "unstable": bool(unstable),

@@ -1,11 +1,11 @@
-"""IceCarve-v0 batched: N carving tasks simulated as N worlds of one :class:`sim.Simulation`.
+"""IceCarve-v1 batched: N carving tasks simulated as N worlds of one :class:`sim.Simulation`.
 
 Every Warp launch of a step covers all N scenes at once (the worlds share the arrays; the neighbour search
 never pairs particles of different worlds), and one packed buffer comes back to the host per step. The
 task bookkeeping (targets, scores, rewards) is vectorised over the world axis. World ``i`` behaves exactly
-like a single ``IceCarve-v0`` env reset with seed ``seed + i`` and given the same actions (tested).
+like a single ``IceCarve-v1`` env reset with seed ``seed + i`` and given the same actions (tested).
 
-    envs = gym.make_vec("IceCarve-v0", num_envs=64, vectorization_mode="vector_entry_point", device="cuda:0")
+    envs = gym.make_vec("IceCarve-v1", num_envs=64, vectorization_mode="vector_entry_point", device="cuda:0")
     envs = IceCarveVectorEnv(64, preset="surface_flux", device="cuda:0")  # the same
 
 Autoreset: ``AutoresetMode.SAME_STEP``. When world i terminates or truncates, it is reset within the same
@@ -37,9 +37,9 @@ _TERMS = ("score_progress", "energy", "off_target")
 
 
 class IceCarveVectorEnv(VectorEnv):
-    """``num_envs`` IceCarve-v0 tasks in one batched simulation (see the module docstring).
+    """``num_envs`` IceCarve-v1 tasks in one batched simulation (see the module docstring).
 
-    Spaces: ``single_action_space`` / ``single_observation_space`` are those of one ``IceCarve-v0`` env;
+    Spaces: ``single_action_space`` / ``single_observation_space`` are those of one ``IceCarve-v1`` env;
     ``action_space`` / ``observation_space`` batch them over a leading axis of length ``num_envs``. Arguments
     are those of ``IceCarveEnv`` plus ``num_envs`` and ``max_episode_steps`` (the single env gets its time limit
     from registration; here the vector env truncates itself). ``target`` may also be a list of specs: each episode
@@ -58,11 +58,11 @@ class IceCarveVectorEnv(VectorEnv):
                                               or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}")
         if render_mode is not None:
-            raise ValueError("the vector env does not render; render one IceCarve-v0 env instead (render_mode=None)")
+            raise ValueError("the vector env does not render; render one IceCarve-v1 env instead (render_mode=None)")
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
         bad = set(task) - valid
         if bad:
-            raise ValueError(f"unknown IceCarve-v0 keyword(s) {sorted(bad)}; valid: "
+            raise ValueError(f"unknown IceCarve-v1 keyword(s) {sorted(bad)}; valid: "
                              f"{sorted(valid | {'preset', 'target', 'n_emitters', 'device', 'num_envs'})}")
         self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
         self.num_envs = int(num_envs)
@@ -270,7 +270,7 @@ class IceCarveVectorEnv(VectorEnv):
             "iou": self._iou.copy(),
             "depth_error": self._depth_error.copy(),
             "melted_mass": self._melted.copy(),
-            "heat_injected": self._heat * self.cfg.thermal_factor,
+            "heat_injected": self._heat.copy(),
             "sim_time": self.sim.world_time.copy(),
             "unstable": unstable.copy(),
             "target": self._target_name.copy(),

@@ -37,10 +37,16 @@ class EmitterConfig:
     Attributes:
         cone_angle: half-angle of the cone the emitter acts in [deg].
         reach: length of the cone along its axis [m].
-        outlet_speed: air speed the emitter relaxes air toward, along its axis [m/s].
+        outlet_speed: air speed the emitter relaxes air toward, along its axis [m/s]; with the nozzle radius and the
+            outlet's temperature it sets the nozzle's mass flow, which sets how fast the cone's SPH air is relaxed
+            (sim/emitters.py) and the surface-flux jet's heat transfer (sim/jet.py).
         max_temperature_rise: outlet temperature at full power minus ambient [K]; T_out = T_amb + power * this.
-        relaxation_time: time constant of the relaxation of air temperature and velocity toward the outlet values [s].
+        relaxation_time: time constant of the relaxation of the SPH air's velocity in the cone toward the outlet's
+            [s] (its temperature relaxes at the rate the nozzle's mass flow renews the cone's air; sim/emitters.py).
         nozzle_radius: radius of the cone's apex disc [m]; the cone starts as a disc, not a point.
+        standoff: nozzle-to-surface distance H [m] at which the surface-flux model evaluates the jet's heat
+            transfer (sim/jet.py: Martin's H/D dependence and the effectiveness of the jet's core); the
+            distance of the emitter above the surface it heats, e.g. the env's emitter height.
     """
 
     cone_angle: float = 15.0
@@ -49,6 +55,7 @@ class EmitterConfig:
     max_temperature_rise: float = 80.0
     relaxation_time: float = 0.005
     nozzle_radius: float = 0.006
+    standoff: float = 0.012
 
     def __post_init__(self) -> None:
         check_range("EmitterConfig.cone_angle", self.cone_angle, 0.5, 60.0)
@@ -57,6 +64,7 @@ class EmitterConfig:
         check_range("EmitterConfig.max_temperature_rise", self.max_temperature_rise, 0.0, 500.0)
         check_range("EmitterConfig.relaxation_time", self.relaxation_time, 1.0e-5, 10.0)
         check_range("EmitterConfig.nozzle_radius", self.nozzle_radius, 0.0, 0.5)
+        check_range("EmitterConfig.standoff", self.standoff, 1.0e-4, 1.0)
 
 
 @dataclass(frozen=True)
@@ -68,7 +76,12 @@ class SimConfig:
         support_factor: SPH support radius of the fluid kernels, h_F / dx (Eq 2-5).
         heat_support_factor: support radius of the heat kernel, h_H / dx (Eq 1); at most support_factor.
         cfl: safety factor applied to every stability limit (CFL, viscous, diffusion, force); (0, CFL_MAX].
-        thermal_factor: F >= 1 divides heat capacities and latent heat: thermal processes run F times faster.
+        thermal_factor: F >= 1 divides every medium's heat capacity and latent heat: all thermal processes run
+            F times faster (heat-only studies of one time scale).
+        ice_thermal_factor: G >= 1 divides the ice's latent heat and heat capacity alone (its storage: what
+            warming and melting it costs), on top of F: the ice melts G times faster for the heat it receives
+            while air, water and solids keep their heat capacities, so an emitter's air still carries its
+            physical heat (the env's speed-up; docs/physics.md, "Time scale").
         gravity: gravitational acceleration [m/s^2], +z up.
         ambient_temperature: temperature of the surroundings [C] (walls, Eq 8 reference, emitter base).
         fluid_dynamics: move water and air by SPH (Eq 2-8); False = heat transfer only, nothing moves.
@@ -84,7 +97,9 @@ class SimConfig:
             walls adiabatic (tank-wall particles never exchange heat by Eq 1, so nothing crosses them).
         artificial_viscosity: Monaghan alpha between fluid particles (stabilises weakly compressible SPH).
         surface_tension: cohesion coefficient gamma between water particles [m^4/(kg s^2)] [Akinci 2013].
-        jet_heat_transfer: surface-flux model: heat-transfer coefficient on the emitter axis [W/(m^2 K)].
+        jet_heat_scale: surface-flux model: factor on the jet's heat-transfer coefficient h(r), which comes from
+            the impinging-jet correlations of sim/jet.py for the emitter's speed, nozzle and standoff (1 = the
+            correlations; the enthalpy cap still holds at any factor).
         ambient_heat_transfer: surface-flux model: coefficient toward ambient on exposed ice [W/(m^2 K)].
         periodic: tank axes (x, y, z) that wrap around instead of having walls.
         max_neighbors: capacity of the per-particle neighbour list; overflow stops the step with an error.
@@ -116,6 +131,7 @@ class SimConfig:
     heat_support_factor: float = 2.0
     cfl: float = 0.4
     thermal_factor: float = 1.0
+    ice_thermal_factor: float = 1.0
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     ambient_temperature: float = 20.0
     fluid_dynamics: bool = True
@@ -130,7 +146,7 @@ class SimConfig:
     wall_heat_transfer: float = 25.0
     artificial_viscosity: float = 0.05
     surface_tension: float = 0.05  # sigma = 4 rho0^2 gamma h^2 J ~ 0.015 N/m at spacing 0.005 (sim/fluid.py)
-    jet_heat_transfer: float = 25.0  # = SPH air at 2.5 mm in tests/test_air.py's emitter scene (400 melted 16x more)
+    jet_heat_scale: float = 1.0
     ambient_heat_transfer: float = 10.0
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
@@ -147,6 +163,7 @@ class SimConfig:
         if not (0.0 < self.cfl <= CFL_MAX):
             raise ValueError(f"cfl must be in (0, {CFL_MAX}] for a stable explicit step, got {self.cfl!r}")
         check_range("thermal_factor", self.thermal_factor, 1.0, 1.0e4)
+        check_range("ice_thermal_factor", self.ice_thermal_factor, 1.0, 1.0e4)
         if len(self.gravity) != 3 or not all(math.isfinite(g) for g in self.gravity):
             raise ValueError(f"gravity must be 3 finite numbers [m/s^2], got {self.gravity!r}")
         check_range("ambient_temperature", self.ambient_temperature, -100.0, self.buoyancy_t_max - 1.0)
@@ -158,7 +175,7 @@ class SimConfig:
         check_range("wall_heat_transfer", self.wall_heat_transfer, 0.0, 1.0e5)
         check_range("artificial_viscosity", self.artificial_viscosity, 0.0, 1.0)
         check_range("surface_tension", self.surface_tension, 0.0, 100.0)
-        check_range("jet_heat_transfer", self.jet_heat_transfer, 0.0, 1.0e6)
+        check_range("jet_heat_scale", self.jet_heat_scale, 0.0, 100.0)
         check_range("ambient_heat_transfer", self.ambient_heat_transfer, 0.0, 1.0e5)
         if len(self.periodic) != 3:
             raise ValueError(f"periodic must be 3 booleans (x, y, z), got {self.periodic!r}")

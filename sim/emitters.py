@@ -5,14 +5,26 @@ theta, length ``reach``. Its outlet temperature is T_out = T_amb + power * max_t
 
 * SPH air: air particles inside the cone relax their enthalpy toward that of air at T_out and their
   velocity toward outlet_speed * d, with weight 1 - exp(-dt / tau) per substep (unconditionally
-  stable). The enthalpy change is the heat the emitter injects; it is added to the ledger.
+  stable). The enthalpy change is the heat the emitter injects; it is added to the ledger. tau is the time the
+  nozzle's physical mass flow takes to renew the cone's air, tau = C_cone / (m_dot c_p) with C_cone the heat
+  capacity of the air in the cone this substep (:func:`emitter_cone_capacity`) and m_dot c_p from the nozzle
+  (sim/jet.py enthalpy_rate), and air below the outlet's temperature takes at least its share of the nozzle's
+  enthalpy flux m_dot c_p (T_out - T_amb): the cone takes up what the nozzle puts into room air whatever its
+  particle count, until its air reaches T_out. The cone is at least one spacing wide, so a nozzle narrower than
+  the spacing still meets air particles: under-resolved, its heat is spread over a wider jet but kept.
 * Surface flux (ours, not the paper's; docs/design.md): no air particles. An exposed ice particle with
   outward normal n and surface area A receives
-      Q = A [h_amb (T_amb - T) + h_jet w(s, rho) max(0, n . u) (T_out - T)]        [W]
-  where u points from the particle to the nozzle, s is the distance along the axis, rho the distance
-  from it, and the footprint w = exp(-(rho / R(s))^2) / (1 + (s / reach)^2) with R(s) = r_n + s tan(theta).
-  A and n come from the colour-field gradient g = sum_j V_j grad W over condensed neighbours:
-  n = -g/|g| and A = V |g| / kappa, kappa calibrated on a flat lattice so that areas sum to the face area.
+      Q = A h_amb (T_amb - T) + A max(0, -n . d) q_jet(rho)                        [W]
+      q_jet(rho) = h(rho) [T_amb - T + eta(rho) D(rho) (T_out - T_amb)]             [W/m^2]
+  from every emitter of axis d whose nozzle it lies in front of (0 < s <= reach along the axis) at distance
+  rho <= r_max from the axis: the impinging round jet of sim/jet.py (Sibulkin's stagnation point, Martin's
+  1977 profile, the jet's effectiveness eta and its depletion D as the wall jet gives up its heat), with the
+  emitter's outlet speed, nozzle radius and standoff. The correlations give the flux per area of a plate
+  normal to the jet; max(0, -n . d) A is the element's area projected on that plate, so a carved surface gets
+  the jet's heat where its flow arrives (a groove's floor, not its vertical walls), and the heat over any
+  surface below the nozzle is the plate's. A and n come from the colour-field gradient g = sum_j V_j grad W
+  over condensed neighbours: n = -g/|g| and A = V |g| / kappa, kappa calibrated on a flat lattice so that areas
+  sum to the face area.
 """
 
 from __future__ import annotations
@@ -22,6 +34,7 @@ import math
 import numpy as np
 import warp as wp
 
+from . import jet as jet_mod
 from .heat import finish_heat, lattice_conductivity, pair_conductivity, pair_heat_flow_from, pair_heat_geometry
 from .kernels import MODULE_OPTIONS, cubic_grad
 from .neighbors import min_image
@@ -42,12 +55,110 @@ def cone_coordinates(x: wp.vec3, p: wp.vec3, d: wp.vec3):
 
 
 @wp.func
-def jet_footprint(s: float, rho: float, reach: float, nozzle_radius: float, tan_angle: float):
-    """Surface-flux footprint w(s, rho) in [0, 1]: Gaussian across the cone, decaying along it."""
-    if s <= 0.0:
+def jet_heat_transfer_coefficient(r: float, jet_a: wp.vec4, jet_b: wp.vec4):
+    """h(r) [W/(m^2 K)] of an impinging round jet at distance r [m] from its axis (sim/jet.py JetConstants):
+    jet_a = (D, r_match, h0, h_match), jet_b = (p, C, b, r_max).
+
+        h = h_match + (h0 - h_match) (1 - (r/r_match)^2)^p               r < r_match (Sibulkin's axis to Martin)
+          = C x (1 + 2 b x - 1.1 b x^2) / (2 (1 + b x)^2),  x = D / r    r >= r_match (Martin 1977, local)
+    """
+    r_match = jet_a[1]
+    if r < r_match:
+        xi = r / r_match
+        return jet_a[3] + (jet_a[2] - jet_a[3]) * wp.pow(wp.max(1.0 - xi * xi, 0.0), jet_b[0])
+    x = jet_a[0] / r
+    b = jet_b[2]
+    return jet_b[1] * x * (1.0 + 2.0 * b * x - 1.1 * b * x * x) / (2.0 * (1.0 + b * x) * (1.0 + b * x))
+
+
+@wp.func
+def jet_effectiveness(r: float, jet_c: wp.vec3):
+    """eta(r) = eta0 (1 + (r / r_e)^4)^(-n/4) [-] (sim/jet.py effectiveness): jet_c = (eta0, r_e, n)."""
+    q = r / jet_c[1]
+    return jet_c[0] * wp.pow(1.0 + q * q * q * q, -0.25 * jet_c[2])
+
+
+@wp.func
+def jet_depletion(r: float, r_max: float, table: wp.array[float]):
+    """D(r) [-] (sim/jet.py JetConstants.depletion), linear in the table of D at n equal steps over [0, r_max]."""
+    n = table.shape[0]
+    u = wp.clamp(r / r_max, 0.0, 1.0) * float(n - 1)
+    k = wp.min(int(u), n - 2)
+    f = u - float(k)
+    return table[k] * (1.0 - f) + table[k + 1] * f
+
+
+@wp.func
+def jet_heat_flux(r: float, t: float, t_out: float, t_amb: float, jet_a: wp.vec4, jet_b: wp.vec4, jet_c: wp.vec3,
+                  table: wp.array[float]):
+    """q(r) = h(r) [T_amb - T + eta(r) D(r) (T_out - T_amb)] [W/m^2] into a plate normal to the jet at temperature
+    t [C], 0 beyond r_max (sim/jet.py reference_heat_flux, which tests/test_jet.py compares)."""
+    r_max = jet_b[3]
+    if r > r_max:
         return 0.0
-    radius = nozzle_radius + s * tan_angle
-    return wp.exp(-(rho * rho) / (radius * radius)) / (1.0 + (s / reach) * (s / reach))
+    h = jet_heat_transfer_coefficient(r, jet_a, jet_b)
+    return h * (t_amb - t + jet_effectiveness(r, jet_c) * jet_depletion(r, r_max, table) * (t_out - t_amb))
+
+
+def nozzle_flow(cfg) -> float:
+    """m_dot c_p [W/K] of ``cfg.emitter``'s nozzle (sim/jet.py enthalpy_rate at the full-power outlet), 0 when it
+    blows nothing: the rate at which its flow renews the SPH air of its cone."""
+    e = cfg.emitter
+    if e.outlet_speed <= 0.0 or e.nozzle_radius <= 0.0:
+        return 0.0
+    return jet_mod.enthalpy_rate(e.outlet_speed, e.nozzle_radius, cfg.ambient_temperature + e.max_temperature_rise,
+                                 cfg.ambient_temperature)
+
+
+def jet_kernel_constants(cfg, device) -> tuple[wp.vec4, wp.vec4, wp.vec3, wp.array]:
+    """(jet_a, jet_b, jet_c, depletion table) of :func:`jet_heat_flux` for ``cfg.emitter`` (sim/jet.py
+    surface_jet_constants, with ``cfg.jet_heat_scale``); an emitter that blows nothing gets h = 0."""
+    c = jet_mod.surface_jet_constants(cfg.emitter, cfg.ambient_temperature, cfg.jet_heat_scale)
+    if c is None:
+        return wp.vec4(1.0, 1.0, 0.0, 0.0), wp.vec4(1.0, 0.0, 0.0, 0.0), wp.vec3(0.0, 1.0, 1.0), \
+            wp.array(np.ones(2, dtype=np.float32), dtype=wp.float32, device=device)
+    return (wp.vec4(c.diameter, c.r_match, c.h0, c.h_match), wp.vec4(c.blend_exponent, c.martin_coefficient,
+            c.martin_b, c.r_max), wp.vec3(c.eta0, c.eta_radius, c.eta_exponent),
+            wp.array(c.depletion_table(), dtype=wp.float32, device=device))
+
+
+@wp.func
+def in_emitter_cone(sc: wp.vec2, reach: float, nozzle_radius: float, tan_angle: float, min_radius: float):
+    """Whether cone coordinates (s, rho) lie in an emitter's cone: 0 <= s <= reach, rho <= max(r_n + s tan(theta),
+    min_radius) [the cone at least min_radius wide]."""
+    return sc[0] >= 0.0 and sc[0] <= reach and sc[1] <= wp.max(nozzle_radius + sc[0] * tan_angle, min_radius)
+
+
+@wp.kernel
+def emitter_cone_capacity(
+    # Model:
+    n_emitters: int,
+    reach: float,
+    nozzle_radius: float,
+    tan_angle: float,
+    min_radius: float,
+    world: wp.array[wp.int32],
+    c_lo: wp.array[float],
+    # Control:
+    emitter_position: wp.array[wp.vec3],
+    emitter_direction: wp.array[wp.vec3],
+    # State in:
+    x: wp.array[wp.vec3],
+    medium: wp.array[wp.int32],
+    active: wp.array[wp.int32],
+    # Out (zeroed before the launch):
+    capacity: wp.array[float],
+):
+    """C_cone [J/K] of every emitter (world-major): the summed heat capacity of the air particles in its cone."""
+    i = wp.tid()
+    if active[i] == 0 or medium[i] != AIR:
+        return
+    w = world[i]
+    for k in range(n_emitters):
+        e = w * n_emitters + k
+        if in_emitter_cone(cone_coordinates(x[i], emitter_position[e], emitter_direction[e]), reach, nozzle_radius,
+                           tan_angle, min_radius):
+            wp.atomic_add(capacity, e, c_lo[i])
 
 
 @wp.kernel
@@ -57,10 +168,14 @@ def emit_into_air(
     reach: float,
     nozzle_radius: float,
     tan_angle: float,
+    min_radius: float,
     outlet_speed: float,
     dt_max: float,
     t_amb: float,
-    relax: float,
+    flow: float,
+    dt: float,
+    relax_v: float,
+    capacity: wp.array[float],
     world: wp.array[wp.int32],
     c_lo: wp.array[float],
     c_hi: wp.array[float],
@@ -78,7 +193,12 @@ def emit_into_air(
     v: wp.array[wp.vec3],
     heat_log: wp.array2d[wp.float64],
 ):
-    """Sec 7: relax temperature and velocity of air inside each emitter's cone toward the outlet values."""
+    """Sec 7: relax temperature and velocity of air inside each emitter's cone toward the outlet values, with
+    weight 1 - exp(-dt m_dot c_p / C_cone) (``flow`` = m_dot c_p [W/K], ``capacity`` = C_cone [J/K] from
+    :func:`emitter_cone_capacity` this substep), the renewal of the cone's air by the nozzle's flow; its velocity
+    with weight ``relax_v`` = 1 - exp(-dt / relaxation_time). Air below the
+    outlet's temperature takes at least its share c_i / C_cone of the nozzle's enthalpy flux m_dot c_p (T_out -
+    T_amb) (the nozzle heats room air to T_out whatever the SPH jet carries off), capped at T_out."""
     i = wp.tid()
     if active[i] == 0 or medium[i] != AIR:
         return
@@ -87,15 +207,19 @@ def emit_into_air(
         e = w * n_emitters + k
         d = emitter_direction[e]
         sc = cone_coordinates(x[i], emitter_position[e], d)
-        s = sc[0]
-        if s < 0.0 or s > reach or sc[1] > nozzle_radius + s * tan_angle:
+        if not in_emitter_cone(sc, reach, nozzle_radius, tan_angle, min_radius):
             continue
+        cap = wp.max(capacity[e], 1.0e-30)
+        relax = 1.0 - wp.exp(-dt * flow / cap)
         t_out = t_amb + emitter_power[e] * dt_max
         e_target = temperature_to_enthalpy(t_out, c_lo[i], c_hi[i], latent[i], 1)
-        de = relax * (e_target - enthalpy[i])
+        gap = e_target - enthalpy[i]
+        de = relax * gap
+        if gap > 0.0:  # the nozzle's enthalpy flux, shared by heat capacity, never past the outlet's temperature
+            de = wp.max(de, wp.min(dt * flow * (t_out - t_amb) * c_lo[i] / cap, gap))
         enthalpy[i] = enthalpy[i] + de
         heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(de)
-        v[i] = v[i] + (d * outlet_speed - v[i]) * relax
+        v[i] = v[i] + (d * outlet_speed - v[i]) * relax_v
 
 
 @wp.kernel
@@ -142,11 +266,12 @@ def surface_flux_heat(
     tank_hi: wp.vec3,
     n_emitters: int,
     reach: float,
-    nozzle_radius: float,
-    tan_angle: float,
+    jet_a: wp.vec4,
+    jet_b: wp.vec4,
+    jet_c: wp.vec3,
+    jet_table: wp.array[float],
     dt_max: float,
     t_amb: float,
-    h_jet: float,
     h_amb: float,
     kappa: float,
     h: float,
@@ -248,14 +373,15 @@ def surface_flux_heat(
     for k in range(n_emitters):
         e = w * n_emitters + k
         p = emitter_position[e]
-        sc = cone_coordinates(xi, p, emitter_direction[e])
-        fp = jet_footprint(sc[0], sc[1], reach, nozzle_radius, tan_angle)
-        if fp <= 0.0:
+        d = emitter_direction[e]
+        sc = cone_coordinates(xi, p, d)
+        if sc[0] <= 0.0 or sc[0] > reach:
             continue
-        u = wp.normalize(p - xi)
-        facing = wp.max(wp.dot(normal, u), 0.0)
+        facing = wp.max(-wp.dot(normal, d), 0.0)  # projected on the plate the correlations hold for
+        if facing <= 0.0:
+            continue
         t_out = t_amb + emitter_power[e] * dt_max
-        q_jet += h_jet * area * fp * facing * (t_out - ti)
+        q_jet += area * facing * jet_heat_flux(sc[1], ti, t_out, t_amb, jet_a, jet_b, jet_c, jet_table)
     enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
     heat_log[L_AMB, i] = heat_log[L_AMB, i] + wp.float64(q_amb * dt)
     heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(q_jet * dt)

@@ -9,6 +9,7 @@ read what this returns; nothing here imports either of them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -53,6 +54,22 @@ def check_n_worlds(n_worlds) -> int:
     if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or not 1 <= n_worlds <= 65536:
         raise ValueError(f"n_worlds must be an integer in [1, 65536], got {n_worlds!r}")
     return int(n_worlds)
+
+
+def effective_materials(cfg, mats: dict) -> dict:
+    """The media as the solver sees them: the ice's heat capacity and latent heat divided by
+    ``cfg.ice_thermal_factor`` G (its storage sped up; air, water and solids unchanged), the same table otherwise.
+
+    Everything that depends on heat capacities (per-particle constants, the diffusion and surface-flux step limits)
+    reads this table, so a scene built with G is the scene built with ice of capacity c_i / G and latent heat L / G
+    (which is what sim.scenes' ``ice_speedup`` override does by hand)."""
+    G = cfg.ice_thermal_factor
+    if G == 1.0:
+        return mats
+    ice = mats[Material.ICE]
+    out = dict(mats)
+    out[Material.ICE] = dataclasses.replace(ice, heat_capacity=ice.heat_capacity / G, latent_heat=ice.latent_heat / G)
+    return out
 
 
 def thermal_constants(cfg, mats, medium: np.ndarray, temp: np.ndarray):
@@ -116,7 +133,8 @@ def scene_limits(builder: SceneBuilder, host: dict, medium, temp, present, free_
 
     Flow speeds are bounded by free fall over the tank height (water, free ice) and the emitters' outlet (SPH
     air); a bound above MAX_MACH x a medium's speed of sound is refused, naming the stiffness that would do."""
-    cfg, mats = builder.config, builder.materials
+    cfg = builder.config
+    mats = effective_materials(cfg, builder.materials)
     has_free_ice = bool((free_body >= 0).any())
     moving = [m for m in present if m in (Material.WATER, Material.AIR)] if cfg.fluid_dynamics else []
     if has_free_ice:
@@ -191,7 +209,8 @@ def finalize(builder: SceneBuilder, device: str, n_worlds: int = 1) -> Finalized
         ValueError: if the configuration cannot be stable or the scene is invalid (names the parameter).
     """
     W = check_n_worlds(n_worlds)
-    cfg, mats = builder.config, builder.materials
+    cfg = builder.config
+    mats = effective_materials(cfg, builder.materials)
     host = builder.particles()
     n = len(host["x"])  # per world until the arrays are tiled below
     medium = host["medium"].astype(np.int32)

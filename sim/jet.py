@@ -21,9 +21,12 @@ The chain, evaluated at the film temperature T_f = (T_s + T_aw(0)) / 2:
    while the plate is inside the jet's core, falling as the wall jet entrains ambient air. With T_aw as the
    reference temperature h is that of an unheated jet [Goldstein, Sobolewski & Behbahani 1990; Hollworth &
    Wilson 1984], so q = h (T_aw - T_s).
-6. The cap: the part of the heat due to the jet being hot, integral of h (T_aw - T_amb) dA, cannot exceed the
-   excess enthalpy the jet carries, m_dot c_p (T_out - T_amb). If the correlations give more over the surface
-   r <= r_max, eta is scaled by the factor c <= 1 that makes them equal (:func:`enthalpy_cap_factor`).
+6. Depletion: the wall jet pays for the heat it gives the wall out of the excess enthalpy it carries,
+   m_dot c_p (T_out - T_amb), so beyond the axis its temperature at the wall falls faster than entrainment alone
+   would make it: eta D(r) with D(r) = exp(-G(r) / (m_dot c_p)), G(r) the disc integral of h eta out to r
+   (:meth:`JetConstants.depletion`). The jet's excess heat over any disc is then m_dot c_p (T_out - T_amb)
+   (1 - exp(-G / m_dot c_p)): never more than it carries, the correlations' values near the axis where G is
+   small, whatever disc the surface covers.
 
 The Warp kernel should evaluate h(r) and eta(r) per particle from host constants (:class:`JetConstants`); the
 closed form it needs is in :meth:`JetConstants.kernel_parameters` and :func:`reference_heat_flux` is its
@@ -31,7 +34,7 @@ pure-python reference.
 
 At the env's emitter at full power (T_out = 298 C into a -2 C room, ice at 0 C; tests/test_jet.py prints these):
 Re_D = 317, h0 = 63 W/(m^2 K), h_avg = 50 over r <= 2.5 D and 32 over r <= 5 D; the jet carries 8.0 W above
-ambient while the correlations would give 9.9 W over r <= 20 mm, so there the cap (0.80) binds.
+ambient while the undepleted correlations would give 9.9 W over r <= 20 mm; depleted they give 5.7 W there.
 """
 
 from __future__ import annotations
@@ -100,6 +103,8 @@ RE_LAMINAR = 2.0e3
 #: [Poreh, Tsuei & Cermak 1967: u_max ~ r^(-1.1), thickness ~ r^0.9].
 ETA_EXPONENT_LAMINAR = 0.75
 ETA_EXPONENT_TURBULENT = 0.8
+#: Entries of the depletion table the kernel interpolates linearly over 0 <= r <= r_max.
+DEPLETION_TABLE_SIZE = 64
 #: Exponent m of the smooth corner (1 + (r/r_e)^m)^(-n/m) between the core (eta = eta0) and the wall jet.
 ETA_CORNER = 4.0
 
@@ -382,24 +387,27 @@ def _effectiveness_parameters(h_over_d: float, re: float, core_over_d: float) ->
     return eta0, r_e, n
 
 
-def enthalpy_flux(u, radius, t_out, t_amb) -> float:
-    """Excess enthalpy flux of the jet over ambient, Q_jet = m_dot c_p (T_out - T_amb) [W].
-
-    m_dot = rho(T_out) u pi R^2 [kg/s] (the outlet's density, :func:`air_density`), c_p at the mean temperature
-    (T_out + T_amb) / 2 (:func:`air_heat_capacity`; the mean of the tabulated c_p over the interval differs by
-    < 0.3 % for 0-300 C). u > 0 m/s, radius R > 0 m, temperatures in C. This is all the heat the jet can give
-    above ambient: the upper bound of :func:`jet_heat_rate`'s jet part.
-    """
+def enthalpy_rate(u, radius, t_out, t_amb) -> float:
+    """m_dot c_p [W/K] of the jet: m_dot = rho(T_out) u pi R^2 [kg/s] (the outlet's density, :func:`air_density`),
+    c_p at the mean temperature (T_out + T_amb) / 2 (:func:`air_heat_capacity`; the mean of the tabulated c_p over
+    the interval differs by < 0.3 % for 0-300 C). u > 0 m/s, radius R > 0 m, temperatures in C."""
     u = _check_positive("u (outlet speed)", u, "m/s")
     radius = _check_positive("radius (nozzle radius)", radius, "m")
     t_out = _check_temperature("t_out", t_out)
     t_amb = _check_temperature("t_amb", t_amb)
-    m_dot = air_density(t_out) * u * math.pi * radius**2
-    return m_dot * air_heat_capacity(0.5 * (t_out + t_amb)) * (t_out - t_amb)
+    return float(air_density(t_out) * u * math.pi * radius**2 * air_heat_capacity(0.5 * (t_out + t_amb)))
+
+
+def enthalpy_flux(u, radius, t_out, t_amb) -> float:
+    """Excess enthalpy flux of the jet over ambient, Q_jet = m_dot c_p (T_out - T_amb) [W] (:func:`enthalpy_rate`).
+
+    This is all the heat the jet can give above ambient: the upper bound of :func:`jet_heat_rate`'s jet part.
+    """
+    return enthalpy_rate(u, radius, t_out, t_amb) * (_check_temperature("t_out", t_out) - t_amb)
 
 
 # ------------------------------------------------------------------------------------------------------
-# 6. The profile, its constants for the kernel, the total heat and the cap
+# 6. The profile, its constants for the kernel, the total heat and the depletion
 # ------------------------------------------------------------------------------------------------------
 
 
@@ -413,7 +421,8 @@ class JetConstants:
         h(r)   = h_match + (h0 - h_match) (1 - r^2/r_match^2)^p          r < r_match
                = martin_coefficient x (1 + 2 b x - 1.1 b x^2) / (2 (1 + b x)^2),  x = D / r,   r >= r_match
         eta(r) = eta0 (1 + (r/r_e)^4)^(-n/4)
-        q(r)   = h(r) [T_amb - T + cap eta(r) (T_out - T_amb)]  [W/m^2]    r <= r_max (0 beyond)
+        D(r)   = exp(-G(r) / (m_dot c_p)),  G(r) = integral_0^r h eta 2 pi r' dr'   (a table, :meth:`depletion_table`)
+        q(r)   = h(r) [T_amb - T + eta(r) D(r) (T_out - T_amb)]  [W/m^2]    r <= r_max (0 beyond)
 
     Attributes (the kernel's inputs first):
         diameter: D = 2R [m].
@@ -424,8 +433,7 @@ class JetConstants:
         martin_coefficient: (k / D) Pr^0.42 F1(Re) [W/(m^2 K)]: h_avg = this G, h_loc = this g.
         martin_b: b = 0.1 (H/D - 6) with H/D clipped to Martin's [2, 12] [-].
         eta0, eta_radius, eta_exponent: eta on the axis [-], r_e [m], n [-] of :func:`effectiveness`.
-        cap: factor <= 1 on eta so that the jet's excess heat over r <= r_max never exceeds its enthalpy flux [-].
-        r_max: radius of the surface the jet heats [m]; the cap holds for it.
+        r_max: radius of the surface the jet heats [m].
         outlet_speed, height, t_out, t_amb, t_surface, t_film: the inputs (t_out at full power) and the film
             temperature [C] of the properties.
         reynolds, prandtl, conductivity: Re_D, Pr, k [W/(m K)] at t_film.
@@ -444,7 +452,6 @@ class JetConstants:
     eta0: float
     eta_radius: float
     eta_exponent: float
-    cap: float
     r_max: float
     outlet_speed: float
     height: float
@@ -471,23 +478,53 @@ class JetConstants:
         h = np.where(r < self.r_match, inner, outer)
         return float(h) if h.ndim == 0 else h
 
-    def effectiveness(self, r, capped: bool = False):
-        """eta(r) [-] of :func:`effectiveness` for r [m] >= 0; ``capped`` multiplies it by :attr:`cap`."""
+    def effectiveness(self, r, depleted: bool = False):
+        """eta(r) [-] of :func:`effectiveness` for r [m] >= 0; ``depleted`` multiplies it by :meth:`depletion`."""
         r = _check_radius_array("r", r)
         eta = self.eta0 * (1.0 + (r / self.eta_radius) ** ETA_CORNER) ** (-self.eta_exponent / ETA_CORNER)
-        if capped:
-            eta = eta * self.cap
+        if depleted:
+            eta = eta * self.depletion(r)
         return float(eta) if np.ndim(eta) == 0 else eta
 
-    def adiabatic_wall_temperature(self, r, t_out: float | None = None, capped: bool = False):
+    def adiabatic_wall_temperature(self, r, t_out: float | None = None, depleted: bool = False):
         """T_aw(r) = T_amb + eta(r) (T_out - T_amb) [C]; t_out defaults to the full-power outlet temperature."""
         t_out = self.t_out if t_out is None else _check_temperature("t_out", t_out)
-        return self.t_amb + self.effectiveness(r, capped) * (t_out - self.t_amb)
+        return self.t_amb + self.effectiveness(r, depleted) * (t_out - self.t_amb)
 
-    def heat_flux(self, r, t, t_out: float | None = None, capped: bool = True):
-        """q(r) = h(r) (T_aw(r) - T) [W/m^2] into a surface at temperature t [C] (cap on eta by default)."""
+    def heat_flux(self, r, t, t_out: float | None = None, depleted: bool = True):
+        """q(r) = h(r) (T_aw(r) - T) [W/m^2] into a surface at temperature t [C] (the depleted T_aw by default)."""
         t = _check_temperature("t (surface temperature)", t)
-        return self.heat_transfer(r) * (self.adiabatic_wall_temperature(r, t_out, capped) - t)
+        return self.heat_transfer(r) * (self.adiabatic_wall_temperature(r, t_out, depleted) - t)
+
+    def depletion(self, r):
+        """D(r) = exp(-G(r) / (m_dot c_p)) [-] in (0, 1], G(r) the disc integral of h eta out to r [W/K].
+
+        Model (ours, from the energy balance of the wall jet over a surface at T_amb): the jet's excess enthalpy
+        flux E(r) still in the flow at radius r pays for the wall's heat, dE/dr = -2 pi r h (T_aw - T_amb), and
+        T_aw - T_amb is proportional to E at a given mass flow (the profile of the wall jet's temperature is
+        unchanged by a weak wall flux), T_aw - T_amb = eta (T_out - T_amb) E / E_0 with E_0 = m_dot c_p (T_out -
+        T_amb). So E = E_0 exp(-G / m_dot c_p): the correlations hold on the axis (D(0) = 1), and the heat the
+        wall takes over any disc, E_0 - E, stays below what the jet carries. T_out - T_amb cancels: D depends on
+        the flow alone and holds at every power.
+        """
+        r = _check_radius_array("r", r)
+        flat = np.atleast_1d(r).astype(float).ravel()
+        if flat.size <= 64:
+            g = np.array([self.conductance(v, with_eta=True) if v > 0.0 else 0.0 for v in flat])
+        else:  # many radii: exact G on 1,025 nodes, linear between them (D off by < 1e-5)
+            nodes = np.linspace(0.0, float(flat.max()), 1025)
+            g = np.interp(flat, nodes, [self.conductance(v, with_eta=True) if v > 0.0 else 0.0 for v in nodes])
+        out = np.exp(-g / self.enthalpy_rate_per_kelvin)
+        return float(out[0]) if np.ndim(r) == 0 else out.reshape(np.shape(r))
+
+    def depletion_table(self, n: int = 0) -> np.ndarray:
+        """D(r) at n equally spaced radii 0, r_max / (n - 1), ..., r_max (float32, for the kernel's linear
+        interpolation); n = DEPLETION_TABLE_SIZE by default. D is smooth and monotone: at 64 entries the
+        interpolation error is < 1e-3 (tests/test_jet.py)."""
+        n = DEPLETION_TABLE_SIZE if n == 0 else int(n)
+        if n < 2:
+            raise ValueError(f"n (table size) must be >= 2, got {n!r}")
+        return np.asarray(self.depletion(np.linspace(0.0, self.r_max, n)), dtype=np.float32)
 
     # Integrals over the disc -----------------------------------------------------------------------------
     def disc_integral(self, f, r_max: float) -> float:
@@ -526,7 +563,7 @@ class JetConstants:
         return dict(diameter=self.diameter, r_match=self.r_match, h0=self.h0, h_match=self.h_match,
                     blend_exponent=self.blend_exponent, martin_coefficient=self.martin_coefficient,
                     martin_b=self.martin_b, eta0=self.eta0, eta_radius=self.eta_radius,
-                    eta_exponent=self.eta_exponent, cap=self.cap, r_max=self.r_max)
+                    eta_exponent=self.eta_exponent, r_max=self.r_max)
 
 
 def local_profile_parameters(h0: float, martin_coefficient: float,
@@ -563,7 +600,7 @@ def jet_constants(u, radius, height, t_out, t_amb, r_max, t_surface: float = 0.0
 
     u: outlet speed [m/s] > 0; radius: nozzle radius R [m] > 0 (D = 2R); height: nozzle height H above the surface
     [m] > 0; t_out, t_amb: outlet (full power) and ambient temperatures [C]; r_max: radius of the heated surface
-    [m] > 0 (the cap holds over r <= r_max); t_surface: surface temperature of the film temperature [C] (0 C:
+    [m] > 0; t_surface: surface temperature of the film temperature [C] (0 C:
     melting ice); beta: a D / u (:func:`stagnation_velocity_gradient`).
 
     The properties are taken at T_f = (T_s + T_aw(0)) / 2 for the full-power outlet temperature. At lower power h
@@ -592,38 +629,35 @@ def jet_constants(u, radius, height, t_out, t_amb, r_max, t_surface: float = 0.0
     h0, h_m, h_avg, p = local_profile_parameters(h_sib, c_m, hd)
     eta0, r_e, n = _effectiveness_parameters(hd, re, THERMAL_CORE_OVER_DE * math.sqrt(density_ratio))
     hd_martin = min(max(hd, MARTIN_H_OVER_D_RANGE[0]), MARTIN_H_OVER_D_RANGE[1])
-    m_cp = float(air_density(t_out)) * u * math.pi * radius**2 * float(air_heat_capacity(0.5 * (t_out + t_amb)))
+    m_cp = enthalpy_rate(u, radius, t_out, t_amb)
     consts = JetConstants(
         diameter=d, r_match=MATCH_R_OVER_D * d, h0=h0, h_match=h_m, blend_exponent=p, martin_coefficient=c_m,
-        martin_b=0.1 * (hd_martin - 6.0), eta0=eta0, eta_radius=r_e * d, eta_exponent=n, cap=1.0, r_max=r_max,
+        martin_b=0.1 * (hd_martin - 6.0), eta0=eta0, eta_radius=r_e * d, eta_exponent=n, r_max=r_max,
         outlet_speed=u, height=height, t_out=t_out, t_amb=t_amb, t_surface=t_surface, t_film=float(t_film),
         reynolds=re, prandtl=pr, conductivity=k, h_stagnation=h_sib, h_avg_match=h_avg,
         enthalpy_rate_per_kelvin=m_cp)
-    return _replace_cap(consts, enthalpy_cap_factor(consts))
+    return consts
 
 
-def _replace_cap(c: JetConstants, cap: float) -> JetConstants:
-    return replace(c, cap=cap)
+def jet_excess_heat(consts: JetConstants, r_max: float | None = None, depleted: bool = True) -> float:
+    """The jet's heat into a surface at T_amb over the disc r <= r_max [W per K of T_out - T_amb]:
 
+        depleted:    m_dot c_p (1 - exp(-G(r_max) / m_dot c_p))        (:meth:`JetConstants.depletion`)
+        undepleted:  G(r_max) = integral_0^r_max h eta 2 pi r dr
 
-def enthalpy_cap_factor(consts: JetConstants, r_max: float | None = None) -> float:
-    """The factor c <= 1 on eta that keeps the jet's excess heat within its enthalpy flux [-]:
-
-        c = min(1, m_dot c_p / integral_0^r_max h(r) eta(r) 2 pi r dr)
-
-    Why a cap is physical: split q = h (T_aw - T_s) = h (T_aw - T_amb) + h (T_amb - T_s). The second part is the
-    convection an unheated jet would drive; the first is the heat the surface gets because the jet is hot. The
-    temperature excess over ambient obeys a linear equation whose only source is the outlet (the surface held at
-    T_amb, the surroundings at T_amb), so it is >= 0 everywhere and the outlet's excess enthalpy flux m_dot c_p
-    (T_out - T_amb) must pay for the heat it gives the wall plus what still leaves with the flow: the wall cannot
-    get more. The correlations know nothing of this balance (Martin's h ~ 1/r and eta ~ r^-n make the integral
-    grow without bound with r_max), so over a wide surface they overshoot; c scales the jet part down uniformly.
-    T_out - T_amb cancels, so c depends on the flow alone and holds at every power. With it, the total heat into
-    a surface at T_s >= T_amb never exceeds the enthalpy flux (:func:`jet_heat_rate`).
+    Why the depleted value is the physical one: split q = h (T_aw - T_s) = h (T_aw - T_amb) + h (T_amb - T_s). The
+    second part is the convection an unheated jet would drive; the first is the heat the surface gets because the
+    jet is hot. The temperature excess over ambient obeys a linear equation whose only source is the outlet (the
+    surface at T_amb, the surroundings at T_amb), so the outlet's excess enthalpy flux m_dot c_p (T_out - T_amb)
+    pays for the heat it gives the wall plus what still leaves with the flow: the wall cannot get more. The
+    correlations know nothing of this balance (Martin's h ~ 1/r and eta ~ r^-n make G grow without bound with
+    r_max); the depleted form never exceeds m_dot c_p.
     """
     r_max = consts.r_max if r_max is None else r_max
     g = consts.conductance(r_max, with_eta=True)
-    return min(1.0, consts.enthalpy_rate_per_kelvin / g) if g > 0.0 else 1.0
+    if not depleted:
+        return g
+    return consts.enthalpy_rate_per_kelvin * (1.0 - math.exp(-g / consts.enthalpy_rate_per_kelvin))
 
 
 def local_heat_transfer(r, u, radius, height, t_out, t_amb, t_surface: float = 0.0, beta: float = BETA_UNIFORM):
@@ -643,7 +677,7 @@ def local_heat_transfer(r, u, radius, height, t_out, t_amb, t_surface: float = 0
 
 
 def adiabatic_wall_temperature(r, u, radius, height, t_out, t_amb, t_surface: float = 0.0):
-    """T_aw(r) = T_amb + eta(r, H/D) (T_out - T_amb) [C] under a heated round jet (uncapped), at radii r [m] >= 0.
+    """T_aw(r) = T_amb + eta(r, H/D) (T_out - T_amb) [C] over an adiabatic plate (no depletion), at radii r [m] >= 0.
 
     eta from :func:`effectiveness` (Re and the density ratio from the inputs as in :func:`jet_constants`); the
     temperature an adiabatic plate would take, and the reference temperature with which h is that of an unheated
@@ -653,22 +687,20 @@ def adiabatic_wall_temperature(r, u, radius, height, t_out, t_amb, t_surface: fl
                          t_surface=t_surface).adiabatic_wall_temperature(r)
 
 
-def jet_heat_rate(u, radius, height, t_out, t_amb, r_max, t_surface: float = 0.0, capped: bool = True,
+def jet_heat_rate(u, radius, height, t_out, t_amb, r_max, t_surface: float = 0.0, depleted: bool = True,
                   beta: float = BETA_UNIFORM) -> float:
     """Total heat into a flat surface at T_s from the jet over the disc r <= r_max [W]:
 
-        Q = integral_0^r_max h(r) (T_amb + c eta(r) (T_out - T_amb) - T_s) 2 pi r dr
+        Q = integral_0^r_max h(r) (T_amb + eta(r) D(r) (T_out - T_amb) - T_s) 2 pi r dr
+          = G_h (T_amb - T_s) + :func:`jet_excess_heat` (T_out - T_amb)
 
-    with c = :func:`enthalpy_cap_factor` when ``capped`` (1 otherwise). Its jet part (the term with eta) is at most
-    the enthalpy flux m_dot c_p (T_out - T_amb) when capped, so Q <= that flux whenever T_s >= T_amb (a surface
-    colder than the room also gains h (T_amb - T_s) from ambient air that the jet drives over it, which the jet's
-    enthalpy does not bound). Inputs as :func:`jet_constants`.
+    with the depletion D (:meth:`JetConstants.depletion`; D = 1 when not ``depleted``). Its jet part is below the
+    enthalpy flux m_dot c_p (T_out - T_amb) when depleted, so Q stays below that flux whenever T_s >= T_amb (a
+    surface colder than the room also gains h (T_amb - T_s) from ambient air that the jet drives over it, which the
+    jet's enthalpy does not bound). Inputs as :func:`jet_constants`.
     """
     c = jet_constants(u, radius, height, t_out, t_amb, r_max, t_surface, beta)
-    cap = c.cap if capped else 1.0
-    g_h = c.conductance(r_max)
-    g_eta = c.conductance(r_max, with_eta=True)
-    return g_h * (c.t_amb - c.t_surface) + cap * g_eta * (c.t_out - c.t_amb)
+    return c.conductance(r_max) * (c.t_amb - c.t_surface) + jet_excess_heat(c, r_max, depleted) * (c.t_out - c.t_amb)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -678,18 +710,17 @@ def jet_heat_rate(u, radius, height, t_out, t_amb, r_max, t_surface: float = 0.0
 
 def reference_heat_flux(r: float, t: float, t_out: float, t_amb: float, diameter: float, r_match: float, h0: float,
                         h_match: float, blend_exponent: float, martin_coefficient: float, martin_b: float, eta0: float,
-                        eta_radius: float, eta_exponent: float, cap: float, r_max: float) -> float:
+                        eta_radius: float, eta_exponent: float, r_max: float, depletion: float) -> float:
     """Jet heat flux q [W/m^2] into a surface element at distance r [m] from the axis and temperature t [C]:
 
         h   = h_match + (h0 - h_match) (1 - (r/r_match)^2)^p                        r < r_match
             = C x (1 + 2 b x - 1.1 b x^2) / (2 (1 + b x)^2),   x = diameter / r    r >= r_match
         eta = eta0 (1 + (r/eta_radius)^4)^(-n/4)
-        q   = h (T_amb - t + cap eta (t_out - T_amb)),  0 beyond r_max
+        q   = h (T_amb - t + eta D (t_out - T_amb)),  0 beyond r_max
 
     Scalar math only (pow, a branch, no loops), so a Warp @wp.func can mirror it line for line; the parameters are
-    :meth:`JetConstants.kernel_parameters`, t_out the emitter's outlet at its power (T_amb + power dT_max). The
-    kernel multiplies q by the particle's exposed area A, as today, and may keep its facing factor max(0, n . u)
-    for faces turned away from the nozzle.
+    :meth:`JetConstants.kernel_parameters`, t_out the emitter's outlet at its power (T_amb + power dT_max),
+    ``depletion`` D(r) (:meth:`JetConstants.depletion`; the kernel interpolates it from :meth:`depletion_table`).
     """
     if r > r_max:
         return 0.0
@@ -702,4 +733,27 @@ def reference_heat_flux(r: float, t: float, t_out: float, t_amb: float, diameter
             2.0 * (1.0 + martin_b * x) * (1.0 + martin_b * x))
     q4 = (r / eta_radius) ** 4
     eta = eta0 * math.pow(1.0 + q4, -eta_exponent / 4.0)
-    return h * (t_amb - t + cap * eta * (t_out - t_amb))
+    return h * (t_amb - t + depletion * eta * (t_out - t_amb))
+
+
+def surface_jet_constants(emitter, t_amb: float, scale: float = 1.0, t_surface: float = 0.0) -> JetConstants | None:
+    """The jet constants of the surface-flux model for an ``EmitterConfig`` in a room at ``t_amb`` [C], or None when
+    the emitter blows nothing (outlet_speed or nozzle_radius 0).
+
+    The jet is the emitter's: outlet speed, nozzle radius R, standoff H, outlet at full power T_amb +
+    max_temperature_rise, over ice at ``t_surface`` (0 C, melting). It heats the surface out to r_max = 7.5 D, the
+    upper end of Martin's r/D range (beyond it the correlation says nothing; the ambient coefficient remains), with
+    its depletion (:meth:`JetConstants.depletion`). ``scale`` (SimConfig.jet_heat_scale, >= 0) multiplies h(r)
+    everywhere, and the depletion follows the scaled profile, so the jet never gives more than it carries.
+    """
+    if emitter.outlet_speed <= 0.0 or emitter.nozzle_radius <= 0.0:
+        return None
+    scale = float(scale)
+    if not math.isfinite(scale) or scale < 0.0:
+        raise ValueError(f"scale (jet_heat_scale) must be a finite number >= 0, got {scale!r}")
+    t_out = t_amb + emitter.max_temperature_rise
+    r_max = MARTIN_R_OVER_D_RANGE[1] * 2.0 * emitter.nozzle_radius
+    c = jet_constants(emitter.outlet_speed, emitter.nozzle_radius, emitter.standoff, t_out, t_amb, r_max, t_surface)
+    if scale != 1.0:
+        c = replace(c, h0=c.h0 * scale, h_match=c.h_match * scale, martin_coefficient=c.martin_coefficient * scale)
+    return c

@@ -56,6 +56,11 @@ class Solver:
             if cfg.air_model == "surface_flux" else 1.0
         #: heat-only surface-flux scenes run heat and surface flux in one kernel (emitters.surface_flux_heat)
         self.fused_surface_flux = cfg.air_model == "surface_flux" and not cfg.fluid_dynamics
+        #: the jet's constants (jet_a, jet_b, jet_c, depletion table) of emitters.jet_heat_flux (surface flux only)
+        self.jet = em.jet_kernel_constants(cfg, dev) if cfg.air_model == "surface_flux" else None
+        #: SPH air: each emitter's air heat capacity in its cone this substep [J/K], and the nozzle's m_dot c_p [W/K]
+        self.cone_capacity = wp.zeros(max(1, model.n_emitters * model.n_worlds), dtype=float, device=dev)
+        self.nozzle_flow = em.nozzle_flow(cfg)
         # Nothing in a heat-only scene moves and its list is never rebuilt, so the geometry of each listed pair
         # (Eq 1's factors, the kernel gradient of the colour field) is computed once here and read by every
         # substep's pass: the same values from the same functions, so results are bit for bit those computed per
@@ -135,15 +140,21 @@ class Solver:
                   outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=self.device)
 
     def emit_into_air(self, state: State, control: Control, dt: float) -> None:
-        """Sec 7: relax the air inside each emitter's cone toward the outlet's velocity and temperature."""
+        """Sec 7: relax the air inside each emitter's cone toward the outlet's velocity and temperature, at the rate
+        at which the nozzle's mass flow renews the cone's air (sim/emitters.py)."""
         cfg, m, s, e = self.config, self.model, state, self.config.emitter
+        cone = [m.n_emitters, e.reach, e.nozzle_radius, math.tan(math.radians(e.cone_angle)), cfg.spacing]
+        self.cone_capacity.zero_()
+        wp.launch(em.emitter_cone_capacity, m.n_particles,
+                  inputs=[*cone, m.particle_world, m.particle_heat_capacity_lo, control.emitter_position,
+                          control.emitter_direction, s.particle_x, s.particle_medium, s.particle_active],
+                  outputs=[self.cone_capacity], device=self.device)
         wp.launch(em.emit_into_air, m.n_particles,
-                  inputs=[m.n_emitters, e.reach, e.nozzle_radius, math.tan(math.radians(e.cone_angle)),
-                          e.outlet_speed, e.max_temperature_rise, cfg.ambient_temperature,
-                          1.0 - math.exp(-dt / e.relaxation_time), m.particle_world, m.particle_heat_capacity_lo,
-                          m.particle_heat_capacity_hi, m.particle_latent, control.emitter_position,
-                          control.emitter_direction, control.emitter_power, s.particle_x, s.particle_medium,
-                          s.particle_active],
+                  inputs=[*cone, e.outlet_speed, e.max_temperature_rise, cfg.ambient_temperature, self.nozzle_flow,
+                          dt, 1.0 - math.exp(-dt / e.relaxation_time), self.cone_capacity, m.particle_world,
+                          m.particle_heat_capacity_lo, m.particle_heat_capacity_hi, m.particle_latent,
+                          control.emitter_position, control.emitter_direction, control.emitter_power, s.particle_x,
+                          s.particle_medium, s.particle_active],
                   outputs=[s.particle_enthalpy, s.particle_v, s.particle_heat_log], device=self.device)
 
     def surface_flux_pass(self, state: State, control: Control, dt: float, conduct: bool) -> None:
@@ -154,11 +165,10 @@ class Solver:
                   inputs=[m.particle_mass, self.phase_constants, m.mat_conductivity, m.particle_body, m.particle_world,
                           m.particle_fixed, m.particle_fixed_enthalpy, int(conduct), self.heat_form,
                           cfg.heat_support_radius, cfg.support_radius, cfg.wall_heat_transfer, self.tank_lo,
-                          self.tank_hi, m.n_emitters, e.reach, e.nozzle_radius, math.tan(math.radians(e.cone_angle)),
-                          e.max_temperature_rise, cfg.ambient_temperature, cfg.jet_heat_transfer,
-                          cfg.ambient_heat_transfer, self.kappa, cfg.support_radius, dt, g.length, g.periodic,
-                          g.count, g.index, int(self.static_geometry), self.pair_heat, self.pair_grad,
-                          control.emitter_position, control.emitter_direction, control.emitter_power,
+                          self.tank_hi, m.n_emitters, e.reach, *self.jet, e.max_temperature_rise,
+                          cfg.ambient_temperature, cfg.ambient_heat_transfer, self.kappa, cfg.support_radius, dt,
+                          g.length, g.periodic, g.count, g.index, int(self.static_geometry), self.pair_heat,
+                          self.pair_grad, control.emitter_position, control.emitter_direction, control.emitter_power,
                           s.particle_x, s.particle_temperature, s.particle_medium, s.particle_active,
                           s.particle_volume, s.particle_ice_fraction],
                   outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=self.device)

@@ -7,7 +7,7 @@ dt = cfl * min(dt_cfl, dt_visc, dt_diff, dt_force) with
                                                        particles that integrate their temperature (not held)
     dt_force = sqrt(h / a_max)                         external accelerations (gravity, Eq 8)
     dt_wall  = 2 h rho_c_min / (n_faces U F)           explicit Newton cooling at the tank walls (Sec 7)
-    dt_surf  = 2 dx rho_c_ice / (6 (h_jet + h_amb) F)  explicit surface-flux heating (surface_flux model)
+    dt_surf  = 2 dx rho_c_ice / (6 (h_0 + h_amb) F)    explicit surface-flux heating (surface_flux model)
 Each limit is divided by the same factor ``cfl`` in (0, CFL_MAX]; 0.5 is the largest value that the
 test suite shows stable for every limit.
 """
@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 from .config import SimConfig
+from .jet import surface_jet_constants
 from .materials import Material, MaterialProps
 
 #: The weakly compressible model needs the flow well below the numerical speed of sound.
@@ -98,14 +99,16 @@ def wall_cooling_rate(cfg: SimConfig, materials: dict[Material, MaterialProps], 
 def surface_flux_rate(cfg: SimConfig, materials: dict[Material, MaterialProps], present: list[Material]) -> float:
     """Largest relaxation rate [1/s] of an exposed particle's temperature under the surface-flux model (Sec 7).
 
-    An ice or water particle takes (h_jet + h_amb) A (T_target - T) through its exposed area A, at most the six
-    faces of its cell, A / V <= 6 / dx, into rho c V / F: rate <= 6 (h_jet + h_amb) F / (dx rho c). Like the
+    An ice or water particle takes (h + h_amb) A (T_target - T) through its exposed area A, at most the six
+    faces of its cell, A / V <= 6 / dx, into rho c V / F, with the jet's h at most its axis value h_0
+    (sim/jet.py; the profile falls off the axis): rate <= 6 (h_0 + h_amb) F / (dx rho c). Like the
     wall cooling it is explicit; without a limit an ice block at h_amb = 1e5, F = 1e4 and 5 cm spacing in a
     -20 C room took up 1.4 MJ from the room and melted, the relaxation overshooting every substep.
     """
     if cfg.air_model != "surface_flux":
         return 0.0
-    coeff = cfg.jet_heat_transfer + cfg.ambient_heat_transfer
+    jet_consts = surface_jet_constants(cfg.emitter, cfg.ambient_temperature, cfg.jet_heat_scale)
+    coeff = (0.0 if jet_consts is None else jet_consts.h0) + cfg.ambient_heat_transfer
     rho_c = min((materials[m].volumetric_heat_capacity for m in present if m in (Material.ICE, Material.WATER)),
                 default=math.inf)
     return 6.0 * coeff * cfg.thermal_factor / (cfg.spacing * rho_c)

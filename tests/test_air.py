@@ -112,17 +112,20 @@ def test_still_ambient_air_stays_still(device):
 # A 4 x 4 x 6 cm tank; one 3 x 3 x 1.5 cm ice block on the floor (in front of the emitter) and one 3 x 3 x 1 cm
 # block hanging from the ceiling (behind it); the emitter sits 2 cm above the lower block, 1.5 cm below the
 # upper one, off-centre in x and y, pointing down. Ambient air and ice are at 0 C, so every joule that melts
-# ice came from the emitter; F = 100 makes the melting visible within 0.5 s.
+# ice came from the emitter; the ice sped up 100 times (ice_thermal_factor; the air keeps its heat capacity) makes
+# the melting visible within 0.5 s.
 EMIT_TANK = ((0.0, 0.0, 0.0), (0.04, 0.04, 0.06))
 FRONT_BOX = ((0.005, 0.005, 0.0), (0.035, 0.035, 0.015))
 BACK_BOX = ((0.005, 0.005, 0.05), (0.035, 0.035, 0.06))
 NOZZLE = (0.012, 0.015, 0.035)
 EMIT_TIME = 0.5  #: simulated time [s]
-EMIT_F = 100.0  #: thermal factor of the emitter scenes
+EMIT_F = 100.0  #: the ice's speed-up G of the emitter scenes
 
 
-def _emitter_scene(device, preset: str):
-    cfg = sim.SimConfig.preset(preset, spacing=DX, thermal_factor=EMIT_F, ambient_temperature=0.0)
+def _emitter_scene(device, preset: str, **overrides):
+    emitter = sim.EmitterConfig(standoff=NOZZLE[2] - FRONT_BOX[1][2])
+    cfg = sim.SimConfig.preset(preset, spacing=DX, thermal_factor=1.0, ice_thermal_factor=EMIT_F,
+                               ambient_temperature=0.0, emitter=emitter, **overrides)
     b = sim.SceneBuilder(cfg, tank=EMIT_TANK)
     front = b.add_box("ice", *FRONT_BOX, temperature=0.0)
     back = b.add_box("ice", *BACK_BOX, temperature=0.0)
@@ -168,6 +171,7 @@ def sph_emitter_run(device) -> dict:
         "n_ahead": int(ahead.sum()), "n_behind": int(behind.sum()),
         "melted_front": _melted(s, front), "melted_back": _melted(s, back),
         "centroid": _depth_centroid(s.depth_map(0)), "outlet_speed": cfg.outlet_speed,
+        "emitter_w": s.energy_ledger()["heat_emitter"] / s.time,
         "t_outlet": cfg.max_temperature_rise,
     }
 
@@ -176,9 +180,9 @@ def test_emitter_heats_and_pushes_air_along_its_axis(sph_emitter_run):
     """The emitter heats the air ahead of its nozzle and drives it along its axis; air behind it stays cool.
 
     Bounds: ahead, the temperature rise exceeds 25 % of the outlet rise and the axial speed 30 % of the outlet
-    speed; behind, the rise is below 10 % of the rise ahead. Measured: ahead 44 C and 0.93 m/s along the axis
-    (outlet 80 C, 1.5 m/s); behind 2.3 C, and 0.13 m/s toward the nozzle (it draws air in from behind, as a hair
-    dryer does).
+    speed; behind, the rise is below half the rise ahead. Measured: ahead 46 C and 0.84 m/s along the axis (outlet
+    80 C, 1.5 m/s); behind 19 C, and 0.15 m/s toward the nozzle (it draws air in from behind, as a hair dryer does).
+    Behind warms because the closed tank does: its 0.1 J/K of air (the physical heat capacity) takes ~12 W.
     """
     r = sph_emitter_run
     print(f"\nemitter air: ahead {r['t_ahead']:.1f} C, {r['axial_ahead']:.3f} m/s along the axis (n={r['n_ahead']}); "
@@ -187,13 +191,13 @@ def test_emitter_heats_and_pushes_air_along_its_axis(sph_emitter_run):
     assert r["n_ahead"] >= 5 and r["n_behind"] >= 5, msg
     assert r["t_ahead"] > 0.25 * r["t_outlet"], msg
     assert r["axial_ahead"] > 0.3 * r["outlet_speed"], msg
-    assert r["t_behind"] < 0.1 * r["t_ahead"], msg
+    assert r["t_behind"] < 0.5 * r["t_ahead"], msg
 
 
 def test_emitter_melts_ice_in_front_not_behind(sph_emitter_run):
     """The ice in front of the emitter melts; the block behind it, though nearer the nozzle, melts < 5 % as much.
 
-    Measured: 0.33 particles' worth of ice melted in front, 0.002 behind.
+    Measured: 1.68 particles' worth of ice melted in front, 0.023 behind (the closed tank's air warms).
     """
     r = sph_emitter_run
     print(f"\nmelted ice: front {r['melted_front']:.4f}, behind {r['melted_back']:.4f} particles")
@@ -202,15 +206,35 @@ def test_emitter_melts_ice_in_front_not_behind(sph_emitter_run):
     assert r["melted_back"] < 0.05 * r["melted_front"], msg
 
 
+def test_convection_lowers_the_jets_melt_through_eq7_not_buoyancy(device, sph_emitter_run):
+    """Under the jet, natural convection's buoyancy (Eq 8) barely matters (Richardson number g beta dT L / u^2 ~ 0.02):
+    Eq 8 alone (theta = 0) melts within 10 % of SPH air without convection. What lowers the convection levels' melt
+    is Eq 7, the hot air's lower rest density: the same nozzle puts less heat into its cone's expanded air (whose
+    particles reach the outlet's temperature sooner) and the ice takes up less of it. Measured at 5 mm: melted 1.68
+    particles without convection, 1.67 with Eq 8 alone, 0.76 with Eq 7-8; emitter heat 12.4 / 12.3 / 8.9 W."""
+    melted, heat = {}, {}
+    for name, extra in (("eq8", dict(convection_theta=0.0)), ("eq7-8", {})):
+        s, front, _ = _emitter_scene(device, "sph_air_convection", **extra)
+        s.step(EMIT_TIME)
+        melted[name], heat[name] = _melted(s, front), s.energy_ledger()["heat_emitter"] / s.time
+    ref = sph_emitter_run
+    print(f"\nmelted front: no convection {ref['melted_front']:.3f}, Eq 8 alone {melted['eq8']:.3f}, Eq 7-8 "
+          f"{melted['eq7-8']:.3f} particles; emitter heat {ref['emitter_w']:.2f} / {heat['eq8']:.2f} / "
+          f"{heat['eq7-8']:.2f} W")
+    assert melted["eq8"] == pytest.approx(ref["melted_front"], rel=0.1)
+    assert melted["eq7-8"] < 0.6 * ref["melted_front"]
+    assert heat["eq7-8"] < 0.85 * ref["emitter_w"]  # the emitter's own heat falls with the expansion
+
+
 def test_surface_flux_melts_the_same_spot_as_sph_air(device, sph_emitter_run):
     """The surface-flux model (no air particles) carves the same spot as SPH air does, and about as much ice.
 
-    The carved-depth-map centroids of the two runs lie within half a spacing of each other, and both lie nearer
-    the nozzle axis than half the axis's distance from the block centre. Measured: centroids (14.6, 16.5) mm with
-    SPH air and (15.2, 16.9) mm with the surface flux, 0.7 mm apart; nozzle axis at (12, 15) mm, block centre
-    (20, 20) mm. The melted amounts agree within a factor 2 because jet_heat_transfer (25 W/m^2/K) was calibrated
-    on this scene against SPH air at 2.5 mm spacing (ratio 1.00 there); at this test's 5 mm the surface flux melts
-    1.22x what SPH air does (0.40 vs 0.33 particles). The former default, 400 W/m^2/K, melted 19x more.
+    The carved-depth-map centroids of the two runs lie within half a spacing of each other, both displaced from the
+    block centre toward the nozzle axis. Measured: centroids (17.7, 18.6) mm with SPH air and (18.0, 18.7) mm with
+    the surface flux, 0.4 mm apart; nozzle axis at (12, 15) mm, block centre (20, 20) mm (the 12 mm nozzle's jet
+    heats the whole 3 cm block). The melted amounts agree within a factor 2 with nothing fitted: the surface flux
+    takes the jet's heat from the correlations (sim/jet.py), SPH air from its own flow at physical heat capacity;
+    measured 2.69 vs 1.68 particles (SPH air gives 0.62 of the correlations' heat at this 5 mm spacing).
     """
     s, front, back = _emitter_scene(device, "surface_flux")
     s.step(EMIT_TIME)
@@ -224,7 +248,7 @@ def test_surface_flux_melts_the_same_spot_as_sph_air(device, sph_emitter_run):
     msg = f"centroids sph {c_sph}, surface flux {c_sf}, axis {axis}, centre {centre}"
     assert np.linalg.norm(c_sf - c_sph) < 0.5 * DX, msg
     for c in (c_sph, c_sf):
-        assert np.linalg.norm(c - axis) < 0.5 * np.linalg.norm(centre - axis), msg
+        assert np.dot(c - centre, axis - centre) > 0.0, msg
     assert _melted(s, back) == 0.0, "surface flux heated the block behind the emitter"
     assert 0.5 < melted_sf / melted_sph < 2.0, f"melted front: sph {melted_sph:.3f}, surface flux {melted_sf:.3f}"
 

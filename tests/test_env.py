@@ -1,10 +1,10 @@
-"""IceCarve-v0: the Gymnasium contract, reproducibility, errors, reward terms and the carving mechanics."""
+"""IceCarve-v1: the Gymnasium contract, reproducibility, errors, reward terms and the carving mechanics."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-import icecarve_env  # noqa: F401  (registers IceCarve-v0)
+import icecarve_env  # noqa: F401  (registers IceCarve-v1)
 from icecarve_env.env import IceCarveEnv
 
 #: A small task for the SPH presets so that a CPU runs a few steps in seconds (same step for all of them).
@@ -13,12 +13,12 @@ SMALL_SPH = dict(block_size=(0.03, 0.03, 0.01), step_duration=0.005, target_min_
 
 def _make(device, **kw):
     kw.setdefault("target", "L")
-    return gym.make("IceCarve-v0", device=device, **kw)
+    return gym.make("IceCarve-v1", device=device, **kw)
 
 
 def test_registered_without_import(device):
-    """gym.make("icecarve_env:IceCarve-v0") imports the package itself and builds the env."""
-    env = gym.make("icecarve_env:IceCarve-v0", device=device, target="O")
+    """gym.make("icecarve_env:IceCarve-v1") imports the package itself and builds the env."""
+    env = gym.make("icecarve_env:IceCarve-v1", device=device, target="O")
     assert env.spec.max_episode_steps == icecarve_env.DEFAULT_MAX_EPISODE_STEPS
     env.close()
 
@@ -95,40 +95,45 @@ def test_bad_actions_raise(device, action, match):
 def test_bad_keywords_raise(device):
     """Unknown presets, targets and keywords raise ValueError listing the valid ones."""
     with pytest.raises(ValueError, match="surface_flux"):
-        gym.make("IceCarve-v0", preset="ultra", device=device)
+        gym.make("IceCarve-v1", preset="ultra", device=device)
     with pytest.raises(ValueError, match="circle"):
-        gym.make("IceCarve-v0", target="hexagram", device=device)
+        gym.make("IceCarve-v1", target="hexagram", device=device)
     with pytest.raises(ValueError, match="block_size"):
-        gym.make("IceCarve-v0", blok_size=(0.1, 0.1, 0.02), device=device)
+        gym.make("IceCarve-v1", blok_size=(0.1, 0.1, 0.02), device=device)
     with pytest.raises(ValueError, match="map_resolution"):
-        gym.make("IceCarve-v0", map_resolution=500, device=device)
+        gym.make("IceCarve-v1", map_resolution=500, device=device)
     with pytest.raises(ValueError, match="render_mode"):
         IceCarveEnv(render_mode="human", device=device)
     env = _make(device)
     with pytest.raises(ValueError, match="target"):
         env.reset(seed=0, options={"taget": "A"})
-    with pytest.raises(ValueError, match="jet_heat_transfer applies to the surface_flux preset only"):
-        gym.make("IceCarve-v0", preset="sph_air", jet_heat_transfer=5.0, device=device)
-    with pytest.raises(ValueError, match="jet_heat_transfer"):
-        gym.make("IceCarve-v0", jet_heat_transfer=-1.0, device=device)
+    with pytest.raises(ValueError, match="jet_heat_scale applies to the surface_flux preset only"):
+        gym.make("IceCarve-v1", preset="sph_air", jet_heat_scale=0.5, device=device)
+    with pytest.raises(ValueError, match="jet_heat_scale"):
+        gym.make("IceCarve-v1", jet_heat_scale=-1.0, device=device)
     with pytest.raises(ValueError, match="free_ice needs a preset with fluid dynamics"):
-        gym.make("IceCarve-v0", free_ice=True, device=device)
+        gym.make("IceCarve-v1", free_ice=True, device=device)
     with pytest.raises(ValueError, match="free_ice must be True or False"):
-        gym.make("IceCarve-v0", preset="sph_air", free_ice=1, device=device)
+        gym.make("IceCarve-v1", preset="sph_air", free_ice=1, device=device)
 
 
-def test_jet_heat_transfer_sets_the_surface_flux_coefficient(device):
-    """The calibrated coefficient reaches the simulator; the jet heat scales about with h (measured 6.2x for
-    25 / 5.1 = 4.9x: the exposed area and the surface temperature also change as the ice melts)."""
-    melted = {}
-    for h in (None, 5.1):
-        env = gym.make("IceCarve-v0", target="square", device=device, jet_heat_transfer=h)
+def test_jet_heat_scale_scales_the_surface_flux_heat(device):
+    """jet_heat_scale reaches the simulator, and the first step's jet heat into the (still flat, melting) block
+    scales with it as the depleted correlation's does: m_dot c_p (1 - D(r_max)) for the scaled h."""
+    from sim import jet
+
+    heat, expect = {}, {}
+    for scale in (None, 0.25):
+        env = gym.make("IceCarve-v1", target="square", device=device, jet_heat_scale=scale)
         env.reset(seed=0)
-        assert env.unwrapped.sim.config.jet_heat_transfer == (25.0 if h is None else 5.1)
-        for _ in range(8):
-            info = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))[-1]
-        melted[h] = info["heat_injected"]
-    assert 3.5 < melted[None] / melted[5.1] < 8.0, melted
+        cfg = env.unwrapped.sim.config
+        assert cfg.jet_heat_scale == (1.0 if scale is None else scale)
+        heat[scale] = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))[-1]["heat_injected"]
+        expect[scale] = jet.jet_excess_heat(jet.surface_jet_constants(cfg.emitter, cfg.ambient_temperature,
+                                                                      cfg.jet_heat_scale))
+    ratio, model = heat[None] / heat[0.25], expect[None] / expect[0.25]
+    assert ratio == pytest.approx(model, rel=0.1), (heat, expect)
+    assert model < 4.0  # depletion: a quarter of h gives more than a quarter of the heat
 
 
 def test_reward_terms_add_up_and_info_keys(device):
@@ -166,7 +171,8 @@ def _hold(env, xy, steps, power=1.0):
 
 
 def test_heater_on_target_raises_score_and_off_target_lowers_it(device):
-    """A heater held over the target's stroke raises the score; one held off the target lowers it."""
+    """A heater held over the target's stroke raises the score (3 steps: the axis carves ~1 mm a step of the 3 mm
+    target depth, so longer holds overshoot there); one held off the target lowers it."""
     from scipy.ndimage import distance_transform_edt
 
     env = _make(device, target="ring")
@@ -176,7 +182,7 @@ def test_heater_on_target_raises_score_and_off_target_lowers_it(device):
     on = ((ix + 0.5) / mask.shape[1], (iy + 0.5) / mask.shape[0])
     _hold(env, on, 0)
     score_before = env.unwrapped._score
-    info_on = _hold(env, on, 6)
+    info_on = _hold(env, on, 3)
     assert info_on["score"] > score_before + 0.005, info_on["score"]
     assert info_on["reward_terms"]["score_progress"] > 0
     # Carve on target, then heat the ring's empty centre: the score falls and the off-target term bites.
@@ -259,11 +265,12 @@ def test_default_footprint_is_narrower_than_the_glyph_strokes(device):
     strokes = [stroke_width_cells(make_target(c, u.cfg.resolution, min_stroke=u._min_stroke_cells)[0])
                for c in LETTERS if c.isupper()]
     assert carved.max() > 0.5 * u.cfg.target_depth
+    print(f"\nfootprint {footprint:.2f} cells at half depth after 8 steps, thinnest stroke {min(strokes):.2f} cells")
     assert footprint < min(strokes), (footprint, min(strokes))
 
 
 def test_snapshot_restore_continues_the_episode(device, tmp_path):
-    """IceCarve-v0 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
+    """IceCarve-v1 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
     original: observations, rewards, score and its step count (the TimeLimit wrapper keeps its own)."""
     env = _make(device, max_episode_steps=8)
     env.reset(seed=2)

@@ -26,18 +26,18 @@ import sim
 GOLDEN_WARP = "1.20.1"
 
 GOLDEN = {
-    "batched_paper": "343b2fbefa11c344",
-    "batched_surface_flux": "ed063b78c79e52cf",
-    "env_sph_air": "ca6115f05205d632",
-    "env_surface_flux": "316d7fa72feccee2",
+    "batched_paper": "e851d42839b8baea",
+    "batched_surface_flux": "c92b458e36fd3841",
+    "env_sph_air": "4cc75ea7df6d14ca",
+    "env_surface_flux": "0eea0f34d0255afa",
     "free_ice": "68970f48cc279705",
     "held_solid": "e533a4b3831ad626",
-    "paper": "67868777656578c1",
-    "reference": "3c03d25af4bb9035",
-    "reordered_paper": "abd8ff30d1b802d5",
-    "sph_air": "21da147f035094f9",
-    "sph_air_convection": "dd4993921b8ad050",
-    "surface_flux": "da712f9f7f95a63d",
+    "paper": "b4b3823eeddb5742",
+    "reference": "bd95612e441c74a4",
+    "reordered_paper": "e4b88e1dfacc39a5",
+    "sph_air": "e570e7ec9ad5cc22",
+    "sph_air_convection": "dfb5a3656b24ca8f",
+    "surface_flux": "0a334ccfddf5060a",
 }
 
 
@@ -145,9 +145,9 @@ def _env_digest(device, preset: str) -> str:
     """sha256 of an env episode's observations and rewards under a fixed seed and action sequence."""
     import gymnasium as gym
 
-    import icecarve_env  # noqa: F401 - registers IceCarve-v0
+    import icecarve_env  # noqa: F401 - registers IceCarve-v1
 
-    env = gym.make("IceCarve-v0", preset=preset, device=device, max_episode_steps=4, block_size=(0.04, 0.04, 0.01),
+    env = gym.make("IceCarve-v1", preset=preset, device=device, max_episode_steps=4, block_size=(0.04, 0.04, 0.01),
                    target="random_letter", target_min_stroke=0.008)
     obs, _ = env.reset(seed=3)
     rng = np.random.default_rng(7)

@@ -1,7 +1,8 @@
-"""The impinging-jet heat model of sim/jet.py: correlations, the radial profile, effectiveness and the enthalpy cap.
+"""The impinging-jet heat model of sim/jet.py: correlations, the radial profile, effectiveness and the depletion,
+their Warp twins in sim/emitters.py, and the surface-flux level's heat into a flat block against them.
 
-Host-side numpy only (no Warp kernels). Numbers at the env's emitter (R = 3 mm, u = 1.5 m/s, H = 12 mm, outlet
-298 C into a -2 C room over melting ice) are printed; run with ``pytest -s`` to see them.
+Numbers at the env's emitter (R = 1.5 mm, u = 1.5 m/s, H = 12 mm, outlet 298 C into a -2 C room over melting ice)
+are printed; run with ``pytest -s`` to see them.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from sim import jet
 
 # The env's emitter (icecarve_env/config.py: nozzle_radius, emitter_height, max_temperature_rise, ambient) and
 # EmitterConfig's outlet speed.
-U, R, H = 1.5, 0.003, 0.012
+U, R, H = 1.5, 0.0015, 0.012
 T_AMB, T_OUT, T_S = -2.0, 298.0, 0.0
 R_BLOCK = 0.02  #: radius of the heated area the issue quotes [m]
 
@@ -76,14 +77,17 @@ def test_profile_integrates_back_to_martin_average(jet_args):
 
 
 def test_stagnation_value_at_env_emitter_is_in_the_expected_band(env_jet):
-    """h0 of the env's emitter (Sibulkin with beta = 0.86, film ~150 C) lies in 60-85 W/(m^2 K)."""
+    """h0 of a 3 mm nozzle (the issue's estimate: ~70 W/(m^2 K) at Re 200-700) lies in 60-85 W/(m^2 K), and the env's
+    1.5 mm nozzle has sqrt(2) times that (laminar stagnation: h0 ~ sqrt(u / (D nu))), within 2 %."""
     c = env_jet
     print(f"env emitter: Re_D {c.reynolds:.0f} (film {c.t_film:.1f} C), Pr {c.prandtl:.3f}, h0 {c.h0:.1f} "
           f"W/(m^2 K) (Sibulkin {c.h_stagnation:.1f}), h_avg(2.5 D) {c.average_heat_transfer(2.5 * c.diameter):.1f}, "
           f"h_avg(5 D) {c.average_heat_transfer(5 * c.diameter):.1f}, blend p {c.blend_exponent:.3f}")
-    assert 200.0 <= c.reynolds <= 700.0
+    wide = jet.jet_constants(U, 2 * R, H, T_OUT, T_AMB, r_max=R_BLOCK, t_surface=T_S)
+    assert 200.0 <= wide.reynolds <= 700.0
+    assert 60.0 <= wide.h0 <= 85.0, wide.h0
     assert c.h0 == c.h_stagnation  # laminar: the axis value is Sibulkin's, not raised
-    assert 60.0 <= c.h0 <= 85.0, c.h0
+    assert c.h0 / wide.h0 == pytest.approx(math.sqrt(2.0), rel=0.02)
 
 
 @pytest.fixture(scope="module")
@@ -150,14 +154,15 @@ def test_effectiveness_is_one_near_the_nozzle_and_falls_with_height_and_radius()
     print("eta(r/D = 0, 1, 2.5, 5) at H/D = 2, Re 500:", jet.effectiveness(np.array([0.0, 1.0, 2.5, 5.0]), 2.0, 500.0))
 
 
-def test_total_heat_is_capped_by_the_enthalpy_flux(env_jet):
-    """Capped, the jet's heat into a surface at T_s >= T_amb stays within m_dot c_p (T_out - T_amb); uncapped not."""
+def test_depleted_heat_stays_within_the_enthalpy_flux(env_jet):
+    """Depleted, the jet's heat into a surface at T_s >= T_amb stays below m_dot c_p (T_out - T_amb) over any disc;
+    the undepleted correlations overshoot over the block. D(0) = 1 and D falls monotonically."""
     q_jet = jet.enthalpy_flux(U, R, T_OUT, T_AMB)
     q_block = jet.jet_heat_rate(U, R, H, T_OUT, T_AMB, R_BLOCK, T_S)
-    q_free = jet.jet_heat_rate(U, R, H, T_OUT, T_AMB, R_BLOCK, T_S, capped=False)
+    q_free = jet.jet_heat_rate(U, R, H, T_OUT, T_AMB, R_BLOCK, T_S, depleted=False)
     print(f"env emitter at full power: enthalpy flux {q_jet:.3f} W, heat over r <= {R_BLOCK * 1e3:.0f} mm: "
-          f"{q_block:.3f} W capped (cap {env_jet.cap:.3f}), {q_free:.3f} W uncapped")
-    assert q_free > q_jet  # the correlations alone overshoot over the block: the cap is needed
+          f"{q_block:.3f} W depleted, {q_free:.3f} W undepleted")
+    assert q_free > q_jet > q_block  # the correlations alone overshoot over the block
     for args in JETS:
         u, radius, height, t_out, t_amb = args
         q_max = jet.enthalpy_flux(u, radius, t_out, t_amb)
@@ -165,12 +170,21 @@ def test_total_heat_is_capped_by_the_enthalpy_flux(env_jet):
             for t_s in (t_amb, t_amb + 2.0):
                 q = jet.jet_heat_rate(u, radius, height, t_out, t_amb, r_max, t_s)
                 assert q <= q_max * (1 + 1e-9) + 1e-12, (args, r_max, t_s, q, q_max)
-            c = jet.jet_constants(u, radius, height, t_out, t_amb, r_max)
-            excess = c.cap * c.conductance(r_max, with_eta=True)  # [W/K]
-            assert excess <= c.enthalpy_rate_per_kelvin * (1 + 1e-9)
-            assert 0.0 < c.cap <= 1.0
-            if c.cap < 1.0:  # a binding cap makes the jet part exactly its enthalpy flux
-                assert excess == pytest.approx(c.enthalpy_rate_per_kelvin, rel=1e-9)
+        c = jet.jet_constants(u, radius, height, t_out, t_amb, 0.2)
+        d = c.depletion(np.linspace(0.0, 0.2, 41))
+        assert d[0] == 1.0 and np.all(np.diff(d) < 0.0) and d[-1] > 0.0
+
+
+def test_depletion_is_the_wall_jets_energy_balance(env_jet):
+    """The heat the depleted jet gives a disc at T_amb, integral of h eta D 2 pi r dr, equals the closed form
+    m_dot c_p (1 - D(r_max)) that follows from dE/dr = -2 pi r h eta (E / E_0) (T_out - T_amb)."""
+    c = env_jet
+    for r_max in (0.003, 0.01, R_BLOCK):
+        num, _ = quad(lambda r: c.heat_transfer(r) * c.effectiveness(r, depleted=True) * 2 * math.pi * r, 0.0,
+                      r_max, points=[c.r_match] if c.r_match < r_max else None, limit=200, epsrel=1e-10)
+        closed = jet.jet_excess_heat(c, r_max)
+        assert num == pytest.approx(closed, rel=1e-6)
+        assert closed == pytest.approx(c.enthalpy_rate_per_kelvin * (1.0 - c.depletion(r_max)), rel=1e-12)
 
 
 def test_module_quadrature_of_h_eta_matches_scipy(env_jet):
@@ -183,14 +197,67 @@ def test_module_quadrature_of_h_eta_matches_scipy(env_jet):
 
 
 def test_reference_kernel_form_matches_the_vectorised_model(env_jet):
-    """reference_heat_flux (the Warp closed form) equals the numpy h (T_aw - T) with the cap, and is 0 beyond r_max."""
+    """reference_heat_flux (the Warp closed form) equals the numpy h (T_aw - T) with the depletion, and is 0 beyond
+    r_max."""
     c = env_jet
     params = c.kernel_parameters()
     for r in np.concatenate([np.linspace(0.0, R_BLOCK, 97), [c.r_match, R_BLOCK * 1.01]]):
         for t, t_out in ((0.0, T_OUT), (-2.0, 150.0), (0.0, T_AMB)):
-            q = jet.reference_heat_flux(float(r), t, t_out, c.t_amb, **params)
+            q = jet.reference_heat_flux(float(r), t, t_out, c.t_amb, depletion=c.depletion(float(r)), **params)
             expect = 0.0 if r > R_BLOCK else c.heat_flux(r, t, t_out)
             assert q == pytest.approx(expect, rel=1e-12, abs=1e-12)
+
+
+def test_warp_jet_heat_flux_matches_the_host_model(device):
+    """sim/emitters.py jet_heat_flux (the kernel's h, eta and interpolated D) against JetConstants.heat_flux in
+    float64: within 2e-3 of the axis flux everywhere out to r_max, 0 beyond."""
+    import warp as wp
+
+    import sim
+    from sim import emitters
+
+    cfg = sim.SimConfig.preset("surface_flux", ambient_temperature=T_AMB, emitter=sim.EmitterConfig(
+        nozzle_radius=R, standoff=H, max_temperature_rise=T_OUT - T_AMB))
+    c = jet.surface_jet_constants(cfg.emitter, T_AMB)
+    ja, jb, jc, table = emitters.jet_kernel_constants(cfg, device)
+
+    @wp.kernel
+    def flux(r: wp.array[float], t: float, t_out: float, t_amb: float, ja: wp.vec4, jb: wp.vec4, jc: wp.vec3,
+             table: wp.array[float], out: wp.array[float]):
+        i = wp.tid()
+        out[i] = emitters.jet_heat_flux(r[i], t, t_out, t_amb, ja, jb, jc, table)
+
+    r = np.concatenate([np.linspace(0.0, c.r_max, 301), [c.r_max * 1.01]])
+    out = wp.zeros(len(r), dtype=float, device=device)
+    for t, t_out in ((0.0, T_OUT), (-2.0, 150.0)):
+        wp.launch(flux, len(r), inputs=[wp.array(r, dtype=float, device=device), t, t_out, T_AMB, ja, jb, jc,
+                                        table, out], device=device)
+        expect = np.where(r > c.r_max, 0.0, c.heat_flux(np.minimum(r, c.r_max), t, t_out))
+        scale = abs(float(c.heat_flux(0.0, t, t_out)))
+        assert np.abs(out.numpy() - expect).max() <= 2e-3 * scale
+
+
+def test_surface_flux_level_delivers_the_correlations_heat(device):
+    """A flat block of melting ice under a still emitter at the surface-flux level takes the heat the correlations
+    give the disc r <= r_max, m_dot c_p (1 - D(r_max)) (T_out - T_amb), within 3 % at 2.5 mm spacing (the
+    particles' areas sample the profile on the lattice; the room is at 0 C, so only the jet's excess heats)."""
+    import sim
+
+    rise = 300.0
+    emitter = sim.EmitterConfig(nozzle_radius=R, standoff=H, max_temperature_rise=rise, reach=0.03)
+    cfg = sim.SimConfig.preset("surface_flux", spacing=0.0025, ambient_temperature=0.0, ambient_heat_transfer=0.0,
+                               wall_heat_transfer=0.0, thermal_factor=1.0, ice_thermal_factor=1.0, emitter=emitter)
+    c = jet.surface_jet_constants(emitter, 0.0)
+    side = 2.0 * c.r_max + 0.01
+    b = sim.SceneBuilder(cfg, ((0.0, 0.0, 0.0), (side, side, 0.03)))
+    b.add_box("ice", (0.0, 0.0, 0.0), (side, side, 0.005), temperature=0.0)
+    b.add_emitter((side / 2, side / 2, 0.005 + H), power=1.0)
+    s = b.build(device)
+    s.step(0.05)
+    got = s.energy_ledger()["heat_emitter"] / s.time
+    expect = jet.jet_excess_heat(c) * rise
+    print(f"surface-flux level under a still emitter: {got:.4f} W into the ice, correlations {expect:.4f} W")
+    assert got == pytest.approx(expect, rel=0.03)
 
 
 def test_air_properties_match_incropera_table():

@@ -121,29 +121,6 @@ def test_contact_damping_sets_how_far_a_dropped_block_bounces(device):
     assert rebound[4.0] < 0.05
 
 
-def test_ice_floats_in_water(device):
-    """A block dropped into water of the same density class floats instead of sinking to the floor (3 ice layers).
-
-    Archimedes puts 917 / 1000 of it under the water line; measured 0.96 from the top water particle (0.89 before
-    water wetted ice), the meniscus pull and the water line's definition included: tests/test_floating.py checks
-    the draft against Archimedes.
-    """
-    b = sim.SceneBuilder(_cfg(), ((0, 0, 0), (0.048, 0.048, 0.064)))
-    b.add_box("water", (0, 0, 0), (0.048, 0.048, 0.032), temperature=0.5)
-    b.add_box("ice", (0.016, 0.016, 0.028), (0.032, 0.032, 0.044), temperature=-0.5, anchored=False)
-    s = b.build(device)
-    s.step(0.6)
-    x, m = s.positions(), s.media()
-    ice, water = x[m == int(sim.Material.ICE)], x[m == int(sim.Material.WATER)]
-    far = np.linalg.norm(water[:, :2] - ice[:, :2].mean(0), axis=1) > 0.014  # the free surface away from the ice
-    line = water[far, 2].max() + 0.5 * DX
-    bottom, top = ice[:, 2].min() - 0.5 * DX, ice[:, 2].max() + 0.5 * DX
-    frac = (line - bottom) / (top - bottom)
-    assert 0.8 <= frac <= 1.0, frac
-    assert bottom > 4 * DX  # held up by the water, not by the floor
-    assert np.linalg.norm(s.rigid_body_states()["velocity"][0]) < 0.01
-
-
 def test_collision_conserves_momentum_and_angular_momentum(device):
     """Two cubes meet off-centre in zero gravity: they do not pass through each other, and their total linear
     and angular momentum (about the origin, orbital plus spin) are those before the collision."""

@@ -184,7 +184,7 @@ def test_sec53_heat_source_cuts_a_free_bar_in_two(device):
     """Sec 5.3: a jet aimed at the middle of a free ice bar melts it through; the bar becomes two rigid bodies, one
     made of the particles that started left of the jet, the other of those right of it.
 
-    Measured (0.6 s in one step, seed 0): pieces of 22 and 22 particles of the bar's 56.
+    Measured (0.6 s in one step, seed 0): pieces of 18 and 16 particles of the bar's 56.
     """
     r = _run("split", 0, 0.6, device)
     print(f"\nSec 5.3 split: {r['n_bodies']} bodies of {r['pieces']} particles, {r['melted_g']:.2f} g melted")

@@ -77,7 +77,8 @@ def test_wall_cooling_limit_counts_the_faces_a_particle_can_touch(device):
 
 
 def test_surface_flux_transfer_bounds_the_step_and_keeps_the_maximum_principle(device):
-    """The surface-flux model's ambient transfer is explicit too: dt <= cfl * 2 dx rho c / (6 (h_jet + h_amb) F).
+    """The surface-flux model's ambient transfer is explicit too: dt <= cfl * 2 dx rho c / (6 (h_0 + h_amb) F), h_0 the
+    jet's axis value (sim/jet.py).
     Ice at -5 C in a -20 C room at h_amb = 1e5, F = 1e4, 5 cm spacing must cool toward -20 C and no further;
     without the limit the relaxation overshot every substep, took up 1.4 MJ from the cold room and melted."""
     cfg = sim.SimConfig.preset("surface_flux", spacing=0.05, cfl=CFL_MAX, thermal_factor=1.0e4,
@@ -87,7 +88,8 @@ def test_surface_flux_transfer_bounds_the_step_and_keeps_the_maximum_principle(d
     b.add_box("ice", (2 * dx, 2 * dx, 0), (4 * dx, 4 * dx, 2 * dx), temperature=-5.0)
     s = b.build(device)
     ice = sim.DEFAULT_MATERIALS[sim.Material.ICE]
-    rate = 6 * (cfg.jet_heat_transfer + cfg.ambient_heat_transfer) * cfg.thermal_factor / (
+    h0 = sim.jet.surface_jet_constants(cfg.emitter, cfg.ambient_temperature).h0
+    rate = 6 * (h0 + cfg.ambient_heat_transfer) * cfg.thermal_factor / (
         dx * ice.volumetric_heat_capacity)
     assert s.limits.surface == pytest.approx(2.0 / rate, rel=1e-9)
     s.step(200 * s.dt)

@@ -37,7 +37,7 @@ def split(size: str = "small", seed: int = 0, device: str | None = None, **overr
     (surface-flux model: no air particles; melt water kept as SPH particles) melts a slice across the bar; when the
     slice is gone the bar's ice falls into two lattice-connected components and the simulator makes them two
     bodies, one on each side of the jet. Splitting is checked after every ``step``, so a long step keeps the cut
-    bar one body until it ends. Measured (small, 56 particles, seed 0, one 0.6 s step): pieces of 22 and 22, each
+    bar one body until it ends. Measured (small, 56 particles, seed 0, one 0.6 s step): pieces of 18 and 16, each
     made of particles that started on its side of the jet.
     Scene parameters: ``ice_speedup``, ``rise`` [K]. Small: a 7 x 1 x 1 cm bar at 5 mm; full: 14 x 2 x 2 cm at
     2.5 mm. ``seed`` moves the emitter along the bar by up to a quarter spacing.
@@ -48,9 +48,10 @@ def split(size: str = "small", seed: int = 0, device: str | None = None, **overr
     k = 1.0 if size == "small" else 2.0
     tank = ((0.0, 0.0, 0.0), (0.09 * k, 0.04 * k, 0.05 * k))
     lo, hi = (0.01 * k, 0.015 * k, 0.0), (0.08 * k, 0.025 * k, 0.01 * k)
+    # A heat gun's jet (10 m/s from a 3 mm nozzle, 1 cm above the bar; h0 ~ 160 W/(m^2 K) by sim/jet.py).
     emitter = EmitterConfig(max_temperature_rise=float(p["rise"]), nozzle_radius=max(0.003, 0.6 * dx),
-                            cone_angle=10.0, reach=0.03 * k)
-    cfg = scene_config("surface_flux", dx, cfg_o, fluid_dynamics=True, melt_water="particles", jet_heat_transfer=300.0,
+                            cone_angle=10.0, reach=0.03 * k, outlet_speed=10.0, standoff=0.01 * k)
+    cfg = scene_config("surface_flux", dx, cfg_o, fluid_dynamics=True, melt_water="particles",
                        ambient_heat_transfer=0.0, wall_heat_transfer=0.0, ambient_temperature=0.0, emitter=emitter)
     b = SceneBuilder(cfg, tank=tank, materials=ice_materials(p["ice_speedup"]))
     b.add_box("ice", lo, hi, temperature=-1.0, anchored=False)
