@@ -13,7 +13,7 @@
 # measured.
 set -u
 
-MODES="untried-paths throughput-1m env-rates throughput-views-untried throughput-views-tests tests-views-env
+MODES="ladder untried-paths throughput-1m env-rates throughput-views-untried throughput-views-tests tests-views-env
 throughput-sizes reorder long"
 
 usage() {
@@ -21,6 +21,9 @@ usage() {
 usage: bash benchmarks/gpu_run.sh [--out DIR] MODE [MODE ARGS]
 
 DIR: where results go (default: $OUT). MODE, with the sum of its stages' kill timeouts:
+  ladder                    the speed/accuracy ladder (benchmarks.speed_accuracy, every level with its 2.5 mm
+                            reference), the trace policy at every level (benchmarks.transfer), then the SPH levels'
+                            heat under a still emitter at 2.5 and 1.25 mm (benchmarks.jet_heat) (570 s)
   untried-paths             CUDA tests of the paths CPU CI cannot check (agreement with the CPU, API, graph
                             replay), then the defaults at 1M particles against Warp's example, per pass (230 s)
   throughput-1m             the same two stages, the 1M measurement first: for a call with little device time
@@ -135,6 +138,17 @@ st_summary() {
 UNTRIED=(tests/test_agreement.py tests/test_api.py tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps)
 
 case "$mode" in
+ladder)
+  timeout 230 python3 -m benchmarks.speed_accuracy --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    > "$R/speed_accuracy.log" 2>&1; pack ladder
+  timeout 170 python3 -m benchmarks.transfer --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --name transfer_gpu --levels surface_flux sph_air sph_air_convection paper reference \
+    > "$R/transfer.log" 2>&1; pack transfer
+  timeout 170 python3 -m benchmarks.jet_heat --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --name jet_heat_gpu --levels sph_air@0.0025 sph_air@0.00125 paper@0.0025 sph_air_convection@0.0025 \
+    sph_air+air@0.0025 sph_air+air@0.00125 > "$R/jet_heat.log" 2>&1; pack "jet heat"
+  grep -h -E "particles|level" "$R"/*.log | head -40
+  ;;
 untried-paths)
   st_cuda_tests 130 "${UNTRIED[@]}"
   st_throughput 100 1048576

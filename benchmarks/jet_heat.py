@@ -6,11 +6,12 @@ the SPH levels) for ``--seconds``. Per level and spacing: the heat the ice took 
 melt water, drained melt included) per second of the run, against what the correlations of sim/jet.py give the
 block's top face (the integral of q(r) = h (T_amb - T_s + eta D (T_out - T_amb)) over the face with the ice at its
 melting point, the surface-flux level's model). The surface-flux level evaluates that model on the particles;
-the SPH levels' air must deliver it by itself.
+the SPH levels take its wall heat from the same correlations, out of the nozzle's enthalpy, and their air carries the
+rest (SimConfig.jet_wall_heat = "correlation"); with "sph" the air alone must deliver it.
 
 Results: benchmarks/results/jet_heat.{csv,md}.
 
-    python -m benchmarks.jet_heat --levels surface_flux sph_air@0.005 sph_air@0.0025 paper@0.005
+    python -m benchmarks.jet_heat --levels surface_flux sph_air@0.005 sph_air+air@0.005 sph_air@0.0025 paper@0.005
 """
 
 from __future__ import annotations
@@ -54,10 +55,20 @@ def correlation_heat(cfg: EnvConfig, block: tuple[float, float, float], n: int =
     return float(q.sum() * block[0] * block[1] / n**2)
 
 
-def run(preset: str, spacing: float | None, seconds: float, device: str | None, block) -> dict:
-    """Heat the ice took up [J] after ``seconds`` under a still full-power emitter, and what it cost."""
-    cfg = EnvConfig(preset=preset, block_size=block, target_min_stroke=0.006)
+def task(preset: str, block, jet_args: dict) -> EnvConfig:
+    """The env's task on a small block, its emitter changed by ``jet_args`` (EnvConfig fields)."""
+    return EnvConfig(preset=preset, block_size=block, target_min_stroke=0.006, **jet_args)
+
+
+def run(preset: str, spacing: float | None, seconds: float, device: str | None, block, jet_args: dict) -> dict:
+    """Heat the ice took up [J] after ``seconds`` under a still full-power emitter, and what it cost. ``preset``
+    may end in ``+air``: the SPH air alone carries the jet's heat (SimConfig.jet_wall_heat = "sph")."""
+    level = preset
+    preset, air_only = preset.removesuffix("+air"), preset.endswith("+air")
+    cfg = task(preset, block, jet_args)
     scfg = cfg.sim_config()
+    if air_only:
+        scfg = dataclasses.replace(scfg, jet_wall_heat="sph")
     # The still room's own coefficient is no part of the jet's: off at the surface-flux level, as in the reference.
     changes = {"ambient_heat_transfer": 0.0} if scfg.air_model == "surface_flux" else {}
     if spacing is not None:
@@ -79,27 +90,33 @@ def run(preset: str, spacing: float | None, seconds: float, device: str | None, 
         s.step(cfg.step_duration)
     wall = time.perf_counter() - t0
     led = s.energy_ledger()
-    return dict(level=preset, spacing=dx, particles=s.n_particles, ice_heat_w=(ice_enthalpy(s) - e0) / s.time,
+    return dict(level=level, spacing=dx, particles=s.n_particles, ice_heat_w=(ice_enthalpy(s) - e0) / s.time,
                 emitter_w=led["heat_emitter"] / s.time, melted_g=1e3 * max(led["melted_mass"], led["drained_mass"]),
-                wall_s=wall, sim_s=s.time)
+                wall_s=wall, sim_s=s.time, balance_j=led["balance_error"], emitter_j=led["heat_emitter"])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.jet_heat", description=__doc__.splitlines()[0])
     ap.add_argument("--levels", nargs="+", default=["surface_flux", "sph_air@0.005", "sph_air@0.0025"],
-                    help="preset or preset@spacing")
+                    help="preset or preset@spacing; preset+air: the air alone carries the jet's heat")
     ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--block", type=float, nargs=3, default=BLOCK, help="block size x y z [m]")
+    ap.add_argument("--nozzle-radius", type=float, default=None, help="[m]; the env's if omitted")
+    ap.add_argument("--emitter-height", type=float, default=None, help="[m] above the block; the env's if omitted")
+    ap.add_argument("--temperature-rise", type=float, default=None, help="outlet above ambient [K]")
+    ap.add_argument("--name", default="jet_heat", help="results file stem")
     ap.add_argument("--device", default=None)
     ap.add_argument("--machine", default=os.environ.get("ICECARVE_MACHINE", f"cpu-{os.cpu_count()}core"))
     ap.add_argument("--out", default=str(RESULTS))
     args = ap.parse_args()
     block = tuple(args.block)
-    expect = correlation_heat(EnvConfig(block_size=block, target_min_stroke=0.006), block)
+    jet_args = {k: v for k, v in dict(nozzle_radius=args.nozzle_radius, emitter_height=args.emitter_height,
+                                      max_temperature_rise=args.temperature_rise).items() if v is not None}
+    expect = correlation_heat(task("surface_flux", block, jet_args), block)
     rows = []
     for lv in args.levels:
         preset, _, sp = lv.partition("@")
-        r = run(preset, float(sp) if sp else None, args.seconds, args.device, block)
+        r = run(preset, float(sp) if sp else None, args.seconds, args.device, block, jet_args)
         r["vs_correlation"] = r["ice_heat_w"] / expect
         rows.append(r)
         print(r, flush=True)
@@ -108,19 +125,22 @@ def main() -> None:
     fields = ["level", "spacing", "particles", "ice_heat_w", "vs_correlation", "emitter_w", "melted_g", "sim_s",
               "wall_s"]
     today = dt.date.today().isoformat()
-    with (out / "jet_heat.csv").open("w", newline="") as f:
+    with (out / f"{args.name}.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields + ["machine", "date"])
         w.writeheader()
         for r in rows:
             w.writerow({**{k: r[k] for k in fields}, "machine": args.machine, "date": today})
-    md = [f"Still full-power env emitter over a {block[0] * 100:.1f} x {block[1] * 100:.1f} x {block[2] * 100:.1f} cm "
-          f"block for {args.seconds} s ({args.machine}, {today}); the correlations give its top face {expect:.3f} W.",
+    e = task("surface_flux", block, jet_args)
+    md = [f"Still full-power emitter (nozzle radius {e.nozzle_radius * 1e3:g} mm, {e.emitter_height * 1e3:g} mm above "
+          f"the ice, outlet {e.max_temperature_rise:g} K above the room) over a {block[0] * 100:.1f} x "
+          f"{block[1] * 100:.1f} x {block[2] * 100:.1f} cm block for {args.seconds} s ({args.machine}, {today}); the "
+          f"correlations give its top face {expect:.3f} W.",
           "", "| level | spacing [mm] | particles | heat into the ice [W] | / correlation | emitter heat [W] | "
           "melted [g] | wall [s] |", "|---|---|---|---|---|---|---|---|"]
     md += [f"| {r['level']} | {1e3 * r['spacing']:.2f} | {r['particles']} | {r['ice_heat_w']:.3f} | "
            f"{r['vs_correlation']:.2f} | {r['emitter_w']:.3f} | {r['melted_g']:.3f} | {r['wall_s']:.1f} |"
            for r in rows]
-    (out / "jet_heat.md").write_text("\n".join(md) + "\n")
+    (out / f"{args.name}.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 AIR_MODELS = ("sph", "surface_flux")
 MELT_WATER_MODES = ("particles", "drained")
 HEAT_FORMS = ("gradient", "laplacian")
+JET_WALL_HEAT = ("sph", "correlation")
 
 #: Largest CFL factor accepted; above it the explicit scheme is not stable (checked in tests).
 CFL_MAX = 0.5
@@ -101,6 +102,13 @@ class SimConfig:
             the impinging-jet correlations of sim/jet.py for the emitter's speed, nozzle and standoff (1 = the
             correlations; the enthalpy cap still holds at any factor).
         ambient_heat_transfer: surface-flux model: coefficient toward ambient on exposed ice [W/(m^2 K)].
+        jet_wall_heat: SPH air: how an emitter's jet heats the ice it reaches. "sph": through the air alone (the
+            paper, and its scenes); "correlation" (the ladder's SPH presets): exposed ice and water take the jet's
+            wall heat flux from the impinging-jet correlations, as at the surface-flux level but with the room left
+            to the SPH air, out of the nozzle's enthalpy flux, and the cone's air takes the rest (sim/emitters.py).
+            At the env's spacings SPH air cannot carry the jet's heat to the ice itself: the 3 mm nozzle is
+            narrower than a spacing and the thermal boundary layer (k / h ~ 0.4 mm) far thinner, so it gives the
+            ice 0.17 (5 mm) to 0.51 (2.5 mm) of the correlations' heat (docs/validation.md, "The jet's heat").
         periodic: tank axes (x, y, z) that wrap around instead of having walls.
         max_neighbors: capacity of the per-particle neighbour list; overflow stops the step with an error.
         neighbor_skin: Verlet skin of the neighbour list as a fraction of h (0 = rebuild every substep). The
@@ -148,6 +156,7 @@ class SimConfig:
     surface_tension: float = 0.05  # sigma = 4 rho0^2 gamma h^2 J ~ 0.015 N/m at spacing 0.005 (sim/fluid.py)
     jet_heat_scale: float = 1.0
     ambient_heat_transfer: float = 10.0
+    jet_wall_heat: str = "sph"
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
     neighbor_skin: float | None = None
@@ -170,6 +179,7 @@ class SimConfig:
         _check_choice("air_model", self.air_model, AIR_MODELS)
         _check_choice("melt_water", self.melt_water, MELT_WATER_MODES)
         _check_choice("heat_form", self.heat_form, HEAT_FORMS)
+        _check_choice("jet_wall_heat", self.jet_wall_heat, JET_WALL_HEAT)
         check_range("convection_theta", self.convection_theta, 0.0, 0.1)
         check_range("buoyancy_sigma", self.buoyancy_sigma, 0.0, 1.0e5)
         check_range("wall_heat_transfer", self.wall_heat_transfer, 0.0, 1.0e5)
@@ -252,18 +262,19 @@ PRESETS: dict[str, dict] = {
     # Heat only: no air or water particles; emitters heat exposed ice through a surface flux.
     "surface_flux": dict(fluid_dynamics=False, convection=False, air_model="surface_flux", melt_water="drained",
                          spacing=0.005, thermal_factor=20.0),
-    # SPH air moved by the emitters, no natural convection; melt water drained.
+    # SPH air moved by the emitters, no natural convection; melt water drained. At every SPH level the jet's heat
+    # reaches the ice through the correlations (jet_wall_heat), the rest of its heat through the air.
     "sph_air": dict(fluid_dynamics=True, convection=False, air_model="sph", melt_water="drained",
-                    spacing=0.005, thermal_factor=20.0),
+                    spacing=0.005, thermal_factor=20.0, jet_wall_heat="correlation"),
     # SPH air with natural convection (Eq 7-8); melt water drained.
     "sph_air_convection": dict(fluid_dynamics=True, convection=True, air_model="sph", melt_water="drained",
-                               spacing=0.005, thermal_factor=20.0),
-    # The paper's full model: SPH air + SPH melt water + convection.
+                               spacing=0.005, thermal_factor=20.0, jet_wall_heat="correlation"),
+    # The paper's full model: SPH air + SPH melt water + convection (the jet's wall heat from the correlations).
     "paper": dict(fluid_dynamics=True, convection=True, air_model="sph", melt_water="particles",
-                  spacing=0.005, thermal_factor=20.0),
+                  spacing=0.005, thermal_factor=20.0, jet_wall_heat="correlation"),
     # The paper's model at half the spacing: the accuracy reference.
     "reference": dict(fluid_dynamics=True, convection=True, air_model="sph", melt_water="particles",
-                      spacing=0.0025, thermal_factor=20.0),
+                      spacing=0.0025, thermal_factor=20.0, jet_wall_heat="correlation"),
 }
 
 

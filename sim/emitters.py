@@ -176,6 +176,8 @@ def emit_into_air(
     dt: float,
     relax_v: float,
     capacity: wp.array[float],
+    wall_heat: wp.array[float],
+    split: int,
     world: wp.array[wp.int32],
     c_lo: wp.array[float],
     c_hi: wp.array[float],
@@ -198,7 +200,12 @@ def emit_into_air(
     :func:`emitter_cone_capacity` this substep), the renewal of the cone's air by the nozzle's flow; its velocity
     with weight ``relax_v`` = 1 - exp(-dt / relaxation_time). Air below the
     outlet's temperature takes at least its share c_i / C_cone of the nozzle's enthalpy flux m_dot c_p (T_out -
-    T_amb) (the nozzle heats room air to T_out whatever the SPH jet carries off), capped at T_out."""
+    T_amb) (the nozzle heats room air to T_out whatever the SPH jet carries off), capped at T_out.
+
+    With ``split`` = 1 (SimConfig.jet_wall_heat = "correlation") the ice already took ``wall_heat`` [W] of emitter
+    e's jet this substep (:func:`surface_flux_heat`, launched before this): air below the outlet's temperature then
+    takes exactly its share c_i / C_cone of the rest, m_dot c_p (T_out - T_amb) - wall_heat (at least 0), never past
+    T_out, so the emitter's heat is at most the nozzle's enthalpy flux, shared between the ice and the air."""
     i = wp.tid()
     if active[i] == 0 or medium[i] != AIR:
         return
@@ -217,6 +224,9 @@ def emit_into_air(
         de = relax * gap
         if gap > 0.0:  # the nozzle's enthalpy flux, shared by heat capacity, never past the outlet's temperature
             de = wp.max(de, wp.min(dt * flow * (t_out - t_amb) * c_lo[i] / cap, gap))
+        if split != 0 and gap > 0.0:  # the ice took wall_heat of the jet's heat; the air shares what is left
+            rest = wp.max(flow * (t_out - t_amb) - wall_heat[e], 0.0)
+            de = wp.min(dt * rest * c_lo[i] / cap, gap)
         enthalpy[i] = enthalpy[i] + de
         heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(de)
         v[i] = v[i] + (d * outlet_speed - v[i]) * relax_v
@@ -283,6 +293,7 @@ def surface_flux_heat(
     static_geometry: int,
     pair_heat: wp.array2d[wp.vec2],
     pair_grad: wp.array2d[wp.vec3],
+    split: int,
     # Control:
     emitter_position: wp.array[wp.vec3],
     emitter_direction: wp.array[wp.vec3],
@@ -298,6 +309,8 @@ def surface_flux_heat(
     enthalpy: wp.array[float],
     heat_log: wp.array2d[wp.float64],
     error_flags: wp.array2d[wp.int32],
+    # Out (atomic, zeroed before the launch; split = 1 only):
+    wall_heat: wp.array[float],
 ):
     """Surface-flux model: jet and ambient heat flux into exposed ice (and resting water) particles, with area
     A = V_i |g| / kappa from the colour gradient g = sum_j V_j grad W_ij over non-air neighbours.
@@ -315,8 +328,15 @@ def surface_flux_heat(
     With 0 (the arrays are then unused) it is computed here.
 
     A draining particle (ice fraction r < 1) keeps the exposed area of its full cell: its surface recedes inside
-    the cell rather than shrinking, so the last of it melts in finite time. Its neighbours' exposure grows as
-    its volume (which weights the colour gradient) shrinks.
+    the cell rather than shrinking, so the last of it melts in finite time. For the same reason it weights its
+    neighbours' colour gradients with its full cell, V_j / r_j: what lies behind it stays covered until it has
+    drained, so the exposed area under a jet stays the face's while the ice melts (weighted by the shrinking
+    volume, the layer below took a growing share of the flux on top of the draining particle's full share: the
+    block of benchmarks/jet_heat.py took 1.18 / 1.32 of the correlations' heat at 2.5 / 1.25 mm).
+
+    With ``split`` = 1 the scene has SPH air (SimConfig.jet_wall_heat = "correlation"): each emitter's jet heat is
+    also summed into ``wall_heat`` [W] (atomically, per emitter), which :func:`emit_into_air` then leaves out of the
+    cone's air; the caller passes h_amb = 0, the room being the SPH air's.
     """
     i = wp.tid()
     mi = medium[i]
@@ -356,7 +376,9 @@ def surface_flux_heat(
                 grad = pair_grad[n, i]
             else:
                 grad = cubic_grad(d, h)
-            g += grad * volume[j]
+            # a draining neighbour counts as its full cell: its surface recedes inside that cell, which still
+            # covers what lies behind it (else both would take the face's flux while it drains)
+            g += grad * (volume[j] / wp.max(ice_fraction[j], 0.05))
     if do_heat:
         finish_heat(i, q, xi, vi, ti, mi, world[i], dt, h_wall, wall_coeff, t_amb, tank_lo, tank_hi, periodic,
                     fixed, fixed_enthalpy, enthalpy, heat_log, error_flags)
@@ -381,7 +403,10 @@ def surface_flux_heat(
         if facing <= 0.0:
             continue
         t_out = t_amb + emitter_power[e] * dt_max
-        q_jet += area * facing * jet_heat_flux(sc[1], ti, t_out, t_amb, jet_a, jet_b, jet_c, jet_table)
+        q_e = area * facing * jet_heat_flux(sc[1], ti, t_out, t_amb, jet_a, jet_b, jet_c, jet_table)
+        q_jet += q_e
+        if split != 0:
+            wp.atomic_add(wall_heat, e, q_e)
     enthalpy[i] = enthalpy[i] + (q_amb + q_jet) * dt
     heat_log[L_AMB, i] = heat_log[L_AMB, i] + wp.float64(q_amb * dt)
     heat_log[L_EMIT, i] = heat_log[L_EMIT, i] + wp.float64(q_jet * dt)

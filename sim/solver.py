@@ -51,16 +51,21 @@ class Solver:
         #: cell masses and density ratio of static melt water's conduction, and whether melt water stays
         #: (sim.heat.thermal_phase_constants; all 0 in fluid scenes)
         self.phase_constants = wp.vec4(*heat.thermal_phase_constants(cfg, model.materials))
+        #: SPH air whose jets heat the ice through the correlations (SimConfig.jet_wall_heat): the surface-flux
+        #: pass runs before the emitters' and their air takes the rest of the nozzle's heat
+        self.split_jet = cfg.air_model == "sph" and cfg.jet_wall_heat == "correlation"
+        correlated = cfg.air_model == "surface_flux" or self.split_jet
         #: surface-flux calibration of the exposed area (sim.emitters.surface_area_calibration)
-        self.kappa = em.surface_area_calibration(cfg.spacing, cfg.support_radius) \
-            if cfg.air_model == "surface_flux" else 1.0
+        self.kappa = em.surface_area_calibration(cfg.spacing, cfg.support_radius) if correlated else 1.0
         #: heat-only surface-flux scenes run heat and surface flux in one kernel (emitters.surface_flux_heat)
         self.fused_surface_flux = cfg.air_model == "surface_flux" and not cfg.fluid_dynamics
         #: the jet's constants (jet_a, jet_b, jet_c, depletion table) of emitters.jet_heat_flux (surface flux only)
-        self.jet = em.jet_kernel_constants(cfg, dev) if cfg.air_model == "surface_flux" else None
+        self.jet = em.jet_kernel_constants(cfg, dev) if correlated else None
         #: SPH air: each emitter's air heat capacity in its cone this substep [J/K], and the nozzle's m_dot c_p [W/K]
         self.cone_capacity = wp.zeros(max(1, model.n_emitters * model.n_worlds), dtype=float, device=dev)
         self.nozzle_flow = em.nozzle_flow(cfg)
+        #: each emitter's jet heat into the ice this substep [W] (split_jet only)
+        self.wall_heat = wp.zeros(max(1, model.n_emitters * model.n_worlds), dtype=float, device=dev)
         # Nothing in a heat-only scene moves and its list is never rebuilt, so the geometry of each listed pair
         # (Eq 1's factors, the kernel gradient of the colour field) is computed once here and read by every
         # substep's pass: the same values from the same functions, so results are bit for bit those computed per
@@ -108,6 +113,10 @@ class Solver:
             self.conduct_heat(state, dt)
         # 4. Emitters (Sec 7): into SPH air, or as a surface flux on exposed ice.
         if cfg.air_model == "sph" and m.n_emitters and m.has_air:
+            if self.split_jet:  # the jet's wall heat first: the air takes the rest
+                stages.append("surface_flux_heat")
+                self.wall_heat.zero_()
+                self.surface_flux_pass(state, control, dt, conduct=False)
             stages.append("emit_into_air")
             self.emit_into_air(state, control, dt)
         elif cfg.air_model == "surface_flux" and not self.fused_surface_flux:
@@ -151,7 +160,8 @@ class Solver:
                   outputs=[self.cone_capacity], device=self.device)
         wp.launch(em.emit_into_air, m.n_particles,
                   inputs=[*cone, e.outlet_speed, e.max_temperature_rise, cfg.ambient_temperature, self.nozzle_flow,
-                          dt, 1.0 - math.exp(-dt / e.relaxation_time), self.cone_capacity, m.particle_world,
+                          dt, 1.0 - math.exp(-dt / e.relaxation_time), self.cone_capacity, self.wall_heat,
+                          int(self.split_jet), m.particle_world,
                           m.particle_heat_capacity_lo, m.particle_heat_capacity_hi, m.particle_latent,
                           control.emitter_position, control.emitter_direction, control.emitter_power, s.particle_x,
                           s.particle_medium, s.particle_active],
@@ -166,12 +176,13 @@ class Solver:
                           m.particle_fixed, m.particle_fixed_enthalpy, int(conduct), self.heat_form,
                           cfg.heat_support_radius, cfg.support_radius, cfg.wall_heat_transfer, self.tank_lo,
                           self.tank_hi, m.n_emitters, e.reach, *self.jet, e.max_temperature_rise,
-                          cfg.ambient_temperature, cfg.ambient_heat_transfer, self.kappa, cfg.support_radius, dt,
-                          g.length, g.periodic, g.count, g.index, int(self.static_geometry), self.pair_heat,
-                          self.pair_grad, control.emitter_position, control.emitter_direction, control.emitter_power,
-                          s.particle_x, s.particle_temperature, s.particle_medium, s.particle_active,
-                          s.particle_volume, s.particle_ice_fraction],
-                  outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags], device=self.device)
+                          cfg.ambient_temperature, 0.0 if self.split_jet else cfg.ambient_heat_transfer, self.kappa,
+                          cfg.support_radius, dt, g.length, g.periodic, g.count, g.index, int(self.static_geometry),
+                          self.pair_heat, self.pair_grad, int(self.split_jet), control.emitter_position,
+                          control.emitter_direction, control.emitter_power, s.particle_x, s.particle_temperature,
+                          s.particle_medium, s.particle_active, s.particle_volume, s.particle_ice_fraction],
+                  outputs=[s.particle_enthalpy, s.particle_heat_log, s.error_flags, self.wall_heat],
+                  device=self.device)
 
     def density_heat_pass(self, state: State, dt: float, lanes: int) -> None:
         """Density, pressure and heat transfer of a fluid scene in one neighbour pass (sim/fluid.py), after packing

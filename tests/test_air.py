@@ -113,7 +113,8 @@ def test_still_ambient_air_stays_still(device):
 # block hanging from the ceiling (behind it); the emitter sits 2 cm above the lower block, 1.5 cm below the
 # upper one, off-centre in x and y, pointing down. Ambient air and ice are at 0 C, so every joule that melts
 # ice came from the emitter; the ice sped up 100 times (ice_thermal_factor; the air keeps its heat capacity) makes
-# the melting visible within 0.5 s.
+# the melting visible within 0.5 s. These scenes check the paper's emitters, whose heat reaches the ice through the
+# SPH air alone (jet_wall_heat = "sph"); tests/test_jet.py checks the ladder's presets against the correlations.
 EMIT_TANK = ((0.0, 0.0, 0.0), (0.04, 0.04, 0.06))
 FRONT_BOX = ((0.005, 0.005, 0.0), (0.035, 0.035, 0.015))
 BACK_BOX = ((0.005, 0.005, 0.05), (0.035, 0.035, 0.06))
@@ -124,6 +125,7 @@ EMIT_F = 100.0  #: the ice's speed-up G of the emitter scenes
 
 def _emitter_scene(device, preset: str, **overrides):
     emitter = sim.EmitterConfig(standoff=NOZZLE[2] - FRONT_BOX[1][2])
+    overrides = {"jet_wall_heat": "sph", **overrides}
     cfg = sim.SimConfig.preset(preset, spacing=DX, thermal_factor=1.0, ice_thermal_factor=EMIT_F,
                                ambient_temperature=0.0, emitter=emitter, **overrides)
     b = sim.SceneBuilder(cfg, tank=EMIT_TANK)
@@ -208,10 +210,13 @@ def test_emitter_melts_ice_in_front_not_behind(sph_emitter_run):
 
 def test_convection_lowers_the_jets_melt_through_eq7_not_buoyancy(device, sph_emitter_run):
     """Under the jet, natural convection's buoyancy (Eq 8) barely matters (Richardson number g beta dT L / u^2 ~ 0.02):
-    Eq 8 alone (theta = 0) melts within 10 % of SPH air without convection. What lowers the convection levels' melt
-    is Eq 7, the hot air's lower rest density: the same nozzle puts less heat into its cone's expanded air (whose
-    particles reach the outlet's temperature sooner) and the ice takes up less of it. Measured at 5 mm: melted 1.68
-    particles without convection, 1.67 with Eq 8 alone, 0.76 with Eq 7-8; emitter heat 12.4 / 12.3 / 8.9 W."""
+    Eq 8 alone (theta = 0) melts within 10 % of SPH air without convection. With the air alone carrying the jet what
+    lowers the convection levels' melt is Eq 7, the hot air's lower rest density: the same nozzle puts less heat into
+    its cone's expanded air (whose particles reach the outlet's temperature sooner) and the ice takes up less of it
+    across the under-resolved boundary layer. Measured at 5 mm: melted 1.68 particles without convection, 1.67 with
+    Eq 8 alone, 0.76 with Eq 7-8; emitter heat 12.4 / 12.3 / 8.9 W. The correlated wall heat of the ladder's
+    presets (jet_wall_heat = "correlation") takes the resolution out of it: there the two levels agree within 10 %
+    (tests/test_jet.py)."""
     melted, heat = {}, {}
     for name, extra in (("eq8", dict(convection_theta=0.0)), ("eq7-8", {})):
         s, front, _ = _emitter_scene(device, "sph_air_convection", **extra)

@@ -322,3 +322,73 @@ def test_bad_input_raises_in_the_single_equation_functions():
         jet.local_heat_transfer(-0.001, U, R, H, T_OUT, T_AMB)
     with pytest.raises(ValueError, match=r"h_over_d"):
         jet.effectiveness(0.0, 0.0, 500.0)
+
+
+# ------------------------------------------------------------------------------------------------------
+# The SPH levels: the jet's wall heat from the correlations, the rest through the air (SimConfig.jet_wall_heat)
+# ------------------------------------------------------------------------------------------------------
+
+
+def test_jet_wall_heat_is_correlated_at_the_ladders_sph_levels_and_the_air_s_in_the_papers_scenes():
+    import sim
+    from sim.scenes.common import scene_config
+    from sim.stability import surface_flux_rate
+
+    for name in ("sph_air", "sph_air_convection", "paper", "reference"):
+        cfg = sim.SimConfig.preset(name)
+        assert cfg.jet_wall_heat == "correlation"
+        # the explicit surface flux bounds the step there too, with the jet's h alone (the room is the air's)
+        assert surface_flux_rate(cfg, sim.DEFAULT_MATERIALS, [sim.Material.ICE]) > 0.0
+        assert surface_flux_rate(cfg.replace(ambient_heat_transfer=1e4), sim.DEFAULT_MATERIALS,
+                                 [sim.Material.ICE]) == surface_flux_rate(cfg, sim.DEFAULT_MATERIALS,
+                                                                          [sim.Material.ICE])
+        assert surface_flux_rate(cfg.replace(jet_wall_heat="sph"), sim.DEFAULT_MATERIALS, [sim.Material.ICE]) == 0.0
+    assert scene_config("paper", 0.005, {}).jet_wall_heat == "sph"
+    with pytest.raises(ValueError, match="jet_wall_heat"):
+        sim.SimConfig(jet_wall_heat="wall")
+
+
+def test_sph_levels_deliver_the_correlations_heat(device):
+    """Under the env's still full-power emitter a 3 x 3 x 1 cm block at 5 mm takes up the heat the correlations give
+    its face (1.733 W) within 25 % at the SPH levels, the emitter's heat is the nozzle's enthalpy flux m_dot c_p
+    (T_out - T_amb) within 5 % (shared between the ice and the cone's air, not added), and the ledger is closed.
+    With the SPH air alone carrying the jet (jet_wall_heat = "sph") the ice takes 0.17 of it at 5 mm
+    (benchmarks/results/jet_heat.md). Natural convection changes the delivered heat by < 10 % (the jet's Richardson
+    number is ~0.03)."""
+    from benchmarks import jet_heat
+
+    block = jet_heat.BLOCK
+    cfg = jet_heat.task("surface_flux", block, {})
+    expect = jet_heat.correlation_heat(cfg, block)
+    scfg = cfg.sim_config()
+    e = scfg.emitter
+    nozzle = jet.enthalpy_rate(e.outlet_speed, e.nozzle_radius, scfg.ambient_temperature + e.max_temperature_rise,
+                               scfg.ambient_temperature) * e.max_temperature_rise
+    got = {}
+    for preset in ("sph_air", "sph_air_convection"):
+        r = jet_heat.run(preset, 0.005, 1.0, device, block, {})
+        got[preset] = r["ice_heat_w"]
+        print(f"\n{preset} at 5 mm: {r['ice_heat_w']:.3f} W into the ice, correlations {expect:.3f} W "
+              f"({r['ice_heat_w'] / expect:.2f}); emitter {r['emitter_w']:.3f} W of the nozzle's {nozzle:.3f} W; "
+              f"ledger error {r['balance_j']:.2e} J of {r['emitter_j']:.3f} J")
+        assert r["ice_heat_w"] == pytest.approx(expect, rel=0.25), preset
+        assert r["emitter_w"] == pytest.approx(nozzle, rel=0.05), preset
+        assert abs(r["balance_j"]) < 1e-4 * r["emitter_j"], preset
+    assert got["sph_air_convection"] == pytest.approx(got["sph_air"], rel=0.1)
+
+
+def test_surface_flux_level_converges_while_the_ice_melts(device):
+    """The env's still emitter over the 3 x 3 x 1 cm block of benchmarks/jet_heat.py for 1 s, the top layer
+    draining as it melts: the heat the ice takes is the correlations' within 5 % at 5, 2.5 and 1.25 mm (measured
+    0.97 / 0.98 / 0.98). A draining particle covers what lies behind it until it has drained; without that the
+    layer below took a share of the flux too, 1.18 / 1.32 at 2.5 / 1.25 mm."""
+    from benchmarks import jet_heat
+
+    block = jet_heat.BLOCK
+    expect = jet_heat.correlation_heat(jet_heat.task("surface_flux", block, {}), block)
+    for dx in (0.005, 0.0025, 0.00125):
+        r = jet_heat.run("surface_flux", dx, 1.0, device, block, {})
+        print(f"surface flux at {dx * 1e3:g} mm: {r['ice_heat_w']:.3f} W, correlations {expect:.3f} W, "
+              f"melted {r['melted_g']:.3f} g")
+        assert r["melted_g"] > 0.1  # the top layer drains during the run
+        assert r["ice_heat_w"] == pytest.approx(expect, rel=0.05), dx

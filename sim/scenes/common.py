@@ -85,8 +85,9 @@ def split_overrides(overrides: dict, scene_keys: dict) -> tuple[dict, dict]:
 
 
 def scene_config(preset: str, spacing: float, cfg_overrides: dict, **defaults) -> SimConfig:
-    """A preset at the scene's spacing, F = 1 unless overridden; unknown keys raise (listing valid ones)."""
-    base = dict(spacing=spacing, thermal_factor=1.0)
+    """A preset at the scene's spacing, F = 1 and the paper's emitters (their heat reaches the ice through the SPH
+    air alone: SimConfig.jet_wall_heat = "sph") unless overridden; unknown keys raise (listing valid ones)."""
+    base = dict(spacing=spacing, thermal_factor=1.0, jet_wall_heat="sph")
     base.update(defaults)
     base.update(cfg_overrides)
     try:
