@@ -239,7 +239,7 @@ def test_surface_flux_melts_the_same_spot_as_sph_air(device, sph_emitter_run):
     the surface flux, 0.4 mm apart; nozzle axis at (12, 15) mm, block centre (20, 20) mm (the 12 mm nozzle's jet
     heats the whole 3 cm block). The melted amounts agree within a factor 2 with nothing fitted: the surface flux
     takes the jet's heat from the correlations (sim/jet.py), SPH air from its own flow at physical heat capacity;
-    measured 2.69 vs 1.68 particles (SPH air gives 0.62 of the correlations' heat at this 5 mm spacing).
+    measured 2.59 vs 1.68 particles (here the SPH air alone carries the jet, jet_wall_heat = "sph").
     """
     s, front, back = _emitter_scene(device, "surface_flux")
     s.step(EMIT_TIME)

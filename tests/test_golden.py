@@ -26,18 +26,18 @@ import sim
 GOLDEN_WARP = "1.20.1"
 
 GOLDEN = {
-    "batched_paper": "e851d42839b8baea",
-    "batched_surface_flux": "c92b458e36fd3841",
-    "env_sph_air": "4cc75ea7df6d14ca",
-    "env_surface_flux": "0eea0f34d0255afa",
+    "batched_paper": "7e872e0c68ac0a2f",
+    "batched_surface_flux": "98b9af99fc06cb9a",
+    "env_sph_air": "1bc2a23efdd17df1",
+    "env_surface_flux": "cb2ab83d53c69cda",
     "free_ice": "68970f48cc279705",
-    "held_solid": "e533a4b3831ad626",
-    "paper": "b4b3823eeddb5742",
-    "reference": "bd95612e441c74a4",
-    "reordered_paper": "e4b88e1dfacc39a5",
-    "sph_air": "e570e7ec9ad5cc22",
-    "sph_air_convection": "dfb5a3656b24ca8f",
-    "surface_flux": "0a334ccfddf5060a",
+    "held_solid": "21c4c2c690aabdb1",
+    "paper": "3db4b2b6f0087b26",
+    "reference": "b990d7158a414c2f",
+    "reordered_paper": "790795e8701eceec",
+    "sph_air": "730abe79586e91ae",
+    "sph_air_convection": "ce469abf68a76896",
+    "surface_flux": "d0397e7fbb2a04b5",
 }
 
 
