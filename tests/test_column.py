@@ -1,0 +1,108 @@
+"""The column level's heat model (sim/column.py): implicit conduction against exact solutions, the ledger, melting.
+
+The level itself (preset, env, batching, gradients) is issue 28's; these check the update it is built on.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.special import erfc
+
+import sim
+from sim.column import ColumnModel
+
+ICE = sim.DEFAULT_MATERIALS[sim.Material.ICE]
+ALPHA = ICE.conductivity / (ICE.thermal_density * ICE.heat_capacity)
+
+
+def _model(device, size, t0, dx=0.001, h_amb=200.0, u_wall=0.0, t_amb=-5.0, G=1.0, n_emitters=0, **emitter):
+    cfg = sim.SimConfig.preset("surface_flux", spacing=dx, thermal_factor=1.0, ice_thermal_factor=G,
+                               ambient_temperature=t_amb, ambient_heat_transfer=h_amb, wall_heat_transfer=u_wall,
+                               emitter=sim.EmitterConfig(**emitter))
+    return ColumnModel(cfg, size, (0.0, 0.0, 0.0), t0, sim.DEFAULT_MATERIALS, n_emitters=n_emitters, device=device)
+
+
+def _robin_exact(depth: np.ndarray, t: float, h: float, t_i: float, t_inf: float) -> np.ndarray:
+    """Semi-infinite solid at t_i whose face meets a fluid at t_inf with coefficient h [Carslaw & Jaeger 1959,
+    2.7 (1)]: theta = erfc(eta) - exp(h x / k + h^2 alpha t / k^2) erfc(eta + h sqrt(alpha t) / k)."""
+    k = ICE.conductivity
+    eta = depth / (2.0 * math.sqrt(ALPHA * t))
+    theta = erfc(eta) - np.exp(h * depth / k + h * h * ALPHA * t / k**2) * erfc(eta + h * math.sqrt(ALPHA * t) / k)
+    return t_i + (t_inf - t_i) * theta
+
+
+@pytest.fixture(scope="module")
+def robin_runs(device):
+    """Blocks of 2 mm and 1 mm cells (30 x 30 x 40 mm) at -20 C under a -5 C room (h = 200 W/(m^2 K)) for 10 s:
+    the centre column against the semi-infinite solid, and the ledger, at two time steps for 1 mm."""
+    out = {}
+    for dx, n, nz, dt in ((0.002, 15, 20, 0.1), (0.001, 31, 40, 0.1), (0.001, 31, 40, 0.5)):
+        m = _model(device, (n, n, nz), -20.0, dx=dx)
+        e0 = m.enthalpy()[0]
+        for _ in range(int(round(10.0 / dt))):
+            m.step(dt)
+        depth = (nz - 0.5 - np.arange(nz)) * dx
+        err = np.abs(m.temp.numpy()[0, n // 2, n // 2, :] - _robin_exact(depth, 10.0, 200.0, -20.0, -5.0)).max()
+        out[(dx, dt)] = dict(err=err, de=m.enthalpy()[0] - e0, log=m.heat_log.numpy()[0].copy())
+    return out
+
+
+def test_implicit_conduction_matches_the_semi_infinite_solid_with_a_convective_face(robin_runs):
+    """Centre column against Carslaw & Jaeger's solution (15 K rise at the face): first order in the spacing (the
+    face's flux is taken at its cell's temperature, as at the particle levels), at most 0.15 K at 1 mm; and the
+    implicit update takes any step: 0.5 s, seven times the explicit 3D limit at 1 mm, is within 0.1 K of 0.1 s.
+    Measured 0.218 / 0.124 K at 2 / 1 mm at dt 0.1 s (0.104 K at 0.5 s; 0.071 K at 0.5 mm)."""
+    e2, e1, e1_long = (robin_runs[k]["err"] for k in ((0.002, 0.1), (0.001, 0.1), (0.001, 0.5)))
+    print(f"\nmax |T - exact| at 10 s: {e2:.4f} K at 2 mm, {e1:.4f} K at 1 mm (dt 0.1 s), {e1_long:.4f} K (dt 0.5 s)")
+    assert e1 < 0.15
+    assert e2 / e1 > 1.5
+    assert abs(e1_long - e1) < 0.1
+
+
+def test_ledger_books_every_joule_that_crosses_the_faces(robin_runs):
+    """The ice's enthalpy change equals the heat booked through its exposed faces within 1e-3 (float32 state)."""
+    r = robin_runs[(0.001, 0.1)]
+    print(f"\nenthalpy change {r['de']:.4f} J, booked {r['log'].sum():.4f} J ({r['log']})")
+    assert r["log"][0] == 0.0  # no emitter
+    assert r["de"] == pytest.approx(r["log"].sum(), rel=1e-3)
+
+
+def test_a_still_jet_melts_a_pit_and_the_ledger_closes(device):
+    """The env's emitter at full power 12 mm above a 3 x 3 x 1 cm block at 5 mm cells, G = 50, for 4 s in 0.25 s
+    updates (one per env step): a pit under the nozzle, deepest at the axis; the jet's heat is what the
+    correlations give the face (the surface-flux level's 1.68 W at 5 mm, benchmarks/results/jet_heat.md, within
+    10 %); the ice's enthalpy (latent heat of what melted included) changes by what the ledger booked; no
+    temperature above 0 C."""
+    cfg_env = __import__("icecarve_env.config", fromlist=["EnvConfig"]).EnvConfig(
+        block_size=(0.03, 0.03, 0.01), target_min_stroke=0.006)
+    cfg = cfg_env.sim_config()
+    m = ColumnModel(cfg, (6, 6, 2), (0.0, 0.0, 0.0), cfg_env.ice_temperature, sim.DEFAULT_MATERIALS, n_emitters=1,
+                    device=device)
+    m.emitter_position.assign(np.array([[0.015, 0.015, 0.01 + cfg_env.emitter_height]], dtype=np.float32))
+    m.emitter_power.fill_(1.0)
+    e0 = m.enthalpy()[0]
+    for _ in range(16):
+        m.step(0.25)
+    log = m.heat_log.numpy()[0]
+    depth = 0.01 - m.top_heights()[0]
+    jet_w = log[0] / m.time
+    print(f"\njet {jet_w:.3f} W; depth map [mm]:\n{np.round(depth * 1e3, 2)}")
+    assert depth[2:4, 2:4].min() > 0.0
+    assert depth[2:4, 2:4].mean() > depth[0, 0]
+    assert jet_w == pytest.approx(1.68, rel=0.1)
+    assert m.enthalpy()[0] - e0 == pytest.approx(log.sum(), rel=1e-3)
+    assert m.temp.numpy().max() <= 0.0
+
+
+def test_bad_input_names_the_parameter():
+    cfg = sim.SimConfig.preset("surface_flux")
+    with pytest.raises(ValueError, match="size"):
+        ColumnModel(cfg, (0, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device="cpu")
+    with pytest.raises(ValueError, match="temperature"):
+        ColumnModel(cfg, (4, 4, 4), (0, 0, 0), 1.0, sim.DEFAULT_MATERIALS, n_emitters=1, device="cpu")
+    m = ColumnModel(cfg, (4, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device="cpu")
+    with pytest.raises(ValueError, match="dt"):
+        m.step(0.0)
