@@ -27,12 +27,12 @@ like backward Euler itself; the exposed faces' flux is taken at the cell's tempe
 it at the particle's, which is first order in dx (tests/test_column.py measures both against the exact solution of
 a semi-infinite solid with a convective face).
 
-Melting. After the three solves a cell above 0 C melts with its excess: f C T of sensible heat turns into latent
-heat, f drops by that over the cell's latent heat per fraction, T returns to 0. The phase change is split from the
-conduction: within one update a melting cell conducts as ice at T > 0 C before its excess melts it, which
-overestimates what it passes to the cell below by the sensible heat of that excess (small when the Stefan number
-c dT / L is: 0.006 per kelvin). A cell whose ice is gone hands what is left of its excess to the drained water (the
-ledger books it), as the particle levels' drained particles do.
+Melting is inside each line solve: a cell that the solve puts above 0 C is pinned at 0 C and the line solved
+again, and the pinned cell's energy balance is latent heat (:func:`line_solve`); after the three solves it melts
+the cell's fraction (:func:`melt_cells`). Splitting the phase change from the solve instead let a jet-heated top
+cell reach tens of kelvin above 0 C within an env step (at G = 50 the latent heat per cell is small: Stefan number
+~10) and conduct most of the jet's heat into the block. A cell whose ice is gone hands what is left to the drained
+water (the ledger books it), as the particle levels' drained particles do.
 
 Every world's every cell is one thread per pass, every line one thread per solve: all worlds of a batched env in
 one set of launches. Nothing here reads back to the host.
@@ -47,8 +47,11 @@ from .kernels import MODULE_OPTIONS
 
 wp.set_module_options(MODULE_OPTIONS)
 
-#: Most cells along one line (the Thomas algorithm's scratch lives in registers-sized local arrays)
+#: Most cells along one line
 MAX_LINE = 256
+#: Most solves of one line per update: the first as ice alone, then with the cells at the melting point pinned,
+#: releasing those whose balance is not latent heat (two or three suffice in practice)
+MAX_PASSES = 4
 
 #: Heat-log slots of the column model (per world, float64, cumulative [J])
 C_JET = wp.constant(0)  #: the jets' heat through exposed top faces
@@ -206,6 +209,71 @@ def face_terms(axis: int, c: wp.vec4i, side: int, f: float, nx: int, ny: int, nz
     return wp.vec3(k_ice * dx * shared, h_amb * dx * dx * wp.max(f - fn, 0.0), t_amb)
 
 
+@wp.func
+def row_coefficients(axis: int, c: wp.vec4i, p: int, n_line: int, pinned: int, nx: int, ny: int, nz: int, dx: float,
+                     k_ice: float, cap: float, h_amb: float, u_wall: float, t_amb: float, dt: float,
+                     frac: wp.array4d[float], h_top: wp.array3d[float], t_top: wp.array3d[float],
+                     t_old: wp.array4d[float]):
+    """(a, b, c, d) of cell c's row along the line: (C / dt + sum G + sum R) T'_c - sum G T'_n = C T_c / dt +
+    sum R T_R for a cell of ice; T'_c = 0 for a cell pinned at the melting point; T'_c = T_c for one without ice."""
+    f = frac[c[0], c[1], c[2], c[3]]
+    if f <= 0.0:
+        return wp.vec4(0.0, 1.0, 0.0, t_old[c[0], c[1], c[2], c[3]])
+    if pinned != 0:
+        return wp.vec4(0.0, 1.0, 0.0, 0.0)
+    lo = face_terms(axis, c, -1, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
+    hi = face_terms(axis, c, 1, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
+    cdt = f * cap / dt
+    a = float(0.0)
+    cc = float(0.0)
+    if p > 0:
+        a = -lo[0]
+    if p < n_line - 1:
+        cc = -hi[0]
+    return wp.vec4(a, cdt + lo[0] + hi[0] + lo[1] + hi[1], cc, cdt * t_old[c[0], c[1], c[2], c[3]] + lo[1] * lo[2]
+                   + hi[1] * hi[2])
+
+
+@wp.func
+def cell_face_heat(axis: int, line: int, p: int, c: wp.vec4i, nx: int, ny: int, nz: int, dx: float, k_ice: float,
+                   h_amb: float, u_wall: float, t_amb: float, dt: float, frac: wp.array4d[float],
+                   h_top: wp.array3d[float], t_top: wp.array3d[float], h_jet: wp.array3d[float],
+                   t_jet: wp.array3d[float], t_new: wp.array4d[float]):
+    """Heat [J] into cell c (holding ice) over the step through its two faces along ``axis`` at the solved
+    temperatures: (total, the jets' part, the room's, the tank's)."""
+    f = frac[c[0], c[1], c[2], c[3]]
+    xc = t_new[c[0], c[1], c[2], c[3]]
+    total = float(0.0)
+    q_jet = float(0.0)
+    q_amb = float(0.0)
+    q_wall = float(0.0)
+    for side in range(2):
+        sgn = 2 * side - 1
+        ft = face_terms(axis, c, sgn, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
+        if ft[0] > 0.0:
+            cn = line_cell(axis, line, p + sgn, nx, ny, nz)
+            total += dt * ft[0] * (t_new[cn[0], cn[1], cn[2], cn[3]] - xc)
+        if ft[1] > 0.0:
+            q = dt * ft[1] * (ft[2] - xc)
+            total += q
+            is_top = axis == 2 and sgn > 0 and c[3] == column_top(frac, c[0], c[1], c[2], nz)
+            on_tank = axis == 2 and sgn < 0 and c[3] == 0
+            outer = (axis == 0 and (c[1] + sgn < 0 or c[1] + sgn >= nx)) or (
+                axis == 1 and (c[2] + sgn < 0 or c[2] + sgn >= ny))
+            if is_top:
+                qj = dt * h_jet[c[0], c[1], c[2]] * dx * dx * (t_jet[c[0], c[1], c[2]] - xc)
+                q_jet += qj
+                q_amb += q - qj
+            elif on_tank:
+                q_wall += q
+            elif outer:  # the block's outer side: the tank's U and the room's h_amb share it
+                q_wall += q * u_wall / (u_wall + h_amb)
+                q_amb += q * h_amb / (u_wall + h_amb)
+            else:
+                q_amb += q
+    return wp.vec4(total, q_jet, q_amb, q_wall)
+
+
 @wp.kernel
 def line_solve(
     axis: int,
@@ -226,80 +294,91 @@ def line_solve(
     h_jet: wp.array3d[float],
     t_jet: wp.array3d[float],
     t_old: wp.array4d[float],
-    # Scratch (each element written once per launch):
+    # Scratch:
     cp: wp.array4d[float],
     dp: wp.array4d[float],
+    pin: wp.array4d[wp.int32],
     # Out:
     t_new: wp.array4d[float],
+    melt_energy: wp.array4d[float],
     heat_log: wp.array2d[wp.float64],
 ):
-    """One implicit (backward Euler) step of conduction along every line of ``axis``, exposed and tank faces as
-    implicit Robin terms: for each cell of ice, (C / dt + sum G + sum R) T'_c - sum G T'_n = C T_c / dt + sum R T_R,
-    C = f cap [J/K]; cells without ice keep their value. Solved by the Thomas algorithm per line (a diagonally
-    dominant M-matrix), then the Robin heats dt R (T_R - T') booked per world: on the top faces split into the
-    jets' and the room's share, elsewhere the room's or the tank's."""
+    """One implicit (backward Euler) step of conduction along every line of ``axis``, with the phase change inside
+    it: exposed and tank faces are implicit Robin terms, and a cell that reaches the melting point is pinned there.
+
+    Pass 1 solves the line as ice alone; every cell that it puts above 0 C is pinned at 0 C (a Dirichlet row) and
+    the line is solved again, releasing pinned cells whose balance is not latent heat, until none is released
+    (at most MAX_PASSES solves). A pinned cell's energy balance over the step -- the heat its faces along this
+    axis bring at T = 0, less the sensible heat that took it from T_c to 0 -- is latent heat, added to
+    ``melt_energy`` [J] for :func:`melt_cells`. So the heat that melts a cell never warms it above 0 C and never
+    conducts on from there (splitting the phase change from the solve instead let a jet-heated top cell reach tens
+    of kelvin above 0 within an env step at G = 50, Stefan number ~10, and pass most of its heat into the block:
+    replaying the tracer's actions of the surface-flux level, the letters came out 0.27 of the target depth off
+    on average, against 0.012 with the pinning). Each line is a
+    diagonally dominant M-matrix (Thomas algorithm). Then the Robin heats dt R (T_R - T') are booked per world:
+    on the top faces split into the jets' and the room's share, elsewhere the room's or the tank's."""
     line = wp.tid()
-    prev_c = float(0.0)
-    prev_d = float(0.0)
-    for p in range(n_line):
-        c = line_cell(axis, line, p, nx, ny, nz)
-        f = frac[c[0], c[1], c[2], c[3]]
-        t0 = t_old[c[0], c[1], c[2], c[3]]
-        a = float(0.0)
-        b = float(1.0)
-        cc = float(0.0)
-        d = t0
-        if f > 0.0:
-            lo = face_terms(axis, c, -1, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
-            hi = face_terms(axis, c, 1, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
-            cdt = f * cap / dt
-            b = cdt + lo[0] + hi[0] + lo[1] + hi[1]
-            d = cdt * t0 + lo[1] * lo[2] + hi[1] * hi[2]
-            if p > 0:
-                a = -lo[0]
-            if p < n_line - 1:
-                cc = -hi[0]
-        m = b - a * prev_c
-        prev_c = cc / m
-        prev_d = (d - a * prev_d) / m
-        cp[c[0], c[1], c[2], c[3]] = prev_c
-        dp[c[0], c[1], c[2], c[3]] = prev_d
-    x = float(0.0)
+    for it in range(MAX_PASSES):
+        prev_c = float(0.0)
+        prev_d = float(0.0)
+        for p in range(n_line):
+            c = line_cell(axis, line, p, nx, ny, nz)
+            pinned = int(0)
+            if it > 0:
+                pinned = pin[c[0], c[1], c[2], c[3]]
+            r = row_coefficients(axis, c, p, n_line, pinned, nx, ny, nz, dx, k_ice, cap, h_amb, u_wall, t_amb, dt,
+                                 frac, h_top, t_top, t_old)
+            m = r[1] - r[0] * prev_c
+            prev_c = r[2] / m
+            prev_d = (r[3] - r[0] * prev_d) / m
+            cp[c[0], c[1], c[2], c[3]] = prev_c
+            dp[c[0], c[1], c[2], c[3]] = prev_d
+        x = float(0.0)
+        for pp in range(n_line):
+            p = n_line - 1 - pp
+            c = line_cell(axis, line, p, nx, ny, nz)
+            if p == n_line - 1:
+                x = dp[c[0], c[1], c[2], c[3]]
+            else:
+                x = dp[c[0], c[1], c[2], c[3]] - cp[c[0], c[1], c[2], c[3]] * x
+            t_new[c[0], c[1], c[2], c[3]] = x
+            if it == 0:
+                pin[c[0], c[1], c[2], c[3]] = wp.where(x > 0.0 and frac[c[0], c[1], c[2], c[3]] > 0.0, 1, 0)
+        if it > 0:
+            # Pass 1 overestimates which cells melt (an unpinned melting cell is hotter than 0 C and heats its
+            # neighbours more): release every pinned cell whose balance is not latent heat, and solve again.
+            released = int(0)
+            for p in range(n_line):
+                c = line_cell(axis, line, p, nx, ny, nz)
+                if pin[c[0], c[1], c[2], c[3]] != 0:
+                    q = cell_face_heat(axis, line, p, c, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, dt, frac,
+                                       h_top, t_top, h_jet, t_jet, t_new)
+                    if q[0] + frac[c[0], c[1], c[2], c[3]] * cap * t_old[c[0], c[1], c[2], c[3]] < 0.0:
+                        pin[c[0], c[1], c[2], c[3]] = 0
+                        released = 1
+            if released == 0:
+                break
     q_jet = float(0.0)
     q_amb = float(0.0)
     q_wall = float(0.0)
     w = int(0)
-    for pp in range(n_line):
-        p = n_line - 1 - pp
+    for p in range(n_line):
         c = line_cell(axis, line, p, nx, ny, nz)
         w = c[0]
-        if p == n_line - 1:
-            x = dp[c[0], c[1], c[2], c[3]]
-        else:
-            x = dp[c[0], c[1], c[2], c[3]] - cp[c[0], c[1], c[2], c[3]] * x
-        t_new[c[0], c[1], c[2], c[3]] = x
         f = frac[c[0], c[1], c[2], c[3]]
-        if f > 0.0:
-            for side in range(2):
-                sgn = 2 * side - 1
-                ft = face_terms(axis, c, sgn, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
-                if ft[1] > 0.0:
-                    q = dt * ft[1] * (ft[2] - x)
-                    is_top = axis == 2 and sgn > 0 and c[3] == column_top(frac, c[0], c[1], c[2], nz)
-                    on_tank = (axis == 2 and sgn < 0 and c[3] == 0)
-                    if is_top:
-                        qj = dt * h_jet[c[0], c[1], c[2]] * dx * dx * (t_jet[c[0], c[1], c[2]] - x)
-                        q_jet += qj
-                        q_amb += q - qj
-                    elif on_tank:
-                        q_wall += q
-                    elif axis != 2 and ((axis == 0 and (c[1] + sgn < 0 or c[1] + sgn >= nx))
-                                        or (axis == 1 and (c[2] + sgn < 0 or c[2] + sgn >= ny))):
-                        # outer side: the tank's U and the room's h_amb share it
-                        q_wall += q * u_wall / (u_wall + h_amb)
-                        q_amb += q * h_amb / (u_wall + h_amb)
-                    else:
-                        q_amb += q
+        if f <= 0.0:
+            continue
+        q = cell_face_heat(axis, line, p, c, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, dt, frac, h_top, t_top,
+                           h_jet, t_jet, t_new)
+        q_jet += q[1]
+        q_amb += q[2]
+        q_wall += q[3]
+        if pin[c[0], c[1], c[2], c[3]] != 0:
+            latent_in = q[0] + f * cap * t_old[c[0], c[1], c[2], c[3]]
+            if latent_in >= 0.0:  # what the faces brought less the sensible heat from T_c to 0
+                melt_energy[c[0], c[1], c[2], c[3]] = melt_energy[c[0], c[1], c[2], c[3]] + latent_in
+            else:  # still short after MAX_PASSES: keep the heat as sensible heat (energy conserved)
+                t_new[c[0], c[1], c[2], c[3]] = t_old[c[0], c[1], c[2], c[3]] + q[0] / (f * cap)
     wp.atomic_add(heat_log, w, C_JET, wp.float64(q_jet))
     wp.atomic_add(heat_log, w, C_AMB, wp.float64(q_amb))
     wp.atomic_add(heat_log, w, C_WALL, wp.float64(q_wall))
@@ -309,25 +388,35 @@ def line_solve(
 def melt_cells(
     cap: float,
     latent: float,
+    melt_energy: wp.array4d[float],
     frac: wp.array4d[float],
     temp: wp.array4d[float],
     heat_log: wp.array2d[wp.float64],
 ):
-    """A cell above 0 C melts with its excess f cap T: its fraction drops by f cap T / latent (latent = the cell's
-    latent heat at f = 1 [J]) and T returns to 0; an emptied cell's leftover excess leaves with the melt water."""
+    """The latent heat a cell took this update (``melt_energy`` [J], from :func:`line_solve`, plus any sensible
+    heat above 0 C: a neighbour of a pinned cell can end a solve slightly above it) melts f by E / latent (latent =
+    the cell's latent heat at f = 1 [J]); an emptied cell's leftover leaves with the melt water (booked as drained
+    heat: the ice's enthalpy changes by the jets', room's and tank's heat less it)."""
     w, i, j, k = wp.tid()
+    e = melt_energy[w, i, j, k]
     f = frac[w, i, j, k]
-    t = temp[w, i, j, k]
-    if f <= 0.0 or t <= 0.0:
+    if f <= 0.0:
         return
-    excess = f * cap * t
-    melt = excess / latent
+    t = temp[w, i, j, k]
+    if e <= 0.0 and t <= 0.0:
+        return
+    # a cell that melted in one line solve may have lost sensible heat in a later one: it pays that first
+    e += f * cap * t
+    if e <= 0.0:
+        temp[w, i, j, k] = e / (f * cap)
+        return
+    temp[w, i, j, k] = 0.0
+    melt = e / latent
     if melt >= f:
-        wp.atomic_add(heat_log, w, C_DRAINED, wp.float64(excess - f * latent))
+        wp.atomic_add(heat_log, w, C_DRAINED, wp.float64(e - f * latent))
         frac[w, i, j, k] = 0.0
     else:
         frac[w, i, j, k] = f - melt
-    temp[w, i, j, k] = 0.0
 
 
 class ColumnModel:
@@ -371,6 +460,8 @@ class ColumnModel:
         self._t1 = wp.zeros(shape, dtype=float, device=device)
         self._cp = wp.zeros(shape, dtype=float, device=device)
         self._dp = wp.zeros(shape, dtype=float, device=device)
+        self._pin = wp.zeros(shape, dtype=wp.int32, device=device)
+        self._melt = wp.zeros(shape, dtype=float, device=device)
         cols = (self.n_worlds, nx, ny)
         self._h_top, self._t_top = wp.zeros(cols, dtype=float, device=device), wp.zeros(cols, dtype=float,
                                                                                           device=device)
@@ -397,16 +488,17 @@ class ColumnModel:
                           self.emitter_position, self.emitter_direction, self.emitter_power, self.frac],
                   outputs=[self._h_top, self._t_top, self._h_jet, self._t_jet], device=dev)
         src, dst = self.temp, self._t1
+        self._melt.zero_()
         for axis, n_line, lines in ((2, nz, nw * nx * ny), (0, nx, nw * ny * nz), (1, ny, nw * nx * nz)):
             wp.launch(line_solve, lines,
                       inputs=[axis, n_line, nx, ny, nz, cfg.spacing, self.k_ice, self.cap, cfg.ambient_heat_transfer,
                               cfg.wall_heat_transfer, cfg.ambient_temperature, dt, self.frac, self._h_top,
-                              self._t_top, self._h_jet, self._t_jet, src, self._cp, self._dp],
-                      outputs=[dst, self.heat_log], device=dev)
+                              self._t_top, self._h_jet, self._t_jet, src, self._cp, self._dp, self._pin],
+                      outputs=[dst, self._melt, self.heat_log], device=dev)
             src, dst = dst, src
         if src is not self.temp:
             wp.copy(self.temp, src)
-        wp.launch(melt_cells, (nw, nx, ny, nz), inputs=[self.cap, self.latent],
+        wp.launch(melt_cells, (nw, nx, ny, nz), inputs=[self.cap, self.latent, self._melt],
                   outputs=[self.frac, self.temp, self.heat_log], device=dev)
         self.time += dt
 

@@ -67,6 +67,7 @@ def test_ledger_books_every_joule_that_crosses_the_faces(robin_runs):
     r = robin_runs[(0.001, 0.1)]
     print(f"\nenthalpy change {r['de']:.4f} J, booked {r['log'].sum():.4f} J ({r['log']})")
     assert r["log"][0] == 0.0  # no emitter
+    assert r["log"][3] == 0.0  # nothing melted
     assert r["de"] == pytest.approx(r["log"].sum(), rel=1e-3)
 
 
@@ -74,8 +75,9 @@ def test_a_still_jet_melts_a_pit_and_the_ledger_closes(device):
     """The env's emitter at full power 12 mm above a 3 x 3 x 1 cm block at 5 mm cells, G = 50, for 4 s in 0.25 s
     updates (one per env step): a pit under the nozzle, deepest at the axis; the jet's heat is what the
     correlations give the face (the surface-flux level's 1.68 W at 5 mm, benchmarks/results/jet_heat.md, within
-    10 %); the ice's enthalpy (latent heat of what melted included) changes by what the ledger booked; no
-    temperature above 0 C."""
+    10 %); the ice's enthalpy (latent heat of what melted included) changes by what the ledger booked (the faces'
+    heat less what drained beyond an emptied cell's ice); no temperature above 0 C. Measured 1.73 W, 6.8 mm deep
+    at the axis."""
     cfg_env = __import__("icecarve_env.config", fromlist=["EnvConfig"]).EnvConfig(
         block_size=(0.03, 0.03, 0.01), target_min_stroke=0.006)
     cfg = cfg_env.sim_config()
@@ -93,7 +95,7 @@ def test_a_still_jet_melts_a_pit_and_the_ledger_closes(device):
     assert depth[2:4, 2:4].min() > 0.0
     assert depth[2:4, 2:4].mean() > depth[0, 0]
     assert jet_w == pytest.approx(1.68, rel=0.1)
-    assert m.enthalpy()[0] - e0 == pytest.approx(log.sum(), rel=1e-3)
+    assert m.enthalpy()[0] - e0 == pytest.approx(log[:3].sum() - log[3], rel=1e-3)
     assert m.temp.numpy().max() <= 0.0
 
 
@@ -106,3 +108,44 @@ def test_bad_input_names_the_parameter():
     m = ColumnModel(cfg, (4, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device="cpu")
     with pytest.raises(ValueError, match="dt"):
         m.step(0.0)
+
+
+REFERENCE = __import__("pathlib").Path(__file__).resolve().parent / "data" / "column_reference.npz"
+
+
+@pytest.mark.parametrize("letter", ["A", "O", "X"])
+def test_replayed_tracer_carves_what_the_surface_flux_level_carved(device, letter):
+    """The tracer's 400 steps at the surface-flux level (emitter positions and powers after each step, recorded by
+    ``python -m benchmarks.column_reference``), replayed open loop in the column model of the same block: on the
+    cells of target and carved, the mean |depth difference| <= 5 % of the target depth and no cell beyond 25 %;
+    melted mass and the jet's heat within 5 %. Measured (A / O / X): mean 1.2 / 1.1 / 1.2 %, max 4.9 / 10.1 / 4.9 %,
+    melted mass -1.3 %, jet heat -0.1 %."""
+    from benchmarks.column_reference import config_hash
+    from icecarve_env.config import EnvConfig
+
+    cfg = EnvConfig()  # the default task (the target is the env's, not the config's)
+    z = np.load(REFERENCE)
+    assert str(z[f"{letter}.config_hash"]) == config_hash(cfg), \
+        "the task changed: regenerate with python -m benchmarks.column_reference"
+    scfg = cfg.sim_config()
+    nx, ny = cfg.resolution
+    nz = round(cfg.block_size[2] / scfg.spacing)
+    m = ColumnModel(scfg, (nx, ny, nz), (0.0, 0.0, 0.0), cfg.ice_temperature, sim.DEFAULT_MATERIALS, n_emitters=1,
+                    device=device)
+    for pos, power in zip(z[f"{letter}.position"], z[f"{letter}.power"], strict=True):
+        m.emitter_position.assign(pos.astype(np.float32))
+        m.emitter_power.assign(power.astype(np.float32))
+        m.step(cfg.step_duration)
+    ref = z[f"{letter}.depth"]
+    got = cfg.block_size[2] - m.top_heights()[0]
+    sel = z[f"{letter}.target"] | (ref > 1e-4) | (got > 1e-4)
+    diff = np.abs(got - ref)[sel] / cfg.target_depth
+    melted = float((1.0 - m.frac.numpy().astype(np.float64)).sum()) * ICE.rest_density * scfg.spacing**3
+    jet_heat = float(m.heat_log.numpy()[0, 0])
+    print(f"\n{letter}: mean |dd| {diff.mean():.4f}, max {diff.max():.4f} of the target depth; melted "
+          f"{melted / float(z[f'{letter}.melted_mass']) - 1:+.4f}, jet heat "
+          f"{jet_heat / float(z[f'{letter}.heat_emitter']) - 1:+.4f}")
+    assert diff.mean() <= 0.05
+    assert diff.max() <= 0.25
+    assert melted == pytest.approx(float(z[f"{letter}.melted_mass"]), rel=0.05)
+    assert jet_heat == pytest.approx(float(z[f"{letter}.heat_emitter"]), rel=0.05)

@@ -1,0 +1,71 @@
+"""References of the surface-flux level for the column level's agreement tests (tests/test_column.py).
+
+For each letter the scripted tracer runs a seeded 400-step IceCarve-v1 episode at the ``surface_flux`` level; the
+emitter's position and power after every step, the final carved-depth map, target map, melted mass and the
+ledger's jet heat are stored in ``tests/data/column_reference.npz`` with a hash of the task configuration, so the
+tests replay the actions open loop at the column level in seconds and notice a stale file.
+
+    python -m benchmarks.column_reference
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import icecarve_env  # noqa: F401  (registers IceCarve-v1)
+from agents.baselines import make_policy
+
+OUT = Path(__file__).resolve().parent.parent / "tests" / "data" / "column_reference.npz"
+LETTERS = ("A", "O", "X")
+STEPS = 400
+
+
+def config_hash(cfg) -> str:
+    """sha256 (16 hex digits) of the task's EnvConfig and the SimConfig it makes: what the references depend on."""
+    text = json.dumps([repr(cfg), repr(cfg.sim_config())])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def record(letter: str, device: str) -> dict[str, np.ndarray]:
+    env = gym.make("IceCarve-v1", preset="surface_flux", device=device, target=letter, max_episode_steps=STEPS)
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    policy = make_policy("trace", env)
+    pos, power = [], []
+    for _ in range(STEPS):
+        obs, _, term, trunc, _ = env.step(policy(obs))
+        st = u.sim.emitter_state(0)
+        pos.append(st["position"].copy())
+        power.append(st["power"].copy())
+        if term or trunc:
+            break
+    led = u.sim.energy_ledger()
+    out = dict(position=np.array(pos), power=np.array(power), depth=u.sim.depth_map().copy(),
+               target=(obs["target"][0] > 0.5), melted_mass=max(led["melted_mass"], led["drained_mass"]),
+               heat_emitter=led["heat_emitter"], config_hash=config_hash(u.cfg))
+    env.close()
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.column_reference", description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--out", default=str(OUT))
+    args = ap.parse_args()
+    data = {}
+    for letter in LETTERS:
+        r = record(letter, args.device)
+        data.update({f"{letter}.{k}": np.asarray(v) for k, v in r.items()})
+        print(f"{letter}: {len(r['power'])} steps, melted {1e3 * r['melted_mass']:.2f} g, jet {r['heat_emitter']:.1f} J")
+    np.savez_compressed(args.out, **data)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
