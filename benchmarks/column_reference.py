@@ -11,6 +11,7 @@ tests replay the actions open loop at the column level in seconds and notice a s
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -26,9 +27,27 @@ LETTERS = ("A", "O", "X")
 STEPS = 400
 
 
+def _changed_fields(obj) -> dict:
+    """A dataclass's fields that differ from their defaults (nested dataclasses likewise), as text: a field added
+    later with a default leaves the hash as it was."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        if dataclasses.is_dataclass(v):
+            sub = _changed_fields(v)
+            if sub:
+                out[f.name] = sub
+        elif v != default:
+            out[f.name] = repr(v)
+    return out
+
+
 def config_hash(cfg) -> str:
-    """sha256 (16 hex digits) of the task's EnvConfig and the SimConfig it makes: what the references depend on."""
-    text = json.dumps([repr(cfg), repr(cfg.sim_config())])
+    """sha256 (16 hex digits) of the task's EnvConfig and the SimConfig it makes (the fields that differ from
+    their defaults): what the references depend on."""
+    text = json.dumps([_changed_fields(cfg), _changed_fields(cfg.sim_config())], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

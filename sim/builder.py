@@ -341,4 +341,8 @@ class SceneBuilder:
         Raises:
             ValueError: if the configuration cannot be stable or the scene is invalid (names the parameter).
         """
+        if self.config.solver == "column":
+            from .column import ColumnSimulation
+
+            return ColumnSimulation(self, device, n_worlds=n_worlds)
         return Simulation(self, device, n_worlds=n_worlds, use_graph=use_graph)

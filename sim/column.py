@@ -40,6 +40,7 @@ one set of launches. Nothing here reads back to the host.
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 from .emitters import cone_coordinates, jet_heat_flux
@@ -434,8 +435,6 @@ class ColumnModel:
 
     def __init__(self, cfg, size: tuple[int, int, int], origin, temperature: float, materials, n_emitters: int,
                  n_worlds: int = 1, device=None):
-        import numpy as np
-
         from .emitters import jet_kernel_constants
         from .materials import Material
 
@@ -504,17 +503,13 @@ class ColumnModel:
 
     def enthalpy(self):
         """Enthalpy of each world's ice [J] relative to ice at 0 C (sensible heat of what is left, latent heat of
-        what melted: f cap T - (1 - f) latent per cell), (n_worlds,) float64."""
-        import numpy as np
-
+        what melted: f cap T + (1 - f) latent per cell), (n_worlds,) float64."""
         f = self.frac.numpy().astype(np.float64)
         t = self.temp.numpy().astype(np.float64)
         return (f * self.cap * t + (1.0 - f) * self.latent).sum(axis=(1, 2, 3))
 
     def top_heights(self):
         """Top of each column's ice above the block's bottom [m], (n_worlds, ny, nx) like sim depth maps."""
-        import numpy as np
-
         f = self.frac.numpy()
         dx = self.cfg.spacing
         present = f > 0.0
@@ -523,3 +518,216 @@ class ColumnModel:
         ftop = np.take_along_axis(f, np.maximum(k, 0)[..., None], axis=3)[..., 0]
         top = np.where(k >= 0, (k + ftop) * dx, 0.0)
         return np.transpose(top, (0, 2, 1))
+
+
+class ColumnSimulation:
+    """The ``column`` level behind the :class:`sim.Simulation` interface the env uses: one anchored ice block under
+    emitters, in ``n_worlds`` copies, on :class:`ColumnModel`. ``SceneBuilder.build`` returns it for a config whose
+    ``solver`` is "column"; any other scene is refused there.
+
+    One :meth:`step` is one implicit update, whatever its duration. The read-backs mirror the particle levels':
+    depth maps of the block's top face, the per-world ledger (heat_emitter = the jets' heat, heat_ambient the
+    room's, heat_wall the tank's; total_enthalpy includes what drained), and for rendering the cells as pseudo
+    particles (``positions``: cell centres, ``media``: ice, ``active``: cells that hold ice, ``liquid_fraction``:
+    1 - f)."""
+
+    def __init__(self, builder, device=None, n_worlds: int = 1):
+        from .control import EmitterControl
+        from .materials import Material
+
+        cfg = builder.config
+        boxes = builder.boxes
+        if len(boxes) != 1 or boxes[0].medium != Material.ICE or boxes[0].indices is not None \
+                or not boxes[0].anchored or boxes[0].fixed_temperature or builder._air_fill is not None:
+            what = ", ".join(f"{b.medium.name.lower()} {'mesh' if b.indices is not None else 'box'}"
+                             for b in boxes) or "nothing"
+            raise ValueError(f"the column level (solver='column') models one anchored ice box under emitters; this "
+                             f"scene has {what}{' and air' if builder._air_fill is not None else ''}: use another "
+                             f"preset (surface_flux for heat only)")
+        box = boxes[0]
+        dx = cfg.spacing
+        from .builder import box_layers
+
+        size = tuple(box_layers(box.hi[k] - box.lo[k], dx) for k in range(3))
+        centre = [0.5 * (box.lo[k] + box.hi[k]) for k in range(3)]
+        origin = tuple(centre[k] - 0.5 * size[k] * dx for k in range(2)) + (box.lo[2],)
+        if box.temperature > 0.0:
+            raise ValueError(f"the column level's ice starts at or below 0 C, got temperature={box.temperature}")
+        self.config, self.n_worlds = cfg, int(n_worlds)
+        self.device = wp.get_device(device).alias if device is not None else wp.get_device().alias
+        self.materials = builder.materials
+        self.emitters = EmitterControl(builder.emitters, self.n_worlds, builder.tank_lo, builder.tank_hi, self.device)
+        self.model = ColumnModel(cfg, size, origin, box.temperature, builder.materials, len(builder.emitters),
+                                 self.n_worlds, self.device)
+        c = self.emitters.device
+        self.model.emitter_position = c.emitter_position
+        self.model.emitter_direction = c.emitter_direction
+        self.model.emitter_power = c.emitter_power
+        self.resolution = tuple(box.depth_map) if box.depth_map is not None else size[:2]
+        if size[0] % self.resolution[0] or size[1] % self.resolution[1]:
+            raise ValueError(f"depth_map {self.resolution} must divide the block's {size[:2]} columns at the column "
+                             f"level")
+        self._ice = builder.materials[Material.ICE]
+        self._origin, self._size = np.array(origin), size
+        self._initial = (self.model.frac.numpy().copy(), self.model.temp.numpy().copy())
+        self._e0 = self._enthalpy()
+        self.time = 0.0
+        self.world_time = np.zeros(self.n_worlds)
+        self._last_jet = np.zeros(self.n_worlds)
+        self._power_w = np.zeros(self.n_worlds)
+
+    # Control -----------------------------------------------------------------------------------------
+    @property
+    def n_emitters(self) -> int:
+        return self.emitters.n_emitters
+
+    @property
+    def n_particles(self) -> int:
+        """Cells in all worlds (the level has no particles; cells are its unit of work)."""
+        return int(np.prod(self._size)) * self.n_worlds
+
+    def _check_world(self, world) -> int:
+        if isinstance(world, bool) or not isinstance(world, (int, np.integer)) or not 0 <= world < self.n_worlds:
+            raise ValueError(f"world must be an integer in [0, {self.n_worlds}), got {world!r}")
+        return int(world)
+
+    def set_emitter(self, index: int, position=None, direction=None, power: float | None = None,
+                    world: int = 0) -> None:
+        if not (0 <= index < self.n_emitters):
+            raise ValueError(f"emitter index must be in [0, {self.n_emitters}), got {index!r}")
+        self.emitters.set_one(index, self._check_world(world), position, direction, power)
+
+    def set_emitters(self, position=None, direction=None, power=None) -> None:
+        self.emitters.set_all(position, direction, power)
+
+    def emitter_state(self, world: int = 0) -> dict:
+        w = self._check_world(world)
+        e = self.emitters
+        return dict(position=e.position[w].copy(), direction=e.direction[w].copy(), power=e.power[w].copy())
+
+    # Stepping ----------------------------------------------------------------------------------------
+    def step(self, duration: float) -> int:
+        """Advance every world by ``duration`` seconds in one implicit update; returns 1 (the update count).
+
+        Raises:
+            UnstableSimulationError: if a temperature became non-finite (with ``worlds`` listing them).
+        """
+        import math
+
+        from .stability import UnstableSimulationError
+
+        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        self.emitters.upload()
+        self.model.step(float(duration))
+        self.time += duration
+        self.world_time += duration
+        jet = self.model.heat_log.numpy()[:, C_JET]
+        self._power_w = (jet - self._last_jet) / duration
+        self._last_jet = jet.copy()
+        t = self.model.temp.numpy()
+        bad = ~np.isfinite(t).all(axis=(1, 2, 3))
+        if bad.any():
+            err = UnstableSimulationError(f"non-finite temperatures in worlds {np.nonzero(bad)[0].tolist()}")
+            err.worlds = np.nonzero(bad)[0]
+            raise err
+        return 1
+
+    def reset(self, worlds=None) -> None:
+        """Restore the block and emitters as built, in every world or in ``worlds`` (indices or a boolean mask)."""
+        sel = np.ones(self.n_worlds, dtype=bool)
+        if worlds is not None:
+            sel = np.zeros(self.n_worlds, dtype=bool)
+            sel[np.asarray(worlds)] = True
+        f, t = self.model.frac.numpy(), self.model.temp.numpy()
+        f[sel], t[sel] = self._initial[0][sel], self._initial[1][sel]
+        self.model.frac.assign(f)
+        self.model.temp.assign(t)
+        log = self.model.heat_log.numpy()
+        log[sel] = 0.0
+        self.model.heat_log.assign(log)
+        self.emitters.reset(sel)
+        if worlds is None:
+            self.time = 0.0
+        self.world_time[sel] = 0.0
+        self._last_jet[sel] = 0.0
+        self._power_w[sel] = 0.0
+
+    # Read-backs --------------------------------------------------------------------------------------
+    def _enthalpy(self) -> np.ndarray:
+        return self.model.enthalpy()
+
+    def depth_maps(self, block: int = 0) -> np.ndarray:
+        """Carved depth [m] of the block's top face in every world, (n_worlds, ny, nx): the block's height minus
+        the highest ice of each map cell."""
+        if block != 0:
+            raise ValueError(f"block must be in [0, 1), got {block!r}")
+        top = self.model.top_heights()  # (W, ny_c, nx_c)
+        nx, ny = self.resolution
+        W, ny_c, nx_c = top.shape
+        top = top.reshape(W, ny, ny_c // ny, nx, nx_c // nx).max(axis=(2, 4))
+        return np.maximum(self._size[2] * self.config.spacing - top, 0.0)
+
+    def depth_map(self, block: int = 0, world: int = 0) -> np.ndarray:
+        return self.depth_maps(block)[self._check_world(world)]
+
+    def ledger_arrays(self) -> dict:
+        log = self.model.heat_log.numpy()
+        f = self.model.frac.numpy().astype(np.float64)
+        melted = (1.0 - f).sum(axis=(1, 2, 3)) * self._ice.rest_density * self.config.spacing**3
+        total = self._enthalpy() + log[:, C_DRAINED]
+        d = dict(total_enthalpy=total, initial_enthalpy=self._e0.copy(), heat_emitter=log[:, C_JET].copy(),
+                 heat_wall=log[:, C_WALL].copy(), heat_ambient=log[:, C_AMB].copy(),
+                 heat_fixed=np.zeros(self.n_worlds), melted_mass=melted, drained_mass=melted.copy(),
+                 emitter_power_w=self._power_w.copy())
+        d["balance_error"] = total - self._e0 - log[:, :3].sum(axis=1)
+        return d
+
+    def energy_ledger(self, world: int = 0) -> dict:
+        w = self._check_world(world)
+        return {k: float(v[w]) for k, v in self.ledger_arrays().items()}
+
+    def _cells(self) -> np.ndarray:
+        nx, ny, nz = self._size
+        dx = self.config.spacing
+        i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+        c = self._origin + (np.stack([i, j, k], axis=-1).reshape(-1, 3) + 0.5) * dx
+        return np.tile(c, (self.n_worlds, 1))
+
+    def positions(self) -> np.ndarray:
+        """Cell centres [m], (cells, 3), world-major (the renderer's pseudo particles)."""
+        return self._cells()
+
+    def media(self) -> np.ndarray:
+        from .materials import Material
+
+        return np.full(self.n_particles, int(Material.ICE), dtype=np.int32)
+
+    def active(self) -> np.ndarray:
+        return (self.model.frac.numpy().reshape(-1) > 0.0).astype(np.int32)
+
+    def liquid_fraction(self) -> np.ndarray:
+        return 1.0 - self.model.frac.numpy().reshape(-1)
+
+    def temperatures(self) -> np.ndarray:
+        return self.model.temp.numpy().reshape(-1).copy()
+
+    # Snapshots ---------------------------------------------------------------------------------------
+    def snapshot(self) -> dict:
+        """The whole state as host arrays (cells, ledger, clocks, emitters); :meth:`restore` puts it back."""
+        return dict(frac=self.model.frac.numpy().copy(), temp=self.model.temp.numpy().copy(),
+                    heat_log=self.model.heat_log.numpy().copy(), time=np.float64(self.time),
+                    world_time=self.world_time.copy(), last_jet=self._last_jet.copy(), power_w=self._power_w.copy(),
+                    n_worlds=np.int64(self.n_worlds), size=np.array(self._size), **self.emitters.snapshot())
+
+    def restore(self, snap: dict) -> None:
+        if int(snap.get("n_worlds", -1)) != self.n_worlds or tuple(np.asarray(snap.get("size", ()))) != self._size:
+            raise ValueError("snapshot of another block or world count does not fit this column simulation")
+        self.model.frac.assign(np.asarray(snap["frac"]))
+        self.model.temp.assign(np.asarray(snap["temp"]))
+        self.model.heat_log.assign(np.asarray(snap["heat_log"]))
+        self.time = float(snap["time"])
+        self.world_time[:] = snap["world_time"]
+        self._last_jet[:] = snap["last_jet"]
+        self._power_w[:] = snap["power_w"]
+        self.emitters.restore(snap)

@@ -14,6 +14,7 @@ AIR_MODELS = ("sph", "surface_flux")
 MELT_WATER_MODES = ("particles", "drained")
 HEAT_FORMS = ("gradient", "laplacian")
 JET_WALL_HEAT = ("sph", "correlation")
+SOLVERS = ("particles", "column")
 
 #: Largest CFL factor accepted; above it the explicit scheme is not stable (checked in tests).
 CFL_MAX = 0.5
@@ -102,6 +103,9 @@ class SimConfig:
             the impinging-jet correlations of sim/jet.py for the emitter's speed, nozzle and standoff (1 = the
             correlations; the enthalpy cap still holds at any factor).
         ambient_heat_transfer: surface-flux model: coefficient toward ambient on exposed ice [W/(m^2 K)].
+        solver: "particles" (SPH particles, every scene) or "column" (the column level: one anchored ice block as a
+            lattice of cells with implicit conduction and the surface-flux heat model, one update per step;
+            sim/column.py; SceneBuilder.build refuses other scenes).
         jet_wall_heat: SPH air: how an emitter's jet heats the ice it reaches. "sph": through the air alone (the
             paper, and its scenes); "correlation" (the ladder's SPH presets): exposed ice and water take the jet's
             wall heat flux from the impinging-jet correlations, as at the surface-flux level but with the room left
@@ -157,6 +161,7 @@ class SimConfig:
     jet_heat_scale: float = 1.0
     ambient_heat_transfer: float = 10.0
     jet_wall_heat: str = "sph"
+    solver: str = "particles"
     periodic: tuple[bool, bool, bool] = (False, False, False)
     max_neighbors: int = 96
     neighbor_skin: float | None = None
@@ -180,6 +185,11 @@ class SimConfig:
         _check_choice("melt_water", self.melt_water, MELT_WATER_MODES)
         _check_choice("heat_form", self.heat_form, HEAT_FORMS)
         _check_choice("jet_wall_heat", self.jet_wall_heat, JET_WALL_HEAT)
+        _check_choice("solver", self.solver, SOLVERS)
+        if self.solver == "column" and (self.fluid_dynamics or self.air_model != "surface_flux"
+                                        or self.melt_water != "drained"):
+            raise ValueError("solver='column' models heat only with the surface-flux model and drained melt water: "
+                             "it needs fluid_dynamics=False, air_model='surface_flux', melt_water='drained'")
         check_range("convection_theta", self.convection_theta, 0.0, 0.1)
         check_range("buoyancy_sigma", self.buoyancy_sigma, 0.0, 1.0e5)
         check_range("wall_heat_transfer", self.wall_heat_transfer, 0.0, 1.0e5)
@@ -259,6 +269,10 @@ class SimConfig:
 
 #: The speed/accuracy ladder, cheapest first. Each level models only what it needs.
 PRESETS: dict[str, dict] = {
+    # The block as a lattice of cells, implicit conduction, one update per env step (sim/column.py): the carving
+    # task at a fraction of surface_flux's cost.
+    "column": dict(fluid_dynamics=False, convection=False, air_model="surface_flux", melt_water="drained",
+                   spacing=0.005, thermal_factor=20.0, solver="column"),
     # Heat only: no air or water particles; emitters heat exposed ice through a surface flux.
     "surface_flux": dict(fluid_dynamics=False, convection=False, air_model="surface_flux", melt_water="drained",
                          spacing=0.005, thermal_factor=20.0),

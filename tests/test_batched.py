@@ -204,12 +204,12 @@ def _compare_obs(a, b, err=""):
         np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6, err_msg=f"{err} {k}")
 
 
-@pytest.mark.parametrize("preset", ["surface_flux", "sph_air"])
+@pytest.mark.parametrize("preset", ["column", "surface_flux", "sph_air"])
 def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset, monkeypatch):
     """World i of the batch == a single env reset with seed + i, step by step, through autoreset."""
     _fresh_lists(monkeypatch)
-    steps = 7 if preset == "surface_flux" else 2
-    max_steps = 5 if preset == "surface_flux" else 1
+    steps = 2 if preset == "sph_air" else 7
+    max_steps = 1 if preset == "sph_air" else 5
     venv = IceCarveVectorEnv(N, preset=preset, device=device, max_episode_steps=max_steps, **TASK)
     singles = [gym.make("IceCarve-v1", preset=preset, device=device, max_episode_steps=max_steps, **TASK)
                for _ in range(N)]

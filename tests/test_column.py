@@ -149,3 +149,82 @@ def test_replayed_tracer_carves_what_the_surface_flux_level_carved(device, lette
     assert diff.max() <= 0.25
     assert melted == pytest.approx(float(z[f"{letter}.melted_mass"]), rel=0.05)
     assert jet_heat == pytest.approx(float(z[f"{letter}.heat_emitter"]), rel=0.05)
+
+
+# ------------------------------------------------------------------------------------------------------
+# The column level behind the env (sim.column.ColumnSimulation, preset "column")
+# ------------------------------------------------------------------------------------------------------
+
+
+def test_column_preset_refuses_every_scene_but_one_anchored_ice_block():
+    """Water, a second block or a held solid are refused when built, naming the level; free ice and air already
+    when added (the preset is heat-only with the surface-flux model)."""
+    cfg = sim.SimConfig.preset("column")
+    tank = ((0.0, 0.0, 0.0), (0.04, 0.04, 0.04))
+    for extra in ("water", "two", "held"):
+        b = sim.SceneBuilder(cfg, tank)
+        b.add_box("ice", (0, 0, 0), (0.02, 0.02, 0.01), temperature=-2.0)
+        if extra == "water":
+            b.add_box("water", (0.02, 0.02, 0.0), (0.04, 0.04, 0.01), temperature=5.0)
+        elif extra == "two":
+            b.add_box("ice", (0.02, 0.02, 0.0), (0.04, 0.04, 0.01), temperature=-2.0)
+        else:
+            b.add_box("solid", (0.0, 0.0, 0.01), (0.04, 0.04, 0.02), temperature=20.0, fixed_temperature=True)
+        with pytest.raises(ValueError, match="column level"):
+            b.build("cpu")
+    b = sim.SceneBuilder(cfg, tank)
+    with pytest.raises(ValueError, match="anchored"):
+        b.add_box("ice", (0, 0, 0), (0.02, 0.02, 0.01), temperature=-2.0, anchored=False)
+    with pytest.raises(ValueError, match="air_model"):
+        b.add_air()
+    with pytest.raises(ValueError, match="solver='column'"):
+        sim.SimConfig.preset("column", fluid_dynamics=True)
+
+
+def test_env_at_the_column_level_carves_the_letter_the_tracer_carves_at_surface_flux(device):
+    """The tracer's default 400-step episode on A at the column level: score 0.871 and IoU 1 measured (0.874 and 1
+    at surface_flux, benchmarks/results/baselines.csv); the ledger closed; gymnasium's checker passes; render
+    draws the cells."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import icecarve_env  # noqa: F401
+    from agents.baselines import make_policy
+
+    env = gym.make("IceCarve-v1", preset="column", device=device, target="A", render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    policy = make_policy("trace", env)
+    for _ in range(400):
+        obs, _, term, trunc, info = env.step(policy(obs))
+        if term or trunc:
+            break
+    led = env.unwrapped.sim.energy_ledger()
+    print(f"\ncolumn level, trace A: score {info['score']:.3f}, IoU {info['iou']:.3f}, ledger error "
+          f"{led['balance_error']:.2e} J of {led['heat_emitter']:.1f} J")
+    assert info["score"] > 0.85 and info["iou"] > 0.95
+    assert abs(led["balance_error"]) < 1e-4 * led["heat_emitter"]
+    img = env.render()
+    assert img.ndim == 3 and img.shape[2] == 3 and img.std() > 0
+    env.close()
+    check_env(gym.make("IceCarve-v1", preset="column", device=device).unwrapped, skip_render_check=True)
+
+
+def test_column_snapshot_restores_the_episode_bit_for_bit(device):
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+
+    env = gym.make("IceCarve-v1", preset="column", device=device, target="O").unwrapped
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (20, 3)).astype(np.float32)
+    actions[:, 2] = 1.0
+    for a in actions[:10]:
+        env.step(a)
+    snap = env.snapshot()
+    first = [env.step(a)[0]["depth"].copy() for a in actions[10:]]
+    env.reset(seed=3)
+    env.restore(snap)
+    again = [env.step(a)[0]["depth"].copy() for a in actions[10:]]
+    for x, y in zip(first, again, strict=True):
+        np.testing.assert_array_equal(x, y)
