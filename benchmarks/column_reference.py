@@ -81,7 +81,8 @@ def main() -> None:
     for letter in LETTERS:
         r = record(letter, args.device)
         data.update({f"{letter}.{k}": np.asarray(v) for k, v in r.items()})
-        print(f"{letter}: {len(r['power'])} steps, melted {1e3 * r['melted_mass']:.2f} g, jet {r['heat_emitter']:.1f} J")
+        print(f"{letter}: {len(r['power'])} steps, melted {1e3 * r['melted_mass']:.2f} g, "
+              f"jet {r['heat_emitter']:.1f} J")
     np.savez_compressed(args.out, **data)
     print(f"wrote {args.out}")
 
