@@ -344,5 +344,8 @@ class SceneBuilder:
         if self.config.solver == "column":
             from .column import ColumnSimulation
 
-            return ColumnSimulation(self, device, n_worlds=n_worlds)
+            first = self.boxes[0] if self.boxes else None
+            layers = (0, 0, 0) if first is None else tuple(
+                box_layers(hi - lo, self.config.spacing) for lo, hi in zip(first.lo, first.hi, strict=True))
+            return ColumnSimulation(self, layers, device, n_worlds=n_worlds)
         return Simulation(self, device, n_worlds=n_worlds, use_graph=use_graph)

@@ -529,9 +529,9 @@ class ColumnSimulation:
     depth maps of the block's top face, the per-world ledger (heat_emitter = the jets' heat, heat_ambient the
     room's, heat_wall the tank's; total_enthalpy includes what drained), and for rendering the cells as pseudo
     particles (``positions``: cell centres, ``media``: ice, ``active``: cells that hold ice, ``liquid_fraction``:
-    1 - f)."""
+    1 - f). ``layers``: the box's lattice layers along x, y, z (sim.builder.box_layers)."""
 
-    def __init__(self, builder, device=None, n_worlds: int = 1):
+    def __init__(self, builder, layers: tuple[int, int, int], device=None, n_worlds: int = 1):
         from .control import EmitterControl
         from .materials import Material
 
@@ -546,9 +546,7 @@ class ColumnSimulation:
                              f"preset (surface_flux for heat only)")
         box = boxes[0]
         dx = cfg.spacing
-        from .builder import box_layers
-
-        size = tuple(box_layers(box.hi[k] - box.lo[k], dx) for k in range(3))
+        size = tuple(int(n) for n in layers)
         centre = [0.5 * (box.lo[k] + box.hi[k]) for k in range(3)]
         origin = tuple(centre[k] - 0.5 * size[k] * dx for k in range(2)) + (box.lo[2],)
         if box.temperature > 0.0:
