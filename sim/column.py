@@ -319,7 +319,10 @@ def line_solve(
     diagonally dominant M-matrix (Thomas algorithm). Then the Robin heats dt R (T_R - T') are booked per world:
     on the top faces split into the jets' and the room's share, elsewhere the room's or the tank's."""
     line = wp.tid()
+    any_pin = int(0)
     for it in range(MAX_PASSES):
+        if it > 0 and any_pin == 0:  # nothing on this line reached the melting point: pass 1 is the solution
+            break
         prev_c = float(0.0)
         prev_d = float(0.0)
         for p in range(n_line):
@@ -344,7 +347,9 @@ def line_solve(
                 x = dp[c[0], c[1], c[2], c[3]] - cp[c[0], c[1], c[2], c[3]] * x
             t_new[c[0], c[1], c[2], c[3]] = x
             if it == 0:
-                pin[c[0], c[1], c[2], c[3]] = wp.where(x > 0.0 and frac[c[0], c[1], c[2], c[3]] > 0.0, 1, 0)
+                melting = wp.where(x > 0.0 and frac[c[0], c[1], c[2], c[3]] > 0.0, 1, 0)
+                pin[c[0], c[1], c[2], c[3]] = melting
+                any_pin = wp.max(any_pin, melting)
         if it > 0:
             # Pass 1 overestimates which cells melt (an unpinned melting cell is hotter than 0 C and heats its
             # neighbours more): release every pinned cell whose balance is not latent heat, and solve again.
