@@ -211,10 +211,48 @@ def face_terms(axis: int, c: wp.vec4i, side: int, f: float, nx: int, ny: int, nz
 
 
 @wp.func
+def face_slot(c: wp.vec4i, axis: int, side: int, nx: int, ny: int, nz: int):
+    """Index into the per-face table of :func:`face_coefficients`: six faces per cell, (axis, side) = 2 axis + 0/1."""
+    slot = 2 * axis
+    if side > 0:
+        slot += 1
+    return (((c[0] * nx + c[1]) * ny + c[2]) * nz + c[3]) * 6 + slot
+
+
+@wp.kernel
+def face_coefficients(
+    nx: int,
+    ny: int,
+    nz: int,
+    dx: float,
+    k_ice: float,
+    h_amb: float,
+    u_wall: float,
+    t_amb: float,
+    frac: wp.array4d[float],
+    h_top: wp.array3d[float],
+    t_top: wp.array3d[float],
+    # Out:
+    faces: wp.array[wp.vec3],
+):
+    """(G, R, T_R) of :func:`face_terms` for the six faces of every cell of ice, once per update (the fractions and
+    top-face coefficients do not change during the line solves, which read them several times per cell)."""
+    w, i, j, k = wp.tid()
+    c = wp.vec4i(w, i, j, k)
+    f = frac[w, i, j, k]
+    for axis in range(3):
+        for side in range(2):
+            sgn = 2 * side - 1
+            v = wp.vec3(0.0)
+            if f > 0.0:
+                v = face_terms(axis, c, sgn, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
+            faces[face_slot(c, axis, sgn, nx, ny, nz)] = v
+
+
+@wp.func
 def row_coefficients(axis: int, c: wp.vec4i, p: int, n_line: int, pinned: int, nx: int, ny: int, nz: int, dx: float,
                      k_ice: float, cap: float, h_amb: float, u_wall: float, t_amb: float, dt: float,
-                     frac: wp.array4d[float], h_top: wp.array3d[float], t_top: wp.array3d[float],
-                     t_old: wp.array4d[float]):
+                     frac: wp.array4d[float], faces: wp.array[wp.vec3], t_old: wp.array4d[float]):
     """(a, b, c, d) of cell c's row along the line: (C / dt + sum G + sum R) T'_c - sum G T'_n = C T_c / dt +
     sum R T_R for a cell of ice; T'_c = 0 for a cell pinned at the melting point; T'_c = T_c for one without ice."""
     f = frac[c[0], c[1], c[2], c[3]]
@@ -222,8 +260,8 @@ def row_coefficients(axis: int, c: wp.vec4i, p: int, n_line: int, pinned: int, n
         return wp.vec4(0.0, 1.0, 0.0, t_old[c[0], c[1], c[2], c[3]])
     if pinned != 0:
         return wp.vec4(0.0, 1.0, 0.0, 0.0)
-    lo = face_terms(axis, c, -1, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
-    hi = face_terms(axis, c, 1, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
+    lo = faces[face_slot(c, axis, -1, nx, ny, nz)]
+    hi = faces[face_slot(c, axis, 1, nx, ny, nz)]
     cdt = f * cap / dt
     a = float(0.0)
     cc = float(0.0)
@@ -238,11 +276,10 @@ def row_coefficients(axis: int, c: wp.vec4i, p: int, n_line: int, pinned: int, n
 @wp.func
 def cell_face_heat(axis: int, line: int, p: int, c: wp.vec4i, nx: int, ny: int, nz: int, dx: float, k_ice: float,
                    h_amb: float, u_wall: float, t_amb: float, dt: float, frac: wp.array4d[float],
-                   h_top: wp.array3d[float], t_top: wp.array3d[float], h_jet: wp.array3d[float],
-                   t_jet: wp.array3d[float], t_new: wp.array4d[float]):
+                   faces: wp.array[wp.vec3], h_jet: wp.array3d[float], t_jet: wp.array3d[float],
+                   t_new: wp.array4d[float]):
     """Heat [J] into cell c (holding ice) over the step through its two faces along ``axis`` at the solved
-    temperatures: (total, the jets' part, the room's, the tank's)."""
-    f = frac[c[0], c[1], c[2], c[3]]
+    temperatures: (total, the jets' part, the room's, the tank's), the faces' (G, R, T_R) from ``faces``."""
     xc = t_new[c[0], c[1], c[2], c[3]]
     total = float(0.0)
     q_jet = float(0.0)
@@ -250,7 +287,7 @@ def cell_face_heat(axis: int, line: int, p: int, c: wp.vec4i, nx: int, ny: int, 
     q_wall = float(0.0)
     for side in range(2):
         sgn = 2 * side - 1
-        ft = face_terms(axis, c, sgn, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
+        ft = faces[face_slot(c, axis, sgn, nx, ny, nz)]
         if ft[0] > 0.0:
             cn = line_cell(axis, line, p + sgn, nx, ny, nz)
             total += dt * ft[0] * (t_new[cn[0], cn[1], cn[2], cn[3]] - xc)
@@ -290,8 +327,7 @@ def line_solve(
     t_amb: float,
     dt: float,
     frac: wp.array4d[float],
-    h_top: wp.array3d[float],
-    t_top: wp.array3d[float],
+    faces: wp.array[wp.vec3],
     h_jet: wp.array3d[float],
     t_jet: wp.array3d[float],
     t_old: wp.array4d[float],
@@ -331,7 +367,7 @@ def line_solve(
             if it > 0:
                 pinned = pin[c[0], c[1], c[2], c[3]]
             r = row_coefficients(axis, c, p, n_line, pinned, nx, ny, nz, dx, k_ice, cap, h_amb, u_wall, t_amb, dt,
-                                 frac, h_top, t_top, t_old)
+                                 frac, faces, t_old)
             m = r[1] - r[0] * prev_c
             prev_c = r[2] / m
             prev_d = (r[3] - r[0] * prev_d) / m
@@ -358,7 +394,7 @@ def line_solve(
                 c = line_cell(axis, line, p, nx, ny, nz)
                 if pin[c[0], c[1], c[2], c[3]] != 0:
                     q = cell_face_heat(axis, line, p, c, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, dt, frac,
-                                       h_top, t_top, h_jet, t_jet, t_new)
+                                       faces, h_jet, t_jet, t_new)
                     if q[0] + frac[c[0], c[1], c[2], c[3]] * cap * t_old[c[0], c[1], c[2], c[3]] < 0.0:
                         pin[c[0], c[1], c[2], c[3]] = 0
                         released = 1
@@ -374,8 +410,8 @@ def line_solve(
         f = frac[c[0], c[1], c[2], c[3]]
         if f <= 0.0:
             continue
-        q = cell_face_heat(axis, line, p, c, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, dt, frac, h_top, t_top,
-                           h_jet, t_jet, t_new)
+        q = cell_face_heat(axis, line, p, c, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, dt, frac, faces, h_jet,
+                           t_jet, t_new)
         q_jet += q[1]
         q_amb += q[2]
         q_wall += q[3]
@@ -466,6 +502,8 @@ class ColumnModel:
         self._dp = wp.zeros(shape, dtype=float, device=device)
         self._pin = wp.zeros(shape, dtype=wp.int32, device=device)
         self._melt = wp.zeros(shape, dtype=float, device=device)
+        #: (G, R, T_R) of every cell's six faces this update (face_coefficients)
+        self._faces = wp.zeros(6 * self.n_worlds * nx * ny * nz, dtype=wp.vec3, device=device)
         cols = (self.n_worlds, nx, ny)
         self._h_top, self._t_top = wp.zeros(cols, dtype=float, device=device), wp.zeros(cols, dtype=float,
                                                                                           device=device)
@@ -491,13 +529,17 @@ class ColumnModel:
                           e.max_temperature_rise, cfg.ambient_temperature, cfg.ambient_heat_transfer,
                           self.emitter_position, self.emitter_direction, self.emitter_power, self.frac],
                   outputs=[self._h_top, self._t_top, self._h_jet, self._t_jet], device=dev)
+        wp.launch(face_coefficients, (nw, nx, ny, nz),
+                  inputs=[nx, ny, nz, cfg.spacing, self.k_ice, cfg.ambient_heat_transfer, cfg.wall_heat_transfer,
+                          cfg.ambient_temperature, self.frac, self._h_top, self._t_top],
+                  outputs=[self._faces], device=dev)
         src, dst = self.temp, self._t1
         self._melt.zero_()
         for axis, n_line, lines in ((2, nz, nw * nx * ny), (0, nx, nw * ny * nz), (1, ny, nw * nx * nz)):
             wp.launch(line_solve, lines,
                       inputs=[axis, n_line, nx, ny, nz, cfg.spacing, self.k_ice, self.cap, cfg.ambient_heat_transfer,
-                              cfg.wall_heat_transfer, cfg.ambient_temperature, dt, self.frac, self._h_top,
-                              self._t_top, self._h_jet, self._t_jet, src, self._cp, self._dp, self._pin],
+                              cfg.wall_heat_transfer, cfg.ambient_temperature, dt, self.frac, self._faces,
+                              self._h_jet, self._t_jet, src, self._cp, self._dp, self._pin],
                       outputs=[dst, self._melt, self.heat_log], device=dev)
             src, dst = dst, src
         if src is not self.temp:
