@@ -43,6 +43,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .control import EmitterAccess, EmitterControl
 from .emitters import cone_coordinates, jet_heat_flux
 from .kernels import MODULE_OPTIONS
 
@@ -70,13 +71,6 @@ def column_top(frac: wp.array4d[float], w: int, i: int, j: int, nz: int):
         if frac[w, i, j, k] > 0.0:
             return k
     return -1
-
-
-@wp.func
-def vertical_area(fa: float, fb: float, dx: float):
-    """Area [m^2] of the vertical face between two side-by-side cells of ice fractions fa, fb: the ice of both
-    reaches up to min(fa, fb) dx from the common bottom."""
-    return dx * dx * wp.min(fa, fb)
 
 
 @wp.kernel
@@ -542,8 +536,7 @@ class ColumnModel:
                               self._h_jet, self._t_jet, src, self._cp, self._dp, self._pin],
                       outputs=[dst, self._melt, self.heat_log], device=dev)
             src, dst = dst, src
-        if src is not self.temp:
-            wp.copy(self.temp, src)
+        self.temp, self._t1 = src, dst  # the last solve's output is the state (no copy back)
         wp.launch(melt_cells, (nw, nx, ny, nz), inputs=[self.cap, self.latent, self._melt],
                   outputs=[self.frac, self.temp, self.heat_log], device=dev)
         self.time += dt
@@ -567,7 +560,7 @@ class ColumnModel:
         return np.transpose(top, (0, 2, 1))
 
 
-class ColumnSimulation:
+class ColumnSimulation(EmitterAccess):
     """The ``column`` level behind the :class:`sim.Simulation` interface the env uses: one anchored ice block under
     emitters, in ``n_worlds`` copies, on :class:`ColumnModel`. ``SceneBuilder.build`` returns it for a config whose
     ``solver`` is "column"; any other scene is refused there.
@@ -579,7 +572,6 @@ class ColumnSimulation:
     1 - f). ``layers``: the box's lattice layers along x, y, z (sim.builder.box_layers)."""
 
     def __init__(self, builder, layers: tuple[int, int, int], device=None, n_worlds: int = 1):
-        from .control import EmitterControl
         from .materials import Material
 
         cfg = builder.config
@@ -615,40 +607,17 @@ class ColumnSimulation:
         self._ice = builder.materials[Material.ICE]
         self._origin, self._size = np.array(origin), size
         self._initial = (self.model.frac.numpy().copy(), self.model.temp.numpy().copy())
-        self._e0 = self._enthalpy()
+        self._e0 = self.model.enthalpy()
         self.time = 0.0
         self.world_time = np.zeros(self.n_worlds)
         self._last_jet = np.zeros(self.n_worlds)
         self._power_w = np.zeros(self.n_worlds)
 
-    # Control -----------------------------------------------------------------------------------------
-    @property
-    def n_emitters(self) -> int:
-        return self.emitters.n_emitters
-
+    # Control: n_emitters, set_emitter(s), emitter_state, _check_world come from sim.control.EmitterAccess
     @property
     def n_particles(self) -> int:
         """Cells in all worlds (the level has no particles; cells are its unit of work)."""
         return int(np.prod(self._size)) * self.n_worlds
-
-    def _check_world(self, world) -> int:
-        if isinstance(world, bool) or not isinstance(world, (int, np.integer)) or not 0 <= world < self.n_worlds:
-            raise ValueError(f"world must be an integer in [0, {self.n_worlds}), got {world!r}")
-        return int(world)
-
-    def set_emitter(self, index: int, position=None, direction=None, power: float | None = None,
-                    world: int = 0) -> None:
-        if not (0 <= index < self.n_emitters):
-            raise ValueError(f"emitter index must be in [0, {self.n_emitters}), got {index!r}")
-        self.emitters.set_one(index, self._check_world(world), position, direction, power)
-
-    def set_emitters(self, position=None, direction=None, power=None) -> None:
-        self.emitters.set_all(position, direction, power)
-
-    def emitter_state(self, world: int = 0) -> dict:
-        w = self._check_world(world)
-        e = self.emitters
-        return dict(position=e.position[w].copy(), direction=e.direction[w].copy(), power=e.power[w].copy())
 
     # Stepping ----------------------------------------------------------------------------------------
     def step(self, duration: float) -> int:
@@ -699,9 +668,6 @@ class ColumnSimulation:
         self._power_w[sel] = 0.0
 
     # Read-backs --------------------------------------------------------------------------------------
-    def _enthalpy(self) -> np.ndarray:
-        return self.model.enthalpy()
-
     def depth_maps(self, block: int = 0) -> np.ndarray:
         """Carved depth [m] of the block's top face in every world, (n_worlds, ny, nx): the block's height minus
         the highest ice of each map cell."""
@@ -720,7 +686,7 @@ class ColumnSimulation:
         log = self.model.heat_log.numpy()
         f = self.model.frac.numpy().astype(np.float64)
         melted = (1.0 - f).sum(axis=(1, 2, 3)) * self._ice.rest_density * self.config.spacing**3
-        total = self._enthalpy() + log[:, C_DRAINED]
+        total = self.model.enthalpy() + log[:, C_DRAINED]
         d = dict(total_enthalpy=total, initial_enthalpy=self._e0.copy(), heat_emitter=log[:, C_JET].copy(),
                  heat_wall=log[:, C_WALL].copy(), heat_ambient=log[:, C_AMB].copy(),
                  heat_fixed=np.zeros(self.n_worlds), melted_mass=melted, drained_mass=melted.copy(),

@@ -258,6 +258,12 @@ class SimConfig:
         base.update(overrides)
         return cls(**base)
 
+    @property
+    def correlated_jet_wall_heat(self) -> bool:
+        """SPH air whose jets heat the ice through the correlations (``jet_wall_heat="correlation"``): the surface
+        flux runs before the emitters and their air takes the rest of the nozzle's heat."""
+        return self.air_model == "sph" and self.jet_wall_heat == "correlation"
+
     def replace(self, **changes) -> SimConfig:
         """A copy with fields changed (validated again)."""
         valid = {f.name for f in dataclasses.fields(self)}

@@ -126,3 +126,39 @@ class EmitterControl:
         """Put back what :meth:`snapshot` saved."""
         self.position[:], self.direction[:], self.power[:] = snap["emit_pos"], snap["emit_dir"], snap["emit_pow"]
         self.dirty = True
+
+
+class EmitterAccess:
+    """The emitter and world methods every simulation front end shares (:class:`sim.Simulation`, the column
+    level's ``ColumnSimulation``): it needs ``self.emitters`` (an :class:`EmitterControl`) and ``self.n_worlds``."""
+
+    emitters: EmitterControl
+    n_worlds: int
+
+    @property
+    def n_emitters(self) -> int:
+        """Emitters per world."""
+        return self.emitters.n_emitters
+
+    def _check_world(self, world) -> int:
+        if isinstance(world, bool) or not isinstance(world, (int, np.integer)) or not 0 <= world < self.n_worlds:
+            raise ValueError(f"world must be an integer in [0, {self.n_worlds}), got {world!r}")
+        return int(world)
+
+    def set_emitter(self, index: int, position=None, direction=None, power: float | None = None,
+                    world: int = 0) -> None:
+        """Change an emitter's pose or power between steps (uploaded once at the next step)."""
+        if not (0 <= index < self.n_emitters):
+            raise ValueError(f"emitter index must be in [0, {self.n_emitters}), got {index!r}")
+        self.emitters.set_one(index, self._check_world(world), position, direction, power)
+
+    def set_emitters(self, position=None, direction=None, power=None) -> None:
+        """Set every world's emitters at once: position (n_worlds, n_emitters, 3) [m], direction (same shape,
+        normalised here), power (n_worlds, n_emitters) in [0, 1]. Checked like :meth:`set_emitter`."""
+        self.emitters.set_all(position, direction, power)
+
+    def emitter_state(self, world: int = 0) -> dict[str, np.ndarray]:
+        """Host copies of one world's emitter positions [m], directions and power levels."""
+        w = self._check_world(world)
+        e = self.emitters
+        return dict(position=e.position[w].copy(), direction=e.direction[w].copy(), power=e.power[w].copy())

@@ -18,6 +18,7 @@ import warp as wp
 from . import fluid as fluid_mod
 from . import integrate, metrics
 from . import worlds as worlds_mod
+from .control import EmitterAccess
 from .finalize import finalize
 from .materials import Material
 from .metrics import DepthBlock
@@ -52,7 +53,7 @@ def default_sort_interval(device: str, fluid_dynamics: bool, particles_per_world
     return SORT_CUDA_INTERVAL if big else 0
 
 
-class Simulation:
+class Simulation(EmitterAccess):
     """A built scene on one Warp device. Create it with :meth:`SceneBuilder.build`."""
 
     def __init__(self, builder: SceneBuilder, device: str | None = None, n_worlds: int = 1,
@@ -232,34 +233,7 @@ class Simulation:
                             self.state.error_flags, FLAG_NEIGHBOR_OVERFLOW)
         self._last_out = None
 
-    # Control ----------------------------------------------------------------------------------------
-    @property
-    def n_emitters(self) -> int:
-        """Emitters per world."""
-        return self.model.n_emitters
-
-    def _check_world(self, world) -> int:
-        if isinstance(world, bool) or not isinstance(world, (int, np.integer)) or not 0 <= world < self.n_worlds:
-            raise ValueError(f"world must be an integer in [0, {self.n_worlds}), got {world!r}")
-        return int(world)
-
-    def set_emitter(self, index: int, position=None, direction=None, power: float | None = None,
-                    world: int = 0) -> None:
-        """Change an emitter's pose or power between steps (uploaded once at the next step)."""
-        if not (0 <= index < self.n_emitters):
-            raise ValueError(f"emitter index must be in [0, {self.n_emitters}), got {index!r}")
-        self.emitters.set_one(index, self._check_world(world), position, direction, power)
-
-    def set_emitters(self, position=None, direction=None, power=None) -> None:
-        """Set every world's emitters at once: position (n_worlds, n_emitters, 3) [m], direction (same shape,
-        normalised here), power (n_worlds, n_emitters) in [0, 1]. Checked like :meth:`set_emitter`."""
-        self.emitters.set_all(position, direction, power)
-
-    def emitter_state(self, world: int = 0) -> dict[str, np.ndarray]:
-        """Host copies of one world's emitter positions [m], directions and power levels."""
-        w = self._check_world(world)
-        e = self.emitters
-        return dict(position=e.position[w].copy(), direction=e.direction[w].copy(), power=e.power[w].copy())
+    # Control: n_emitters, set_emitter(s), emitter_state, _check_world come from sim.control.EmitterAccess
 
     # Stepping ---------------------------------------------------------------------------------------
     @property

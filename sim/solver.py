@@ -53,7 +53,7 @@ class Solver:
         self.phase_constants = wp.vec4(*heat.thermal_phase_constants(cfg, model.materials))
         #: SPH air whose jets heat the ice through the correlations (SimConfig.jet_wall_heat): the surface-flux
         #: pass runs before the emitters' and their air takes the rest of the nozzle's heat
-        self.split_jet = cfg.air_model == "sph" and cfg.jet_wall_heat == "correlation"
+        self.split_jet = cfg.correlated_jet_wall_heat
         correlated = cfg.air_model == "surface_flux" or self.split_jet
         #: surface-flux calibration of the exposed area (sim.emitters.surface_area_calibration)
         self.kappa = em.surface_area_calibration(cfg.spacing, cfg.support_radius) if correlated else 1.0

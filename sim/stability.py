@@ -105,7 +105,7 @@ def surface_flux_rate(cfg: SimConfig, materials: dict[Material, MaterialProps], 
     wall cooling it is explicit; without a limit an ice block at h_amb = 1e5, F = 1e4 and 5 cm spacing in a
     -20 C room took up 1.4 MJ from the room and melted, the relaxation overshooting every substep.
     """
-    split = cfg.air_model == "sph" and cfg.jet_wall_heat == "correlation"  # the SPH air takes the room's part
+    split = cfg.correlated_jet_wall_heat  # the SPH air takes the room's part
     if cfg.air_model != "surface_flux" and not split:
         return 0.0
     jet_consts = surface_jet_constants(cfg.emitter, cfg.ambient_temperature, cfg.jet_heat_scale)
