@@ -1,563 +1,926 @@
-"""The ``column`` level's heat model: an ice block as a lattice of cells with implicit conduction (no particles).
+"""The ``column`` level's heat model: an ice block as a grid of columns of cells, implicit conduction (no particles).
 
 Carving a block's top face needs the ice's storage (sensible and latent heat), conduction inside it and the heat
-that reaches its exposed faces; drained melt water leaves as it forms. The particle levels carry all of it on an SPH
-lattice under an explicit, stability-limited step; here the same lattice (cells of side dx at the particles'
-sites) is a finite-volume grid, and one update covers a whole env step:
+that reaches its exposed faces; drained melt water leaves as it forms. The particle levels carry all of it on an
+SPH lattice under an explicit, stability-limited step; here the lattice's columns (side dx, at the particles'
+sites) are a finite-volume grid and one update covers a whole env step:
 
-* Cell (i, j, k) of world w holds ice of fraction f in (0, 1] of its cell (drained melt shrinks it; the ice sits at
-  the bottom of the cell, so the cell's top is at z_bottom + f dx, the particle levels' map convention
-  ``z + dx (1/2 - f)`` of sim/metrics.py), and a temperature T <= 0 C. Its heat capacity is f dx^3 rho c / G and its
-  latent heat f dx^3 rho L / G (G the ice's speed-up, SimConfig.ice_thermal_factor).
-* Conduction between face neighbours through their common face, conductance k_i A / dx with A = dx^2 min(f_a, f_b)
-  across vertical faces (the ice both cells hold side by side) and dx^2 across horizontal ones.
-* Exposed faces take a Robin flux h A (T_ref - T): the top face of each column the surface-flux model's jet
-  (sim/jet.py through sim/emitters.py jet_heat_flux: h(r) [T_amb - T + eta D (T_out - T_amb)], axial and facing
-  as there, a horizontal face facing the jet fully) plus the room's h_amb; the side faces of grooves and the
-  block's outer faces the room's h_amb; faces on the tank (the block's bottom and outer sides, which the particle
-  levels' Newton cooling reaches, sim/heat.py wall_cooling) the wall coefficient U toward T_amb.
+* Column (i, j) of world w holds ice up to a height of ``hc`` cells above the block's bottom (drained melt lowers
+  it; the particle levels' map convention ``z + dx (1/2 - f)`` of sim/metrics.py is the same top), in layers of
+  dx, the top one filled to f = hc - k_top, each at a temperature T <= 0 C. A layer's heat capacity is
+  f dx^3 rho c / G and its latent heat f dx^3 rho L / G (G the ice's speed-up, SimConfig.ice_thermal_factor).
+* Conduction between the layers of a column (conductance k dx^2 / dx) and between neighbouring columns' layers
+  through the face their ice shares (k dx^2 min(f_a, f_b) / dx). Exposed faces take a Robin flux
+  h A (T_ref - T): the top face the surface-flux model's jet (sim/jet.py through sim/emitters.py: h(r) and the
+  adiabatic wall temperature T_aw = T_amb + eta D (T_out - T_amb), facing as there, tabulated in r) plus the
+  room's h_amb; the side faces of grooves (where a neighbour column is lower) and the block's outer sides the
+  room's h_amb; faces on the tank (the bottom and outer sides, which the particle levels' Newton cooling reaches,
+  sim/heat.py wall_cooling) the wall coefficient U toward T_amb.
 
-Numerics. Backward Euler, split into implicit line solves along z, then x, then y (Lie splitting of the three
-one-dimensional operators, each solved exactly by the Thomas algorithm; every one is an M-matrix, so each solve
-is unconditionally stable and keeps T within the range of its old values and reference temperatures). An env
-step at the default G = 50 moves heat sqrt(alpha G dt) ~ 4 mm, about a spacing, where an explicit step would need
-four substeps, and at F = 200 or G = 1e4 a few hundred: the implicit split takes any dt in one update. The Robin
-faces are implicit too, so no jet coefficient limits the step either. The splitting error is first order in dt,
-like backward Euler itself; the exposed faces' flux is taken at the cell's temperature, as the particle levels take
-it at the particle's, which is first order in dx (tests/test_column.py measures both against the exact solution of
-a semi-infinite solid with a convective face).
+Numerics. Backward Euler, split (Lie) into a vertical stage per column with every Robin face and the phase change
+(:func:`_make_vertical`), then lateral stages along x and along y (:func:`_make_lateral`), each one-dimensional
+and solved exactly by the Thomas algorithm: diagonally dominant M-matrices, so every stage is unconditionally
+stable and keeps T within the range of its old values and reference temperatures. An env step at the default
+G = 50 moves heat sqrt(alpha G dt) ~ 4 mm, about a cell, where an explicit step would need four substeps, and at
+F = 200 or G = 1e4 a few hundred: each stage takes any dt. The lateral stages run every LATERAL_EVERY-th update
+over the time since their last run (a multirate split: the heat they move spreads over many updates; replaying
+the tracer's actions of the surface-flux level, docs/simulator.md "The column level", the melted mass moves by
++0.6 % from 1 to 2, +1.4 % to 4 and +2.6 % to 8 updates per lateral stage). The error is first order in dt, like
+backward Euler itself, and the faces' flux is taken at the cell's temperature, as the particle levels take it at
+the particle's, first order in dx (tests/test_column.py measures both against the exact solution of a
+semi-infinite solid with a convective face).
 
-Melting is inside each line solve: a cell that the solve puts above 0 C is pinned at 0 C and the line solved
-again, and the pinned cell's energy balance is latent heat (:func:`line_solve`); after the three solves it melts
-the cell's fraction (:func:`melt_cells`). Splitting the phase change from the solve instead let a jet-heated top
-cell reach tens of kelvin above 0 C within an env step (at G = 50 the latent heat per cell is small: Stefan number
-~10) and conduct most of the jet's heat into the block. A cell whose ice is gone hands what is left to the drained
-water (the ledger books it), as the particle levels' drained particles do.
+Melting is inside the vertical solve: a layer that it puts above 0 C is pinned at 0 C and the column solved
+again, releasing pinned layers whose balance is not latent heat; splitting the phase change from the solve let a
+jet-heated top cell reach tens of kelvin above 0 C within an env step at G = 50 (Stefan number ~10) and conduct
+most of the jet's heat into the block. A melting layer pays what the lateral stages take from it out of its latent
+heat; the latent heat then melts the column from its top down (:func:`_make_melt`): a column whose top layer
+empties passes what is left to the layer below it, and only what is left once the whole column is gone leaves
+with the drained water (the ledger books it).
 
-Every world's every cell is one thread per pass, every line one thread per solve: all worlds of a batched env in
-one set of launches. Nothing here reads back to the host.
+Every world's columns (lines) in one launch per stage, the launches recorded once and replayed, one read-back per
+update (heights and per-world sums); on the CPU, ranges of worlds in parallel threads. The stages' loops are
+unrolled over a column's layers, a world's emitters and a line's cells, so that Warp's tape differentiates them:
+:meth:`ColumnModel.rollout` gives an episode's heights and jet heats with their gradients with respect to every
+update's emitter positions and powers (the adjoint kernels are built only for it).
 """
 
 from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
 
 from .control import EmitterAccess, EmitterControl
-from .emitters import cone_coordinates, jet_heat_flux
+from .emitters import jet_depletion, jet_effectiveness, jet_heat_transfer_coefficient
 from .kernels import MODULE_OPTIONS
 
 wp.set_module_options(MODULE_OPTIONS)
 
-#: Most cells along one line
-MAX_LINE = 256
-#: Most solves of one line per update: the first as ice alone, then with the cells at the melting point pinned,
-#: releasing those whose balance is not latent heat (two or three suffice in practice)
-MAX_PASSES = 4
-
-#: Heat-log slots of the column model (per world, float64, cumulative [J])
-C_JET = wp.constant(0)  #: the jets' heat through exposed top faces
-C_AMB = wp.constant(1)  #: the room's heat through exposed faces
-C_WALL = wp.constant(2)  #: the tank's heat through the faces on it
-C_DRAINED = wp.constant(3)  #: heat carried off by melt water beyond the cell's ice (excess of an emptied cell)
-N_LOG = 4
-
-
-@wp.func
-def column_top(frac: wp.array4d[float], w: int, i: int, j: int, nz: int):
-    """Index of the highest cell of column (i, j) that holds ice, -1 if none."""
-    for kk in range(nz):
-        k = nz - 1 - kk
-        if frac[w, i, j, k] > 0.0:
-            return k
-    return -1
+#: Most layers of a column (block height / spacing); the update's loops are unrolled over the block's layers
+MAX_NZ = 24
+#: Most columns along x or y; the lateral stage's loops are unrolled over a line
+MAX_LINE = 64
+#: Updates per lateral stage (conduction between columns, over the time since the last one)
+LATERAL_EVERY = 4
+#: Most emitters per world (the env's n_emitters limit); the jet loop is unrolled over the world's emitters
+MAX_EMITTERS = 8
+#: Radius [m] added in quadrature to the distance from a jet's axis: its gradient stays finite on the axis
+RHO_EPS = 1.0e-6
+#: Nodes of the jet's radial profile table over [0, r_max] (linear interpolation; h(r) changes by < 1e-4 of h0
+#: between nodes)
+N_PROFILE = 512
+#: A column with no jet on it whose layers are all within this of the room's temperature [K] is left as it is
+#: (its update would change nothing above this)
+QUIET_K = 1.0e-4
 
 
-@wp.kernel
-def top_face_coefficients(
-    nx: int,
-    ny: int,
-    nz: int,
-    dx: float,
-    origin: wp.vec3,
-    n_emitters: int,
-    reach: float,
-    jet_a: wp.vec4,
-    jet_b: wp.vec4,
-    jet_c: wp.vec3,
-    jet_table: wp.array[float],
-    dt_max: float,
-    t_amb: float,
-    h_amb: float,
-    emitter_position: wp.array[wp.vec3],
-    emitter_direction: wp.array[wp.vec3],
-    emitter_power: wp.array[float],
-    frac: wp.array4d[float],
-    # Out:
-    h_top: wp.array3d[float],
-    t_top: wp.array3d[float],
-    h_jet: wp.array3d[float],
-    t_jet: wp.array3d[float],
-):
-    """Per column: the Robin coefficient h [W/(m^2 K)] and reference temperature T_ref [C] of its top face, the
-    jets' part (h_jet, t_jet: q_jet = h_jet (t_jet - T)) and the room's h_amb toward T_amb together.
+#: Per-world sums at the end of each world's read-back row (float32): the update's heat [J] through the top faces
+#: from the jets, from the room (all exposed faces), from the tank, what drained beyond an emptied column, and the
+#: ice's enthalpy after the update [J] (relative to ice at 0 C: sensible heat of its layers, latent heat of what
+#: melted). The row's first nx * ny entries are the columns' ice heights [cells].
+S_JET, S_AMB, S_WALL, S_DRAINED, S_ENTHALPY = range(5)
+N_SUM = 5
 
-    The jet's flux is linear in the face's temperature T, q = h (T_amb - T + eta D (T_out - T_amb)) =
-    h (T_aw - T) with T_aw = T_amb + eta D (T_out - T_amb) (sim/emitters.py jet_heat_flux at T = T_amb gives
-    h eta D (T_out - T_amb), at T = T_amb + 1 that minus h: both read off exactly). Several emitters add their h
-    and their h T_aw."""
-    w, i, j = wp.tid()
-    k = column_top(frac, w, i, j, nz)
-    if k < 0:
-        h_top[w, i, j] = 0.0
-        t_top[w, i, j] = t_amb
-        h_jet[w, i, j] = 0.0
-        t_jet[w, i, j] = t_amb
-        return
-    x = origin + wp.vec3((float(i) + 0.5) * dx, (float(j) + 0.5) * dx, float(k) * dx + frac[w, i, j, k] * dx)
-    hs = float(0.0)
-    hts = float(0.0)
-    for e in range(n_emitters):
-        ee = w * n_emitters + e
-        d = emitter_direction[ee]
-        sc = cone_coordinates(x, emitter_position[ee], d)
-        if sc[0] <= 0.0 or sc[0] > reach:
-            continue
-        facing = wp.max(-d[2], 0.0)  # the top face's normal is +z
-        if facing <= 0.0:
-            continue
-        t_out = t_amb + emitter_power[ee] * dt_max
-        q0 = jet_heat_flux(sc[1], t_amb, t_out, t_amb, jet_a, jet_b, jet_c, jet_table)
-        q1 = jet_heat_flux(sc[1], t_amb + 1.0, t_out, t_amb, jet_a, jet_b, jet_c, jet_table)
-        h = (q0 - q1) * facing
-        if h > 0.0:
-            hs += h
-            hts += h * t_amb + q0 * facing
-    t_j = t_amb
-    if hs > 0.0:
-        t_j = hts / hs
-    h_jet[w, i, j] = hs
-    t_jet[w, i, j] = t_j
-    h_top[w, i, j] = hs + h_amb
-    if hs + h_amb > 0.0:
-        t_top[w, i, j] = (hts + h_amb * t_amb) / (hs + h_amb)
-    else:
-        t_top[w, i, j] = t_amb
-
-
-@wp.func
-def line_cell(axis: int, line: int, p: int, nx: int, ny: int, nz: int):
-    """(w, i, j, k) of position p along line ``line`` of ``axis`` (0: x, 1: y, 2: z); lines are numbered world-major,
-    then over the other two axes in (x, y, z) order."""
-    if axis == 2:
-        w = line // (nx * ny)
-        r = line - w * nx * ny
-        return wp.vec4i(w, r // ny, r - (r // ny) * ny, p)
-    if axis == 0:
-        w = line // (ny * nz)
-        r = line - w * ny * nz
-        return wp.vec4i(w, p, r // nz, r - (r // nz) * nz)
-    w = line // (nx * nz)
-    r = line - w * nx * nz
-    return wp.vec4i(w, r // nz, p, r - (r // nz) * nz)
-
-
-@wp.func
-def cell_frac(frac: wp.array4d[float], c: wp.vec4i, nx: int, ny: int, nz: int):
-    """Ice fraction of cell c, 0 outside the block."""
-    if c[1] < 0 or c[1] >= nx or c[2] < 0 or c[2] >= ny or c[3] < 0 or c[3] >= nz:
-        return 0.0
-    return frac[c[0], c[1], c[2], c[3]]
-
-
-@wp.func
-def face_terms(axis: int, c: wp.vec4i, side: int, f: float, nx: int, ny: int, nz: int, dx: float, k_ice: float,
-               h_amb: float, u_wall: float, t_amb: float, frac: wp.array4d[float], h_top: wp.array3d[float],
-               t_top: wp.array3d[float]):
-    """What cell c (ice fraction f > 0) exchanges through its face on ``side`` (-1 or +1) of ``axis``:
-    (G, R, T_R) with G [W/K] the conductance to the neighbour along the line (0 if the neighbour holds no ice) and
-    R [W/K] a Robin conductance toward T_R [C] on the part of the face that is exposed or on the tank."""
-    n = c
-    if axis == 0:
-        n = wp.vec4i(c[0], c[1] + side, c[2], c[3])
-    elif axis == 1:
-        n = wp.vec4i(c[0], c[1], c[2] + side, c[3])
-    else:
-        n = wp.vec4i(c[0], c[1], c[2], c[3] + side)
-    fn = cell_frac(frac, n, nx, ny, nz)
-    if axis == 2:
-        if side < 0:
-            if c[3] == 0:  # the block's bottom rests on the tank floor
-                return wp.vec3(0.0, u_wall * dx * dx, t_amb)
-            if fn > 0.0:
-                return wp.vec3(k_ice * dx, 0.0, t_amb)
-            return wp.vec3(0.0, h_amb * dx * dx, t_amb)  # an overhang's underside (not made by carving from above)
-        if fn > 0.0:
-            return wp.vec3(k_ice * dx, 0.0, t_amb)
-        if c[3] == column_top(frac, c[0], c[1], c[2], nz):
-            return wp.vec3(0.0, h_top[c[0], c[1], c[2]] * dx * dx, t_top[c[0], c[1], c[2]])
-        return wp.vec3(0.0, h_amb * dx * dx, t_amb)
-    outer = (axis == 0 and (n[1] < 0 or n[1] >= nx)) or (axis == 1 and (n[2] < 0 or n[2] >= ny))
-    if outer:  # the block's outer side: on the tank wall (the particle levels' tank fits the block) and exposed
-        return wp.vec3(0.0, (u_wall + h_amb) * dx * dx * f, t_amb)
-    shared = wp.min(f, fn)
-    return wp.vec3(k_ice * dx * shared, h_amb * dx * dx * wp.max(f - fn, 0.0), t_amb)
-
-
-@wp.func
-def face_slot(c: wp.vec4i, axis: int, side: int, nx: int, ny: int, nz: int):
-    """Index into the per-face table of :func:`face_coefficients`: six faces per cell, (axis, side) = 2 axis + 0/1."""
-    slot = 2 * axis
-    if side > 0:
-        slot += 1
-    return (((c[0] * nx + c[1]) * ny + c[2]) * nz + c[3]) * 6 + slot
+#: Columns of ColumnModel.heat_log (per world, float64, cumulative [J])
+C_JET, C_AMB, C_WALL, C_DRAINED = range(4)
 
 
 @wp.kernel
-def face_coefficients(
-    nx: int,
-    ny: int,
-    nz: int,
-    dx: float,
-    k_ice: float,
-    h_amb: float,
-    u_wall: float,
-    t_amb: float,
-    frac: wp.array4d[float],
-    h_top: wp.array3d[float],
-    t_top: wp.array3d[float],
-    # Out:
-    faces: wp.array[wp.vec3],
-):
-    """(G, R, T_R) of :func:`face_terms` for the six faces of every cell of ice, once per update (the fractions and
-    top-face coefficients do not change during the line solves, which read them several times per cell)."""
-    w, i, j, k = wp.tid()
-    c = wp.vec4i(w, i, j, k)
-    f = frac[w, i, j, k]
-    for axis in range(3):
-        for side in range(2):
-            sgn = 2 * side - 1
-            v = wp.vec3(0.0)
-            if f > 0.0:
-                v = face_terms(axis, c, sgn, f, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, frac, h_top, t_top)
-            faces[face_slot(c, axis, sgn, nx, ny, nz)] = v
+def jet_profile_table(r_max: float, jet_a: wp.vec4, jet_b: wp.vec4, jet_c: wp.vec3, depletion: wp.array[float],
+                      # Out:
+                      table: wp.array[wp.vec2]):
+    """(h, h eta D) of the surface-flux model's jet at N_PROFILE radii over [0, r_max] (sim/emitters.py: h(r) of
+    jet_heat_transfer_coefficient, eta of jet_effectiveness, D of jet_depletion): the column update interpolates
+    them instead of evaluating two powers per column and emitter."""
+    n = wp.tid()
+    r = r_max * float(n) / float(table.shape[0] - 1)
+    h = jet_heat_transfer_coefficient(r, jet_a, jet_b)
+    table[n] = wp.vec2(h, h * jet_effectiveness(r, jet_c) * jet_depletion(r, r_max, depletion))
 
 
 @wp.func
-def row_coefficients(axis: int, c: wp.vec4i, p: int, n_line: int, pinned: int, nx: int, ny: int, nz: int, dx: float,
-                     k_ice: float, cap: float, h_amb: float, u_wall: float, t_amb: float, dt: float,
-                     frac: wp.array4d[float], faces: wp.array[wp.vec3], t_old: wp.array4d[float]):
-    """(a, b, c, d) of cell c's row along the line: (C / dt + sum G + sum R) T'_c - sum G T'_n = C T_c / dt +
-    sum R T_R for a cell of ice; T'_c = 0 for a cell pinned at the melting point; T'_c = T_c for one without ice."""
-    f = frac[c[0], c[1], c[2], c[3]]
-    if f <= 0.0:
-        return wp.vec4(0.0, 1.0, 0.0, t_old[c[0], c[1], c[2], c[3]])
-    if pinned != 0:
-        return wp.vec4(0.0, 1.0, 0.0, 0.0)
-    lo = faces[face_slot(c, axis, -1, nx, ny, nz)]
-    hi = faces[face_slot(c, axis, 1, nx, ny, nz)]
-    cdt = f * cap / dt
-    a = float(0.0)
-    cc = float(0.0)
-    if p > 0:
-        a = -lo[0]
-    if p < n_line - 1:
-        cc = -hi[0]
-    return wp.vec4(a, cdt + lo[0] + hi[0] + lo[1] + hi[1], cc, cdt * t_old[c[0], c[1], c[2], c[3]] + lo[1] * lo[2]
-                   + hi[1] * hi[2])
+def jet_on_top(x: wp.vec3, p: wp.vec3, d: wp.vec3, power: float, reach: float, r_max: float,
+               profile: wp.array[wp.vec2], dt_max: float, t_amb: float):
+    """(h, h T_aw) of one emitter's jet on a horizontal face at x [W/(m^2 K)], [W/m^2]: the surface-flux model's
+    q = h(r) [T_amb - T + eta D (T_out - T_amb)] (sim/emitters.py jet_heat_flux) written as h (T_aw - T),
+    T_aw = T_amb + eta D power dt_max, times the face's facing max(-d_z, 0); zero beyond the cone's reach or r_max."""
+    rel = x - p
+    s = wp.dot(rel, d)
+    perp = rel - d * s
+    rho = wp.sqrt(wp.dot(perp, perp) + RHO_EPS * RHO_EPS)
+    facing = wp.max(-d[2], 0.0)
+    if s <= 0.0 or s > reach or rho >= r_max or facing <= 0.0:
+        return wp.vec2(0.0, 0.0)
+    u = rho / r_max * float(profile.shape[0] - 1)
+    k = wp.min(int(u), profile.shape[0] - 2)
+    f = u - float(k)
+    v = profile[k] * (1.0 - f) + profile[k + 1] * f
+    return wp.vec2(v[0], v[0] * t_amb + v[1] * power * dt_max) * facing
 
 
 @wp.func
-def cell_face_heat(axis: int, line: int, p: int, c: wp.vec4i, nx: int, ny: int, nz: int, dx: float, k_ice: float,
-                   h_amb: float, u_wall: float, t_amb: float, dt: float, frac: wp.array4d[float],
-                   faces: wp.array[wp.vec3], h_jet: wp.array3d[float], t_jet: wp.array3d[float],
-                   t_new: wp.array4d[float]):
-    """Heat [J] into cell c (holding ice) over the step through its two faces along ``axis`` at the solved
-    temperatures: (total, the jets' part, the room's, the tank's), the faces' (G, R, T_R) from ``faces``."""
-    xc = t_new[c[0], c[1], c[2], c[3]]
-    total = float(0.0)
-    q_jet = float(0.0)
-    q_amb = float(0.0)
-    q_wall = float(0.0)
-    for side in range(2):
-        sgn = 2 * side - 1
-        ft = faces[face_slot(c, axis, sgn, nx, ny, nz)]
-        if ft[0] > 0.0:
-            cn = line_cell(axis, line, p + sgn, nx, ny, nz)
-            total += dt * ft[0] * (t_new[cn[0], cn[1], cn[2], cn[3]] - xc)
-        if ft[1] > 0.0:
-            q = dt * ft[1] * (ft[2] - xc)
-            total += q
-            is_top = axis == 2 and sgn > 0 and c[3] == column_top(frac, c[0], c[1], c[2], nz)
-            on_tank = axis == 2 and sgn < 0 and c[3] == 0
-            outer = (axis == 0 and (c[1] + sgn < 0 or c[1] + sgn >= nx)) or (
-                axis == 1 and (c[2] + sgn < 0 or c[2] + sgn >= ny))
-            if is_top:
-                qj = dt * h_jet[c[0], c[1], c[2]] * dx * dx * (t_jet[c[0], c[1], c[2]] - xc)
-                q_jet += qj
-                q_amb += q - qj
-            elif on_tank:
-                q_wall += q
-            elif outer:  # the block's outer side: the tank's U and the room's h_amb share it
-                q_wall += q * u_wall / (u_wall + h_amb)
-                q_amb += q * h_amb / (u_wall + h_amb)
-            else:
-                q_amb += q
-    return wp.vec4(total, q_jet, q_amb, q_wall)
+def exposed_side(k: int, top: float, h_neighbour: float):
+    """Height [cells] of layer k's side face (from k to ``top``) above a neighbour column of height ``h_neighbour``
+    [cells]: the part that faces the room."""
+    return wp.max(0.0, top - wp.max(float(k), h_neighbour))
 
 
-@wp.kernel
-def line_solve(
-    axis: int,
-    n_line: int,
-    nx: int,
-    ny: int,
-    nz: int,
-    dx: float,
-    k_ice: float,
-    cap: float,
-    h_amb: float,
-    u_wall: float,
-    t_amb: float,
-    dt: float,
-    frac: wp.array4d[float],
-    faces: wp.array[wp.vec3],
-    h_jet: wp.array3d[float],
-    t_jet: wp.array3d[float],
-    t_old: wp.array4d[float],
-    # Scratch:
-    cp: wp.array4d[float],
-    dp: wp.array4d[float],
-    pin: wp.array4d[wp.int32],
-    # Out:
-    t_new: wp.array4d[float],
-    melt_energy: wp.array4d[float],
-    heat_log: wp.array2d[wp.float64],
-):
-    """One implicit (backward Euler) step of conduction along every line of ``axis``, with the phase change inside
-    it: exposed and tank faces are implicit Robin terms, and a cell that reaches the melting point is pinned there.
+def _typed(fn, **types):
+    """``fn`` with its string annotations named in ``types`` resolved to those (this module's annotations are
+    strings, and a variant's vector types are its own)."""
+    fn.__annotations__ = {k: types.get(v, v) if isinstance(v, str) else v for k, v in fn.__annotations__.items()}
+    return fn
 
-    Pass 1 solves the line as ice alone; every cell that it puts above 0 C is pinned at 0 C (a Dirichlet row) and
-    the line is solved again, releasing pinned cells whose balance is not latent heat, until none is released
-    (at most MAX_PASSES solves). A pinned cell's energy balance over the step -- the heat its faces along this
-    axis bring at T = 0, less the sensible heat that took it from T_c to 0 -- is latent heat, added to
-    ``melt_energy`` [J] for :func:`melt_cells`. So the heat that melts a cell never warms it above 0 C and never
-    conducts on from there (splitting the phase change from the solve instead let a jet-heated top cell reach tens
-    of kelvin above 0 within an env step at G = 50, Stefan number ~10, and pass most of its heat into the block:
-    replaying the tracer's actions of the surface-flux level, the letters came out 0.27 of the target depth off
-    on average, against 0.012 with the pinning). Each line is a
-    diagonally dominant M-matrix (Thomas algorithm). Then the Robin heats dt R (T_R - T') are booked per world:
-    on the top faces split into the jets' and the room's share, elsewhere the room's or the tank's."""
-    line = wp.tid()
-    any_pin = int(0)
-    for it in range(MAX_PASSES):
-        if it > 0 and any_pin == 0:  # nothing on this line reached the melting point: pass 1 is the solution
-            break
-        prev_c = float(0.0)
-        prev_d = float(0.0)
-        for p in range(n_line):
-            c = line_cell(axis, line, p, nx, ny, nz)
-            pinned = int(0)
-            if it > 0:
-                pinned = pin[c[0], c[1], c[2], c[3]]
-            r = row_coefficients(axis, c, p, n_line, pinned, nx, ny, nz, dx, k_ice, cap, h_amb, u_wall, t_amb, dt,
-                                 frac, faces, t_old)
-            m = r[1] - r[0] * prev_c
-            prev_c = r[2] / m
-            prev_d = (r[3] - r[0] * prev_d) / m
-            cp[c[0], c[1], c[2], c[3]] = prev_c
-            dp[c[0], c[1], c[2], c[3]] = prev_d
-        x = float(0.0)
-        for pp in range(n_line):
-            p = n_line - 1 - pp
-            c = line_cell(axis, line, p, nx, ny, nz)
-            if p == n_line - 1:
-                x = dp[c[0], c[1], c[2], c[3]]
-            else:
-                x = dp[c[0], c[1], c[2], c[3]] - cp[c[0], c[1], c[2], c[3]] * x
-            t_new[c[0], c[1], c[2], c[3]] = x
-            if it == 0:
-                melting = wp.where(x > 0.0 and frac[c[0], c[1], c[2], c[3]] > 0.0, 1, 0)
-                pin[c[0], c[1], c[2], c[3]] = melting
-                any_pin = wp.max(any_pin, melting)
-        if it > 0:
-            # Pass 1 overestimates which cells melt (an unpinned melting cell is hotter than 0 C and heats its
-            # neighbours more): release every pinned cell whose balance is not latent heat, and solve again.
+
+_KERNELS: dict = {}
+
+
+def _cached(key, make):
+    if key not in _KERNELS:
+        _KERNELS[key] = make()
+    return _KERNELS[key]
+
+
+def _options(backward: bool) -> dict:
+    return {**MODULE_OPTIONS, "enable_backward": bool(backward), "max_unroll": MAX_LINE}
+
+
+def vertical_kernels(nz: int, n_emitters: int, backward: bool = False):
+    """(per column, per row) kernels of the update's first stage for blocks of ``nz`` layers and worlds of
+    ``n_emitters`` emitters: each column's jet, exposed faces and vertical conduction with the phase change inside
+    (loops unrolled over both counts, each variant in its own Warp module so that adding one recompiles nothing
+    else); ``backward`` builds the adjoint for Warp's tape (:meth:`ColumnModel.rollout`)."""
+    return _cached(("vertical", int(nz), int(n_emitters), bool(backward)),
+                   lambda: _make_vertical(int(nz), int(n_emitters), bool(backward)))
+
+
+def _make_vertical(NZ: int, NE: int, backward: bool):
+    vz = wp.types.vector(length=NZ, dtype=float)  # a column's layers
+    tag = f"nz{NZ}_ne{NE}{'_grad' if backward else ''}"
+
+    def thomas(diag: vz, rhs: vz, pin: vz, g: float, ktop: int):
+        """Solve the column's tridiagonal system (diag_k, couplings -g to the layers above and below, layers
+        0..ktop) with pinned layers (pin_k = 1) held at 0 C (Thomas algorithm; an M-matrix, no pivoting)."""
+        cp = vz()
+        dp = vz()
+        pc = float(0.0)
+        pd = float(0.0)
+        for k in range(NZ):
+            if k <= ktop:
+                a = float(0.0)
+                c = float(0.0)
+                if k > 0:
+                    a = -g
+                if k < ktop:
+                    c = -g
+                b = diag[k]
+                r = rhs[k]
+                if pin[k] > 0.5:
+                    a = 0.0
+                    b = 1.0
+                    c = 0.0
+                    r = 0.0
+                inv = 1.0 / (b - a * pc)
+                pc = c * inv
+                pd = (r - a * pd) * inv
+                cp[k] = pc
+                dp[k] = pd
+        x = vz()
+        xx = float(0.0)
+        for kk in range(NZ):
+            k = NZ - 1 - kk
+            if k <= ktop:
+                if k == ktop:
+                    xx = dp[k]
+                else:
+                    xx = dp[k] - cp[k] * xx
+                x[k] = xx
+        return x
+
+    def layer_heat(x: vz, k: int, ktop: int, g: float, rob: vz, robt: vz, dt: float):
+        """Heat [J] into layer k over the update at the solved temperatures x: conduction from the layers beside
+        it and its Robin faces (sum R = rob_k [W/K], sum R T_R = robt_k [W])."""
+        q = robt[k] - rob[k] * x[k]
+        if k > 0:
+            q += g * (x[k - 1] - x[k])
+        if k < ktop:
+            q += g * (x[k + 1] - x[k])
+        return q * dt
+
+    thomas_w = wp.func(_typed(thomas, vz=vz), name=f"column_thomas_{tag}", module="unique")
+    layer_heat_w = wp.func(_typed(layer_heat, vz=vz), name=f"column_layer_heat_{tag}", module="unique")
+
+    def solve_with_melting(diag: vz, rhs: vz, rob: vz, robt: vz, cap_f: vz, t_old: vz, g: float, ktop: int,
+                           dt: float):
+        """Backward Euler with the phase change inside it: solve the column as ice; pin at 0 C every layer the
+        solve put above it and solve again; release pinned layers whose latent balance (the heat the faces bring
+        at 0 C less the sensible heat from T_old to 0, ``layer_heat + C T_old``) is negative and solve a third
+        time. Returns (temperatures, each pinned layer's latent heat [J], 0 elsewhere). A pinned layer still short
+        after the third solve keeps its balance as sensible heat (energy conserved)."""
+        pin = vz()
+        x = thomas_w(diag, rhs, pin, g, ktop)
+        n_pin = int(0)
+        for k in range(NZ):
+            if k <= ktop:
+                if x[k] > 0.0:
+                    pin[k] = 1.0
+                    n_pin += 1
+        latent = vz()
+        if n_pin > 0:
+            x = thomas_w(diag, rhs, pin, g, ktop)
             released = int(0)
-            for p in range(n_line):
-                c = line_cell(axis, line, p, nx, ny, nz)
-                if pin[c[0], c[1], c[2], c[3]] != 0:
-                    q = cell_face_heat(axis, line, p, c, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, dt, frac,
-                                       faces, h_jet, t_jet, t_new)
-                    if q[0] + frac[c[0], c[1], c[2], c[3]] * cap * t_old[c[0], c[1], c[2], c[3]] < 0.0:
-                        pin[c[0], c[1], c[2], c[3]] = 0
-                        released = 1
-            if released == 0:
-                break
-    q_jet = float(0.0)
-    q_amb = float(0.0)
-    q_wall = float(0.0)
-    w = int(0)
-    for p in range(n_line):
-        c = line_cell(axis, line, p, nx, ny, nz)
-        w = c[0]
-        f = frac[c[0], c[1], c[2], c[3]]
-        if f <= 0.0:
-            continue
-        q = cell_face_heat(axis, line, p, c, nx, ny, nz, dx, k_ice, h_amb, u_wall, t_amb, dt, frac, faces, h_jet,
-                           t_jet, t_new)
-        q_jet += q[1]
-        q_amb += q[2]
-        q_wall += q[3]
-        if pin[c[0], c[1], c[2], c[3]] != 0:
-            latent_in = q[0] + f * cap * t_old[c[0], c[1], c[2], c[3]]
-            if latent_in >= 0.0:  # what the faces brought less the sensible heat from T_c to 0
-                melt_energy[c[0], c[1], c[2], c[3]] = melt_energy[c[0], c[1], c[2], c[3]] + latent_in
-            else:  # still short after MAX_PASSES: keep the heat as sensible heat (energy conserved)
-                t_new[c[0], c[1], c[2], c[3]] = t_old[c[0], c[1], c[2], c[3]] + q[0] / (f * cap)
-    wp.atomic_add(heat_log, w, C_JET, wp.float64(q_jet))
-    wp.atomic_add(heat_log, w, C_AMB, wp.float64(q_amb))
-    wp.atomic_add(heat_log, w, C_WALL, wp.float64(q_wall))
+            for k in range(NZ):
+                if k <= ktop:
+                    if pin[k] > 0.5:
+                        if layer_heat_w(x, k, ktop, g, rob, robt, dt) + cap_f[k] * t_old[k] < 0.0:
+                            pin[k] = 0.0
+                            released += 1
+            if released > 0:
+                x = thomas_w(diag, rhs, pin, g, ktop)
+            for k in range(NZ):
+                if k <= ktop:
+                    if pin[k] > 0.5:
+                        e = layer_heat_w(x, k, ktop, g, rob, robt, dt) + cap_f[k] * t_old[k]
+                        if e >= 0.0:
+                            latent[k] = e
+                        else:
+                            x[k] = e / cap_f[k]
+        return x, latent
+
+    solve_w = wp.func(_typed(solve_with_melting, vz=vz), name=f"column_solve_{tag}", module="unique")
+
+    def vertical_column(
+        w: int,
+        i: int,
+        j: int,
+        # Model:
+        nx: int,
+        ny: int,
+        dx: float,
+        origin: wp.vec3,
+        reach: float,
+        r_max: float,
+        profile: wp.array[wp.vec2],
+        dt_max: float,
+        t_amb: float,
+        h_amb: float,
+        u_wall: float,
+        k_ice: float,
+        cap: float,
+        dt: float,
+        # Control:
+        emitter_position: wp.array[wp.vec3],
+        emitter_direction: wp.array[wp.vec3],
+        emitter_power: wp.array[float],
+        # State in:
+        height: wp.array3d[float],
+        temp_in: wp.array4d[float],
+        # Out:
+        temp_out: wp.array4d[float],
+        latent: wp.array4d[float],
+    ):
+        """Column (i, j) of world w through its faces and along its height (reads height, temp_in and the
+        emitters; writes temp_out (which may be temp_in: no other column reads them in this stage) and each
+        layer's latent heat [J]); returns its heats [J] (jets, room, tank) over the update."""
+        hc = height[w, i, j]
+        t_old = vz()
+        quiet = int(1)
+        for k in range(NZ):
+            t_old[k] = temp_in[w, i, j, k]
+            if wp.abs(t_old[k] - t_amb) > QUIET_K:
+                quiet = 0
+        q_jet = float(0.0)
+        q_amb = float(0.0)
+        q_wall = float(0.0)
+        x = t_old
+        lat = vz()
+        # The top face: the jets (several emitters add their h and h T_aw) and the room.
+        pos = origin + wp.vec3((float(i) + 0.5) * dx, (float(j) + 0.5) * dx, hc * dx)
+        hs = float(0.0)
+        hts = float(0.0)
+        for e in range(NE):
+            ee = w * NE + e
+            hh = jet_on_top(pos, emitter_position[ee], emitter_direction[ee], emitter_power[ee], reach, r_max,
+                            profile, dt_max, t_amb)
+            hs += hh[0]
+            hts += hh[1]
+        if hs > 0.0:
+            quiet = 0
+        if hc > 0.0 and quiet == 0:
+            ktop = wp.min(int(wp.ceil(hc)) - 1, NZ - 1)
+            f_top = hc - float(ktop)
+            # Neighbour heights [cells] (-1: outside the block, the tank's wall).
+            hn0 = float(-1.0)
+            hn1 = float(-1.0)
+            hn2 = float(-1.0)
+            hn3 = float(-1.0)
+            if i > 0:
+                hn0 = height[w, i - 1, j]
+            if i < nx - 1:
+                hn1 = height[w, i + 1, j]
+            if j > 0:
+                hn2 = height[w, i, j - 1]
+            if j < ny - 1:
+                hn3 = height[w, i, j + 1]
+            # Sides to look at: none when every neighbour is inside the block and at least as high (a flat top).
+            sides = wp.min(wp.min(hn0, hn1), wp.min(hn2, hn3)) < hc
+            area = dx * dx
+            g = k_ice * dx
+            inv_dt = 1.0 / dt
+            diag = vz()
+            rhs = vz()
+            rob = vz()
+            robt = vz()
+            cap_f = vz()
+            r_amb = vz()  # the room's share of each layer's Robin conductance [W/K]
+            for k in range(NZ):
+                if k <= ktop:
+                    f = float(1.0)
+                    top = float(k + 1)
+                    if k == ktop:
+                        f = f_top
+                        top = hc
+                    ra = float(0.0)  # toward T_amb from the room
+                    rw = float(0.0)  # toward T_amb from the tank
+                    if k == 0:
+                        rw += u_wall * area
+                    if sides:
+                        for side in range(4):
+                            hv = hn0
+                            if side == 1:
+                                hv = hn1
+                            elif side == 2:
+                                hv = hn2
+                            elif side == 3:
+                                hv = hn3
+                            if hv < 0.0:  # the block's outer side: on the tank wall and exposed
+                                ra += h_amb * area * f
+                                rw += u_wall * area * f
+                            else:
+                                ra += h_amb * area * exposed_side(k, top, hv)
+                    rt = float(0.0)
+                    rtt = float(0.0)
+                    if k == ktop:
+                        ra += h_amb * area
+                        rt = hs * area
+                        rtt = hts * area
+                    rob[k] = ra + rw + rt
+                    robt[k] = (ra + rw) * t_amb + rtt
+                    r_amb[k] = ra
+                    c = cap * f
+                    cap_f[k] = c
+                    c_dt = c * inv_dt
+                    nb = float(0.0)
+                    if k > 0:
+                        nb += g
+                    if k < ktop:
+                        nb += g
+                    diag[k] = c_dt + nb + rob[k]
+                    rhs[k] = c_dt * t_old[k] + robt[k]
+            x, lat = solve_w(diag, rhs, rob, robt, cap_f, t_old, g, ktop, dt)
+            # The heat booked per face kind, at the solved temperatures.
+            for k in range(NZ):
+                if k <= ktop:
+                    q_face = dt * (robt[k] - rob[k] * x[k])
+                    q_room = dt * r_amb[k] * (t_amb - x[k])
+                    qj = float(0.0)
+                    if k == ktop:
+                        qj = dt * area * (hts - hs * x[k])
+                    q_jet += qj
+                    q_amb += q_room
+                    q_wall += q_face - q_room - qj
+        for k in range(NZ):
+            temp_out[w, i, j, k] = x[k]
+            latent[w, i, j, k] = lat[k]
+        return wp.vec3(q_jet, q_amb, q_wall)
+
+    column_w = wp.func(_typed(vertical_column), name=f"column_vertical_{tag}", module="unique")
+
+    def per_column(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
+                   profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float,
+                   k_ice: float, cap: float, dt: float, emitter_position: wp.array[wp.vec3],
+                   emitter_direction: wp.array[wp.vec3], emitter_power: wp.array[float], height: wp.array3d[float],
+                   temp_in: wp.array4d[float], temp_out: wp.array4d[float], latent: wp.array4d[float],
+                   heat: wp.array3d[float]):
+        """One thread per column (CUDA; the tape): :func:`vertical_column`, its heats into heat[w, i ny + j]."""
+        w, i, j = wp.tid()
+        q = column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice, cap,
+                     dt, emitter_position, emitter_direction, emitter_power, height, temp_in, temp_out, latent)
+        for s in range(3):
+            heat[w, i * ny + j, s] = q[s]
+
+    def per_row(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
+                profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float, k_ice: float,
+                cap: float, dt: float, emitter_position: wp.array[wp.vec3], emitter_direction: wp.array[wp.vec3],
+                emitter_power: wp.array[float], height: wp.array3d[float], temp_in: wp.array4d[float],
+                temp_out: wp.array4d[float], latent: wp.array4d[float], heat: wp.array3d[float]):
+        """One thread per row of columns (CPU, where a thread's own cost is that of a few columns' arithmetic):
+        :func:`vertical_column` along it, the row's heats into heat[w, i]."""
+        w, i = wp.tid()
+        acc = wp.vec3()
+        for j in range(ny):
+            acc += column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice,
+                            cap, dt, emitter_position, emitter_direction, emitter_power, height, temp_in, temp_out,
+                            latent)
+        for s in range(3):
+            heat[w, i, s] = acc[s]
+
+    opts = _options(backward)
+    return (wp.kernel(per_column, name=f"column_vertical_cells_{tag}", module="unique", module_options=opts),
+            wp.kernel(per_row, name=f"column_vertical_rows_{tag}", module="unique", module_options=opts))
+
+
+def lateral_kernel(n_line: int, backward: bool = False):
+    """The update's lateral stage along lines of ``n_line`` columns (unrolled; each variant its own module)."""
+    return _cached(("lateral", int(n_line), bool(backward)), lambda: _make_lateral(int(n_line), bool(backward)))
+
+
+def _make_lateral(NL: int, backward: bool):
+    vl = wp.types.vector(length=NL, dtype=float)  # a line's cells
+    tag = f"n{NL}{'_grad' if backward else ''}"
+
+    def lateral_line(
+        axis: int,
+        inplace: int,
+        dx: float,
+        k_ice: float,
+        cap: float,
+        lateral_dt: wp.array[float],
+        height: wp.array3d[float],
+        temp_in: wp.array4d[float],
+        # Out:
+        temp_out: wp.array4d[float],
+    ):
+        """Conduction between the columns along one line of layer k (along x for axis 0, y for axis 1): backward
+        Euler, (C/dt + sum g) T'_c - sum g T'_n = C T_c / dt with C = cap f and g = k dx^2 min(f_c, f_n) / dx
+        through the face the two cells' ice shares, solved exactly by the Thomas algorithm (an M-matrix: stable
+        at any dt, T' within the range of T), over the world's lateral_dt[w] [s] (nothing when 0). A cell without
+        ice keeps its T; the exposed faces are the vertical stage's. Conservative: no heat crosses the block's
+        boundary here (reads height, temp_in; writes temp_out, which is temp_in when ``inplace``: a line reads
+        only its own cells)."""
+        w, line, k = wp.tid()
+        dt = lateral_dt[w]
+        if dt <= 0.0 and inplace != 0:
+            return
+        f = vl()
+        t = vl()
+        lo = float(1.0e30)
+        hi = float(-1.0e30)
+        for p in range(NL):
+            i = p
+            j = line
+            if axis == 1:
+                i = line
+                j = p
+            f[p] = wp.clamp(height[w, i, j] - float(k), 0.0, 1.0)
+            t[p] = temp_in[w, i, j, k]
+            if f[p] > 0.0:
+                lo = wp.min(lo, t[p])
+                hi = wp.max(hi, t[p])
+        x = t
+        if hi - lo > QUIET_K and dt > 0.0:  # else nothing flows along this line
+            g = k_ice * dx
+            inv_dt = 1.0 / dt
+            cp = vl()
+            dp = vl()
+            pc = float(0.0)
+            pd = float(0.0)
+            for p in range(NL):
+                g_lo = float(0.0)
+                g_hi = float(0.0)
+                if p > 0:
+                    g_lo = g * wp.min(f[p - 1], f[p])
+                if p < NL - 1:
+                    g_hi = g * wp.min(f[p], f[p + 1])
+                c_dt = cap * f[p] * inv_dt
+                b = c_dt + g_lo + g_hi
+                r = c_dt * t[p]
+                if f[p] <= 0.0:
+                    b = 1.0
+                    r = t[p]
+                inv = 1.0 / (b + g_lo * pc)
+                pc = -g_hi * inv
+                pd = (r + g_lo * pd) * inv
+                cp[p] = pc
+                dp[p] = pd
+            xx = float(0.0)
+            for pp in range(NL):
+                p = NL - 1 - pp
+                if p == NL - 1:
+                    xx = dp[p]
+                else:
+                    xx = dp[p] - cp[p] * xx
+                x[p] = xx
+        for p in range(NL):
+            i = p
+            j = line
+            if axis == 1:
+                i = line
+                j = p
+            temp_out[w, i, j, k] = x[p]
+
+    return wp.kernel(_typed(lateral_line), name=f"column_lateral_{tag}", module="unique",
+                     module_options=_options(backward))
+
+
+def melt_kernels(nz: int, backward: bool = False):
+    """(per column, per row) kernels of the update's last stage for blocks of ``nz`` layers."""
+    return _cached(("melt", int(nz), bool(backward)), lambda: _make_melt(int(nz), bool(backward)))
+
+
+def _make_melt(NZ: int, backward: bool):
+    vz = wp.types.vector(length=NZ, dtype=float)
+    tag = f"nz{NZ}{'_grad' if backward else ''}"
+
+    def melt_column(w: int, i: int, j: int, ny: int, cap: float, latent_cell: float, height_in: wp.array3d[float],
+                    temp_in: wp.array4d[float], latent: wp.array4d[float], height_out: wp.array3d[float],
+                    temp_out: wp.array4d[float], readout: wp.array2d[float]):
+        """Column (i, j) of world w after the lateral stage: a layer that melted in the vertical stage pays what
+        it lost sideways since (sensible heat below 0 C) out of its latent heat, one that ends above 0 C turns
+        the excess into latent heat; then the latent heat melts the column from its top down: the top layer's ice
+        first, then the layer below it (warmed to 0 C first), and so on; what is left once the column is gone
+        drains. Writes height_out, temp_out (either may be its input) and the height into the world's read-back
+        row; returns (drained heat [J], the column's enthalpy after the update [J]: sensible heat of what is
+        left, latent heat of what melted)."""
+        hc = height_in[w, i, j]
+        x = vz()
+        budget = float(0.0)
+        drained = float(0.0)
+        for k in range(NZ):
+            x[k] = temp_in[w, i, j, k]
+        if hc > 0.0:
+            ktop = wp.min(int(wp.ceil(hc)) - 1, NZ - 1)
+            f_top = hc - float(ktop)
+            lat = vz()
+            for k in range(NZ):
+                if k <= ktop:
+                    f = float(1.0)
+                    if k == ktop:
+                        f = f_top
+                    e = latent[w, i, j, k]
+                    if e > 0.0 or x[k] > 0.0:
+                        e += cap * f * x[k]
+                        if e >= 0.0:
+                            lat[k] = e
+                            x[k] = 0.0
+                        else:
+                            x[k] = e / (cap * f)
+                    budget += lat[k]
+            new_h = hc
+            for kk in range(NZ):
+                k = NZ - 1 - kk
+                if k <= ktop and budget > 0.0:
+                    f = float(1.0)
+                    if k == ktop:
+                        f = f_top
+                    if lat[k] <= 0.0:  # a layer below 0 C under the melted one: sensible heat up to 0 C first
+                        sens = wp.min(budget, -cap * f * x[k])
+                        x[k] = x[k] + sens / (cap * f)
+                        budget -= sens
+                    take = wp.min(budget, latent_cell * f)
+                    budget -= take
+                    new_h -= take / latent_cell
+                    if take > 0.0:
+                        x[k] = 0.0
+            drained = budget
+            hc = wp.max(new_h, 0.0)
+        ent = (float(NZ) - hc) * latent_cell
+        for k in range(NZ):
+            temp_out[w, i, j, k] = x[k]
+            ent += wp.clamp(hc - float(k), 0.0, 1.0) * cap * x[k]
+        height_out[w, i, j] = hc
+        readout[w, i * ny + j] = hc
+        return wp.vec2(drained, ent)
+
+    melt_w = wp.func(_typed(melt_column), name=f"column_melt_{tag}", module="unique")
+
+    def per_column(ny: int, cap: float, latent_cell: float, height_in: wp.array3d[float],
+                   temp_in: wp.array4d[float], latent: wp.array4d[float], height_out: wp.array3d[float],
+                   temp_out: wp.array4d[float], readout: wp.array2d[float], heat: wp.array3d[float]):
+        """One thread per column: :func:`melt_column`, its heats into heat[w, i ny + j]."""
+        w, i, j = wp.tid()
+        q = melt_w(w, i, j, ny, cap, latent_cell, height_in, temp_in, latent, height_out, temp_out, readout)
+        heat[w, i * ny + j, S_DRAINED] = q[0]
+        heat[w, i * ny + j, S_ENTHALPY] = q[1]
+
+    def per_row(ny: int, cap: float, latent_cell: float, height_in: wp.array3d[float], temp_in: wp.array4d[float],
+                latent: wp.array4d[float], height_out: wp.array3d[float], temp_out: wp.array4d[float],
+                readout: wp.array2d[float], heat: wp.array3d[float]):
+        """One thread per row of columns: :func:`melt_column` along it, the row's heats into heat[w, i]."""
+        w, i = wp.tid()
+        acc = wp.vec2()
+        for j in range(ny):
+            acc += melt_w(w, i, j, ny, cap, latent_cell, height_in, temp_in, latent, height_out, temp_out, readout)
+        heat[w, i, S_DRAINED] = acc[0]
+        heat[w, i, S_ENTHALPY] = acc[1]
+
+    opts = _options(backward)
+    return (wp.kernel(per_column, name=f"column_melt_cells_{tag}", module="unique", module_options=opts),
+            wp.kernel(per_row, name=f"column_melt_rows_{tag}", module="unique", module_options=opts))
 
 
 @wp.kernel
-def melt_cells(
-    cap: float,
-    latent: float,
-    melt_energy: wp.array4d[float],
-    frac: wp.array4d[float],
-    temp: wp.array4d[float],
-    heat_log: wp.array2d[wp.float64],
-):
-    """The latent heat a cell took this update (``melt_energy`` [J], from :func:`line_solve`, plus any sensible
-    heat above 0 C: a neighbour of a pinned cell can end a solve slightly above it) melts f by E / latent (latent =
-    the cell's latent heat at f = 1 [J]); an emptied cell's leftover leaves with the melt water (booked as drained
-    heat: the ice's enthalpy changes by the jets', room's and tank's heat less it)."""
-    w, i, j, k = wp.tid()
-    e = melt_energy[w, i, j, k]
-    f = frac[w, i, j, k]
-    if f <= 0.0:
-        return
-    t = temp[w, i, j, k]
-    if e <= 0.0 and t <= 0.0:
-        return
-    # a cell that melted in one line solve may have lost sensible heat in a later one: it pays that first
-    e += f * cap * t
-    if e <= 0.0:
-        temp[w, i, j, k] = e / (f * cap)
-        return
-    temp[w, i, j, k] = 0.0
-    melt = e / latent
-    if melt >= f:
-        wp.atomic_add(heat_log, w, C_DRAINED, wp.float64(e - f * latent))
-        frac[w, i, j, k] = 0.0
-    else:
-        frac[w, i, j, k] = f - melt
+def world_sums(n_cols: int, heat: wp.array3d[float],
+               # Out:
+               readout: wp.array2d[float]):
+    """Each world's S_JET..S_ENTHALPY summed over its columns or rows (in order, so the ledger is the same every
+    run) into the end of its read-back row."""
+    w = wp.tid()
+    for s in range(N_SUM):
+        acc = wp.float64(0.0)
+        for m in range(heat.shape[1]):
+            acc += wp.float64(heat[w, m, s])
+        readout[w, n_cols + s] = float(acc)
 
 
 class ColumnModel:
     """The column level's state and update for ``n_worlds`` copies of one block (host side).
 
+    State: ``height`` (n_worlds, nx, ny) [cells of dx above the block's bottom] and ``temp`` (n_worlds, nx, ny, nz)
+    [C], on the device; ``heat_log`` (n_worlds, 4) float64 on the host, the cumulative heat [J] through the top
+    faces from the jets, from the room, from the tank, and what drained (columns C_JET, C_AMB, C_WALL, C_DRAINED).
+
     Args:
         cfg: the SimConfig (spacing, ice_thermal_factor G, ambient temperature, wall and room coefficients, the
             emitter's jet constants through sim/emitters.py jet_kernel_constants).
-        size: the block's cells (nx, ny, nz) at ``cfg.spacing``.
+        size: the block's cells (nx, ny, nz) at ``cfg.spacing``; nz at most :data:`MAX_NZ`.
         origin: the block's lower corner [m] (emitter positions are in the same frame).
         temperature: the ice's initial temperature [C] (<= 0).
         materials: the media table (sim.DEFAULT_MATERIALS or a scene's), ice's entry used.
-        n_emitters, n_worlds: emitters per world and worlds.
+        n_emitters, n_worlds: emitters per world (at most :data:`MAX_EMITTERS`) and worlds.
+        threads: CPU threads that update ranges of worlds in parallel (None: one per core the process may use).
     """
 
     def __init__(self, cfg, size: tuple[int, int, int], origin, temperature: float, materials, n_emitters: int,
-                 n_worlds: int = 1, device=None):
+                 n_worlds: int = 1, device=None, threads: int | None = None):
         from .emitters import jet_kernel_constants
         from .materials import Material
 
         nx, ny, nz = (int(v) for v in size)
-        if min(nx, ny, nz) < 1 or max(nx, ny, nz) > MAX_LINE:
-            raise ValueError(f"size must be 3 cell counts in [1, {MAX_LINE}], got {size!r}")
+        if min(nx, ny, nz) < 1 or max(nx, ny) > 4096:
+            raise ValueError(f"size must be 3 positive cell counts (nx, ny <= 4096), got {size!r}")
+        if nz > MAX_NZ:
+            raise ValueError(f"the column level holds at most {MAX_NZ} layers of ice (block height / spacing), got "
+                             f"size nz={nz}: use a shallower block or a coarser spacing")
         if not temperature <= 0.0:
             raise ValueError(f"temperature must be <= 0 C (ice), got {temperature!r}")
-        self.cfg, self.device = cfg, device
-        self.size, self.n_worlds, self.n_emitters = (nx, ny, nz), int(n_worlds), int(n_emitters)
+        if not 0 <= int(n_emitters) <= MAX_EMITTERS:
+            raise ValueError(f"n_emitters must be in [0, {MAX_EMITTERS}] at the column level, got {n_emitters!r}")
+        self.cfg, self.size, self.device = cfg, (nx, ny, nz), device
+        self.n_worlds, self.n_emitters = int(n_worlds), int(n_emitters)
         self.origin = wp.vec3(*origin)
         dx = cfg.spacing
         ice = materials[Material.ICE]
         G = cfg.ice_thermal_factor * cfg.thermal_factor
-        #: a full cell's heat capacity [J/K] and latent heat [J], the ice's conductivity [W/(m K)]
+        #: a full layer's heat capacity [J/K] and latent heat [J], the ice's conductivity [W/(m K)]
         self.cap = ice.thermal_density * ice.heat_capacity * dx**3 / G
         self.latent = ice.thermal_density * ice.latent_heat * dx**3 / G
         self.k_ice = ice.conductivity
-        shape = (self.n_worlds, nx, ny, nz)
-        self.frac = wp.full(shape, 1.0, dtype=float, device=device)
-        self.temp = wp.full(shape, float(temperature), dtype=float, device=device)
-        self._t1 = wp.zeros(shape, dtype=float, device=device)
-        self._cp = wp.zeros(shape, dtype=float, device=device)
-        self._dp = wp.zeros(shape, dtype=float, device=device)
-        self._pin = wp.zeros(shape, dtype=wp.int32, device=device)
-        self._melt = wp.zeros(shape, dtype=float, device=device)
-        #: (G, R, T_R) of every cell's six faces this update (face_coefficients)
-        self._faces = wp.zeros(6 * self.n_worlds * nx * ny * nz, dtype=wp.vec3, device=device)
+        self.temperature0 = float(temperature)
         cols = (self.n_worlds, nx, ny)
-        self._h_top, self._t_top = wp.zeros(cols, dtype=float, device=device), wp.zeros(cols, dtype=float,
-                                                                                          device=device)
-        self._h_jet, self._t_jet = wp.zeros(cols, dtype=float, device=device), wp.zeros(cols, dtype=float,
-                                                                                          device=device)
-        self.heat_log = wp.zeros((self.n_worlds, N_LOG), dtype=wp.float64, device=device)
-        self.jet = jet_kernel_constants(cfg, device)
+        self.height = wp.full(cols, float(nz), dtype=float, device=device)
+        self.temp = wp.full(cols + (nz,), float(temperature), dtype=float, device=device)
+        #: one row per world: the columns' heights [cells], then the update's sums (S_JET..S_ENTHALPY)
+        self.readout = wp.zeros((self.n_worlds, nx * ny + N_SUM), dtype=float, device=device)
+        #: the columns' (CUDA) or rows' (CPU) heats of the last update, summed per world by world_sums
+        self._per_row = wp.get_device(device).is_cpu
+        self._heat = wp.zeros((self.n_worlds, nx if self._per_row else nx * ny, N_SUM), dtype=float, device=device)
+        #: each layer's latent heat [J] from the vertical stage, paid out by the melting stage
+        self._latent = wp.zeros_like(self.temp)
+        self.heat_log = np.zeros((self.n_worlds, 4))
+        #: the last update's sums (n_worlds, N_SUM) as a host copy; None before the first
+        self.last = None
+        jet_a, jet_b, jet_c, depletion = jet_kernel_constants(cfg, device)
+        self.r_max = float(jet_b[3])
+        self.profile = wp.zeros(N_PROFILE, dtype=wp.vec2, device=device)
+        wp.launch(jet_profile_table, N_PROFILE, inputs=[self.r_max, jet_a, jet_b, jet_c, depletion],
+                  outputs=[self.profile], device=device)
+        pick = 1 if self._per_row else 0
+        self._vertical = vertical_kernels(nz, self.n_emitters)[pick]
+        self._lateral = (lateral_kernel(nx), lateral_kernel(ny))
+        self._melt = melt_kernels(nz)[pick]
         ne = max(1, self.n_emitters * self.n_worlds)
         self.emitter_position = wp.zeros(ne, dtype=wp.vec3, device=device)
         self.emitter_direction = wp.array(np.tile([0.0, 0.0, -1.0], (ne, 1)), dtype=wp.vec3, device=device)
         self.emitter_power = wp.zeros(ne, dtype=float, device=device)
         self.time = 0.0
+        #: updates between lateral stages (LATERAL_EVERY), updates so far, time since the last lateral stage [s]
+        self.lateral_every = LATERAL_EVERY
+        self._updates = np.zeros(self.n_worlds, dtype=np.int64)
+        self._since_lateral = np.zeros(self.n_worlds)
+        self._lateral_dt = wp.zeros(self.n_worlds, dtype=float, device=device)
+        # On the CPU, worlds are split into contiguous ranges updated in parallel threads (one per core the
+        # process may use, at most one per world): Warp's CPU backend runs each launch on one thread.
+        n_threads = 1
+        if self._per_row:
+            n_threads = min(self.n_worlds, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                            else (os.cpu_count() or 1)) if threads is None else int(threads)
+        if n_threads < 1:
+            raise ValueError(f"threads must be >= 1 or None (every core), got {threads!r}")
+        bounds = np.linspace(0, self.n_worlds, min(n_threads, self.n_worlds) + 1).round().astype(int)
+        self._ranges = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+        self._pool = ThreadPoolExecutor(len(self._ranges)) if len(self._ranges) > 1 else None
+        self._recorded = None  # per range, its recorded launches (made at the first update)
 
-    def step(self, dt: float) -> None:
-        """Advance every world by ``dt`` [s] in one implicit update (top-face coefficients, the z, x and y line
-        solves, melting)."""
+    def _inputs(self, dt: float) -> list:
+        cfg, (nx, ny, _) = self.cfg, self.size
+        return [nx, ny, cfg.spacing, self.origin, cfg.emitter.reach, self.r_max, self.profile,
+                cfg.emitter.max_temperature_rise, cfg.ambient_temperature, cfg.ambient_heat_transfer,
+                cfg.wall_heat_transfer, self.k_ice, self.cap, float(dt)]
+
+    def _launch(self, dt: float, lateral_dt, position, power, h_in, t_in, t_v, t_x, t_y, latent, h_out, t_out,
+                readout, heat, per_row: bool = False, kernels=None) -> None:
+        """The update's stages (vertical, lateral along x and along y over each world's ``lateral_dt`` [s] (a
+        device array), melting) from (h_in, t_in) to (h_out, t_out) through the intermediate temperatures t_v,
+        t_x, t_y (the tape's separate arrays; the forward's are all the state's, :meth:`_record_range`)."""
+        (nx, ny, nz), W, dev = self.size, h_in.shape[0], self.device
+        vertical, lat_x, lat_y, melt = kernels or (self._vertical, *self._lateral, self._melt)
+        dim = (W, nx) if per_row else (W, nx, ny)
+        direction = self.emitter_direction[:W * self.n_emitters] if self.n_emitters else self.emitter_direction
+        wp.launch(vertical, dim, inputs=[*self._inputs(dt), position, direction, power, h_in, t_in],
+                  outputs=[t_v, latent, heat], device=dev)
+        args = [0, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
+        wp.launch(lat_x, (W, ny, nz), inputs=[0, *args, t_v], outputs=[t_x], device=dev)
+        wp.launch(lat_y, (W, nx, nz), inputs=[1, *args, t_x], outputs=[t_y], device=dev)
+        wp.launch(melt, dim, inputs=[ny, self.cap, self.latent, h_in, t_y, latent],
+                  outputs=[h_out, t_out, readout, heat], device=dev)
+
+    def _record_range(self, a: int, b: int) -> list:
+        """The in-place update of worlds a..b-1 (views of the state), their sums included, as recorded launches
+        (wp.Launch: replayed without packing their arguments again; only the durations change between updates)."""
+        (nx, ny, nz), ne, dev = self.size, self.n_emitters, self.device
+        pos = self.emitter_position[a * ne:b * ne] if ne else self.emitter_position
+        power = self.emitter_power[a * ne:b * ne] if ne else self.emitter_power
+        direction = self.emitter_direction[a * ne:b * ne] if ne else self.emitter_direction
+        h, t, out, heat, latent = self.height[a:b], self.temp[a:b], self.readout[a:b], self._heat[a:b], \
+            self._latent[a:b]
+        W = b - a
+        dim = (W, nx) if self._per_row else (W, nx, ny)
+        lat = [1, self.cfg.spacing, self.k_ice, self.cap, self._lateral_dt[a:b], h]
+        return [
+            wp.launch(self._vertical, dim, inputs=[*self._inputs(1.0), pos, direction, power, h, t],
+                      outputs=[t, latent, heat], device=dev, record_cmd=True),
+            wp.launch(self._lateral[0], (W, ny, nz), inputs=[0, *lat, t], outputs=[t], device=dev, record_cmd=True),
+            wp.launch(self._lateral[1], (W, nx, nz), inputs=[1, *lat, t], outputs=[t], device=dev, record_cmd=True),
+            wp.launch(self._melt, dim, inputs=[ny, self.cap, self.latent, h, t, latent],
+                      outputs=[h, t, out, heat], device=dev, record_cmd=True),
+            wp.launch(world_sums, W, inputs=[nx * ny, heat], outputs=[out], device=dev, record_cmd=True),
+        ]
+
+    #: where the vertical stage's dt sits in its recorded launch's parameters (last of _inputs)
+    _DT_INDEX = 13
+
+    def _replay(self, launches: list, dt: float, lateral: bool) -> None:
+        vertical, lat_x, lat_y, melt, sums = launches
+        vertical.set_param_at_index(self._DT_INDEX, float(dt))
+        vertical.launch()
+        if lateral:  # some world of the range is due
+            lat_x.launch()
+            lat_y.launch()
+        melt.launch()
+        sums.launch()
+
+    def step(self, dt: float) -> np.ndarray:
+        """Advance every world by ``dt`` [s] in one implicit update (five launches, one read-back); returns the
+        read-back (n_worlds, nx * ny + N_SUM): heights [cells], then the sums, which it adds to ``heat_log``."""
         if not (dt > 0.0):
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
-        cfg, (nx, ny, nz), nw, dev = self.cfg, self.size, self.n_worlds, self.device
-        e = cfg.emitter
-        wp.launch(top_face_coefficients, (nw, nx, ny),
-                  inputs=[nx, ny, nz, cfg.spacing, self.origin, self.n_emitters, e.reach, *self.jet,
-                          e.max_temperature_rise, cfg.ambient_temperature, cfg.ambient_heat_transfer,
-                          self.emitter_position, self.emitter_direction, self.emitter_power, self.frac],
-                  outputs=[self._h_top, self._t_top, self._h_jet, self._t_jet], device=dev)
-        wp.launch(face_coefficients, (nw, nx, ny, nz),
-                  inputs=[nx, ny, nz, cfg.spacing, self.k_ice, cfg.ambient_heat_transfer, cfg.wall_heat_transfer,
-                          cfg.ambient_temperature, self.frac, self._h_top, self._t_top],
-                  outputs=[self._faces], device=dev)
-        src, dst = self.temp, self._t1
-        self._melt.zero_()
-        for axis, n_line, lines in ((2, nz, nw * nx * ny), (0, nx, nw * ny * nz), (1, ny, nw * nx * nz)):
-            wp.launch(line_solve, lines,
-                      inputs=[axis, n_line, nx, ny, nz, cfg.spacing, self.k_ice, self.cap, cfg.ambient_heat_transfer,
-                              cfg.wall_heat_transfer, cfg.ambient_temperature, dt, self.frac, self._faces,
-                              self._h_jet, self._t_jet, src, self._cp, self._dp, self._pin],
-                      outputs=[dst, self._melt, self.heat_log], device=dev)
-            src, dst = dst, src
-        self.temp, self._t1 = src, dst  # the last solve's output is the state (no copy back)
-        wp.launch(melt_cells, (nw, nx, ny, nz), inputs=[self.cap, self.latent, self._melt],
-                  outputs=[self.frac, self.temp, self.heat_log], device=dev)
+        nx, ny, _ = self.size
+        # Every stage reads and writes only its own column's or line's cells, and heights change only in the
+        # last stage (in place: a column's melting reads its own height alone): the state is updated in place.
+        lateral_dt = self._lateral_schedule(dt)
+        self._lateral_dt.assign(lateral_dt.astype(np.float32))
+        if self._recorded is None:  # recording loads the kernels' modules, in one thread
+            self._recorded = [self._record_range(a, b) for a, b in self._ranges]
+        due = [bool((lateral_dt[a:b] > 0.0).any()) for a, b in self._ranges]
+        if self._pool is None:
+            self._replay(self._recorded[0], dt, due[0])
+        else:  # Warp runs a CPU launch on one thread and releases the GIL: one range of worlds per core
+            for f in [self._pool.submit(self._replay, rec, dt, d) for rec, d in zip(self._recorded, due, strict=True)]:
+                f.result()
+        out = self.readout.numpy()
+        sums = out[:, nx * ny:].astype(np.float64)
+        self.heat_log += sums[:, S_JET:S_ENTHALPY]
+        self.last = sums
         self.time += dt
+        return out
 
-    def enthalpy(self):
+    def _lateral_schedule(self, dt: float, advance: bool = True) -> np.ndarray:
+        """Each world's lateral stage duration in this update [s]: every ``lateral_every``-th update of the world
+        since its reset, over the time since its last one (0 in the others); ``advance`` False leaves the
+        schedule as it was (the tape's rollout)."""
+        updates, since = self._updates + 1, self._since_lateral + dt
+        due = updates % self.lateral_every == 0
+        out = np.where(due, since, 0.0)
+        if advance:
+            self._updates, self._since_lateral = updates, np.where(due, 0.0, since)
+        return out
+
+    def enthalpy(self) -> np.ndarray:
         """Enthalpy of each world's ice [J] relative to ice at 0 C (sensible heat of what is left, latent heat of
-        what melted: f cap T + (1 - f) latent per cell), (n_worlds,) float64."""
-        f = self.frac.numpy().astype(np.float64)
+        what melted), (n_worlds,) float64."""
+        hc = self.height.numpy().astype(np.float64)
         t = self.temp.numpy().astype(np.float64)
-        return (f * self.cap * t + (1.0 - f) * self.latent).sum(axis=(1, 2, 3))
+        nz = self.size[2]
+        f = np.clip(hc[..., None] - np.arange(nz), 0.0, 1.0)
+        return (f * self.cap * t).sum(axis=(1, 2, 3)) + ((nz - hc) * self.latent).sum(axis=(1, 2))
 
-    def top_heights(self):
+    def top_heights(self) -> np.ndarray:
         """Top of each column's ice above the block's bottom [m], (n_worlds, ny, nx) like sim depth maps."""
-        f = self.frac.numpy()
-        dx = self.cfg.spacing
-        present = f > 0.0
-        nz = f.shape[3]
-        k = np.where(present.any(axis=3), nz - 1 - np.argmax(present[..., ::-1], axis=3), -1)
-        ftop = np.take_along_axis(f, np.maximum(k, 0)[..., None], axis=3)[..., 0]
-        top = np.where(k >= 0, (k + ftop) * dx, 0.0)
-        return np.transpose(top, (0, 2, 1))
+        return np.transpose(self.height.numpy(), (0, 2, 1)) * self.cfg.spacing
+
+    def reset(self, sel: np.ndarray) -> None:
+        """The block as built in the worlds where ``sel`` (boolean, (n_worlds,)) is set."""
+        h, t = self.height.numpy(), self.temp.numpy()
+        h[sel], t[sel] = float(self.size[2]), self.temperature0
+        self.height.assign(h)
+        self.temp.assign(t)
+        self.heat_log[sel] = 0.0
+        self._updates[sel] = 0
+        self._since_lateral[sel] = 0.0
+        self.last = None
+
+    # Gradients ---------------------------------------------------------------------------------------
+    def rollout(self, positions: np.ndarray, powers: np.ndarray, dt: float) -> ColumnRollout:
+        """An open-loop episode from the current state, on Warp's tape, leaving the model's state as it is.
+
+        Args:
+            positions: (S, n_worlds * n_emitters, 3) emitter positions [m] of each of S updates (world-major).
+            powers: (S, n_worlds * n_emitters) powers in [0, 1].
+            dt: each update's duration [s].
+
+        Returns:
+            a :class:`ColumnRollout`: heights after every update, jet heat per update and world, and ``backward``
+            for the gradients."""
+        pos = np.asarray(positions, dtype=np.float32)
+        pw = np.asarray(powers, dtype=np.float32)
+        ne = self.n_worlds * self.n_emitters
+        if pos.ndim != 3 or pos.shape[1:] != (ne, 3) or pw.shape != pos.shape[:2]:
+            raise ValueError(f"positions must be (steps, {ne}, 3) and powers (steps, {ne}), got {pos.shape} and "
+                             f"{pw.shape}")
+        if not (np.isfinite(pos).all() and np.isfinite(pw).all()):
+            raise ValueError("positions and powers must be finite")
+        return ColumnRollout(self, pos, pw, float(dt))
+
+
+class ColumnRollout:
+    """An open-loop episode of :class:`ColumnModel` recorded on a Warp tape (made by :meth:`ColumnModel.rollout`).
+
+    ``heights`` (S + 1, n_worlds, nx, ny) [cells] before and after every update, ``jet_heat`` (S, n_worlds) [J]:
+    the jets' heat per update. :meth:`backward` gives the gradient of any function of the final heights and the
+    jet heats with respect to every update's emitter positions and powers."""
+
+    def __init__(self, model: ColumnModel, positions: np.ndarray, powers: np.ndarray, dt: float):
+        dev, (nx, ny, _) = model.device, model.size
+        self.model = model
+        self.positions = [wp.array(p, dtype=wp.vec3, device=dev, requires_grad=True) for p in positions]
+        self.powers = [wp.array(p, dtype=float, device=dev, requires_grad=True) for p in powers]
+        self._h = [wp.clone(model.height, requires_grad=True)]
+        self._t = [wp.clone(model.temp, requires_grad=True)]
+        self._heat = []
+        (nx, ny, nz), W = model.size, model.n_worlds
+        kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, backward=True),
+                   lateral_kernel(ny, backward=True), melt_kernels(nz, backward=True)[0])
+        readout = wp.zeros_like(model.readout)  # heights only: the tape's heats are the columns' own
+        updates, since = model._updates.copy(), model._since_lateral.copy()  # the model's schedule, not advanced
+        self.tape = wp.Tape()
+        with self.tape:
+            for s in range(len(positions)):
+                t_v, t_x, t_y, t, latent = (wp.zeros_like(model.temp, requires_grad=True) for _ in range(5))
+                h = wp.zeros_like(model.height, requires_grad=True)
+                heat = wp.zeros((W, nx * ny, N_SUM), dtype=float, device=dev, requires_grad=True)
+                updates, since = updates + 1, since + dt
+                due = updates % model.lateral_every == 0
+                lateral_dt = wp.array(np.where(due, since, 0.0).astype(np.float32), dtype=float, device=dev)
+                since = np.where(due, 0.0, since)
+                model._launch(dt, lateral_dt, self.positions[s], self.powers[s], self._h[-1], self._t[-1], t_v, t_x,
+                              t_y, latent, h, t, readout, heat, kernels=kernels)
+                self._h.append(h)
+                self._t.append(t)
+                self._heat.append(heat)
+        self.heights = np.stack([h.numpy() for h in self._h])
+        self.jet_heat = np.array([c.numpy()[..., S_JET].sum(axis=1, dtype=np.float64) for c in self._heat]
+                                 ).reshape(len(self._heat), W)
+
+    def backward(self, d_height: np.ndarray, d_jet: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Gradients (d positions (S, n_worlds * n_emitters, 3), d powers (S, n_worlds * n_emitters)) of a scalar
+        L whose derivatives are ``d_height`` = dL / d final heights (n_worlds, nx, ny) [1/cell] and ``d_jet`` =
+        dL / d jet heat (S, n_worlds) [1/J] (None: 0)."""
+        m = self.model
+        self.tape.zero()
+        grads = {self._h[-1]: wp.array(np.asarray(d_height, dtype=np.float32), dtype=float, device=m.device)}
+        if d_jet is not None:
+            for s, heat in enumerate(self._heat):
+                seed = np.zeros(heat.shape, dtype=np.float32)
+                seed[..., S_JET] = np.asarray(d_jet, dtype=np.float32)[s][:, None]
+                grads[heat] = wp.array(seed, dtype=float, device=m.device)
+        self.tape.backward(grads=grads)
+        dpos = np.stack([p.grad.numpy() for p in self.positions]) if self.positions else np.zeros((0,))
+        dpow = np.stack([p.grad.numpy() for p in self.powers]) if self.powers else np.zeros((0,))
+        return dpos, dpow
 
 
 class ColumnSimulation(EmitterAccess):
@@ -569,7 +932,8 @@ class ColumnSimulation(EmitterAccess):
     depth maps of the block's top face, the per-world ledger (heat_emitter = the jets' heat, heat_ambient the
     room's, heat_wall the tank's; total_enthalpy includes what drained), and for rendering the cells as pseudo
     particles (``positions``: cell centres, ``media``: ice, ``active``: cells that hold ice, ``liquid_fraction``:
-    1 - f). ``layers``: the box's lattice layers along x, y, z (sim.builder.box_layers)."""
+    1 - f). Depth maps and the ledger come from each update's one read-back. ``layers``: the box's lattice layers
+    along x, y, z (sim.builder.box_layers)."""
 
     def __init__(self, builder, layers: tuple[int, int, int], device=None, n_worlds: int = 1):
         from .materials import Material
@@ -606,12 +970,11 @@ class ColumnSimulation(EmitterAccess):
                              f"level")
         self._ice = builder.materials[Material.ICE]
         self._origin, self._size = np.array(origin), size
-        self._initial = (self.model.frac.numpy().copy(), self.model.temp.numpy().copy())
         self._e0 = self.model.enthalpy()
         self.time = 0.0
         self.world_time = np.zeros(self.n_worlds)
-        self._last_jet = np.zeros(self.n_worlds)
         self._power_w = np.zeros(self.n_worlds)
+        self._derive()
 
     # Control: n_emitters, set_emitter(s), emitter_state, _check_world come from sim.control.EmitterAccess
     @property
@@ -619,12 +982,37 @@ class ColumnSimulation(EmitterAccess):
         """Cells in all worlds (the level has no particles; cells are its unit of work)."""
         return int(np.prod(self._size)) * self.n_worlds
 
+    def _derive(self, out: np.ndarray | None = None, sel=None) -> None:
+        """Depth maps, enthalpy and melted mass per world from an update's read-back ``out`` (ColumnModel.step),
+        or from the state on the device when None (after a reset or restore), into worlds ``sel``."""
+        m = self.model
+        sel = slice(None) if sel is None else sel
+        if out is None:
+            hc = m.height.numpy().astype(np.float64)
+            ent = m.enthalpy()
+        else:
+            nx_c, ny_c, _ = self._size
+            hc = out[:, :nx_c * ny_c].reshape(-1, nx_c, ny_c).astype(np.float64)
+            ent = out[:, nx_c * ny_c + S_ENTHALPY].astype(np.float64)
+        dx, nz = self.config.spacing, self._size[2]
+        nx, ny = self.resolution
+        W, nx_c, ny_c = hc.shape
+        top = hc.reshape(W, nx, nx_c // nx, ny, ny_c // ny).max(axis=(2, 4))  # highest column of each map cell
+        if not hasattr(self, "_depth"):
+            self._depth = np.zeros((self.n_worlds, ny, nx))
+            self._enthalpy = np.zeros(self.n_worlds)
+            self._melted = np.zeros(self.n_worlds)
+        self._depth[sel] = np.maximum(nz - top, 0.0).transpose(0, 2, 1)[sel] * dx
+        self._enthalpy[sel] = ent[sel]
+        self._melted[sel] = ((nz - hc).sum(axis=(1, 2)) * self._ice.rest_density * dx**3)[sel]
+
     # Stepping ----------------------------------------------------------------------------------------
     def step(self, duration: float) -> int:
         """Advance every world by ``duration`` seconds in one implicit update; returns 1 (the update count).
 
         Raises:
-            UnstableSimulationError: if a temperature became non-finite (with ``worlds`` listing them).
+            UnstableSimulationError: if a height, heat or temperature became non-finite (with ``worlds`` listing
+                them).
         """
         import math
 
@@ -633,16 +1021,14 @@ class ColumnSimulation(EmitterAccess):
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
         self.emitters.upload()
-        self.model.step(float(duration))
+        out = self.model.step(float(duration))
         self.time += duration
         self.world_time += duration
-        jet = self.model.heat_log.numpy()[:, C_JET]
-        self._power_w = (jet - self._last_jet) / duration
-        self._last_jet = jet.copy()
-        t = self.model.temp.numpy()
-        bad = ~np.isfinite(t).all(axis=(1, 2, 3))
+        self._power_w = self.model.last[:, S_JET] / duration
+        bad = ~np.isfinite(out).all(axis=1)
+        self._derive(out)
         if bad.any():
-            err = UnstableSimulationError(f"non-finite temperatures in worlds {np.nonzero(bad)[0].tolist()}")
+            err = UnstableSimulationError(f"non-finite column state in worlds {np.nonzero(bad)[0].tolist()}")
             err.worlds = np.nonzero(bad)[0]
             raise err
         return 1
@@ -653,44 +1039,34 @@ class ColumnSimulation(EmitterAccess):
         if worlds is not None:
             sel = np.zeros(self.n_worlds, dtype=bool)
             sel[np.asarray(worlds)] = True
-        f, t = self.model.frac.numpy(), self.model.temp.numpy()
-        f[sel], t[sel] = self._initial[0][sel], self._initial[1][sel]
-        self.model.frac.assign(f)
-        self.model.temp.assign(t)
-        log = self.model.heat_log.numpy()
-        log[sel] = 0.0
-        self.model.heat_log.assign(log)
+        self.model.reset(sel)
         self.emitters.reset(sel)
         if worlds is None:
             self.time = 0.0
         self.world_time[sel] = 0.0
-        self._last_jet[sel] = 0.0
         self._power_w[sel] = 0.0
+        self._depth[sel] = 0.0
+        self._enthalpy[sel] = self._e0[sel]
+        self._melted[sel] = 0.0
 
-    # Read-backs --------------------------------------------------------------------------------------
+    # Read-backs (of the last update's one read-back) -------------------------------------------------
     def depth_maps(self, block: int = 0) -> np.ndarray:
         """Carved depth [m] of the block's top face in every world, (n_worlds, ny, nx): the block's height minus
         the highest ice of each map cell."""
         if block != 0:
             raise ValueError(f"block must be in [0, 1), got {block!r}")
-        top = self.model.top_heights()  # (W, ny_c, nx_c)
-        nx, ny = self.resolution
-        W, ny_c, nx_c = top.shape
-        top = top.reshape(W, ny, ny_c // ny, nx, nx_c // nx).max(axis=(2, 4))
-        return np.maximum(self._size[2] * self.config.spacing - top, 0.0)
+        return self._depth.copy()
 
     def depth_map(self, block: int = 0, world: int = 0) -> np.ndarray:
         return self.depth_maps(block)[self._check_world(world)]
 
     def ledger_arrays(self) -> dict:
-        log = self.model.heat_log.numpy()
-        f = self.model.frac.numpy().astype(np.float64)
-        melted = (1.0 - f).sum(axis=(1, 2, 3)) * self._ice.rest_density * self.config.spacing**3
-        total = self.model.enthalpy() + log[:, C_DRAINED]
+        log = self.model.heat_log
+        total = self._enthalpy + log[:, C_DRAINED]
         d = dict(total_enthalpy=total, initial_enthalpy=self._e0.copy(), heat_emitter=log[:, C_JET].copy(),
                  heat_wall=log[:, C_WALL].copy(), heat_ambient=log[:, C_AMB].copy(),
-                 heat_fixed=np.zeros(self.n_worlds), melted_mass=melted, drained_mass=melted.copy(),
-                 emitter_power_w=self._power_w.copy())
+                 heat_fixed=np.zeros(self.n_worlds), melted_mass=self._melted.copy(),
+                 drained_mass=self._melted.copy(), emitter_power_w=self._power_w.copy())
         d["balance_error"] = total - self._e0 - log[:, :3].sum(axis=1)
         return d
 
@@ -705,6 +1081,11 @@ class ColumnSimulation(EmitterAccess):
         c = self._origin + (np.stack([i, j, k], axis=-1).reshape(-1, 3) + 0.5) * dx
         return np.tile(c, (self.n_worlds, 1))
 
+    def _fill(self) -> np.ndarray:
+        """Each cell's ice fraction, (cells,) world-major like :meth:`positions`."""
+        hc = self.model.height.numpy()
+        return np.clip(hc[..., None] - np.arange(self._size[2]), 0.0, 1.0).reshape(-1)
+
     def positions(self) -> np.ndarray:
         """Cell centres [m], (cells, 3), world-major (the renderer's pseudo particles)."""
         return self._cells()
@@ -715,30 +1096,34 @@ class ColumnSimulation(EmitterAccess):
         return np.full(self.n_particles, int(Material.ICE), dtype=np.int32)
 
     def active(self) -> np.ndarray:
-        return (self.model.frac.numpy().reshape(-1) > 0.0).astype(np.int32)
+        return (self._fill() > 0.0).astype(np.int32)
 
     def liquid_fraction(self) -> np.ndarray:
-        return 1.0 - self.model.frac.numpy().reshape(-1)
+        return 1.0 - self._fill()
 
     def temperatures(self) -> np.ndarray:
         return self.model.temp.numpy().reshape(-1).copy()
 
     # Snapshots ---------------------------------------------------------------------------------------
     def snapshot(self) -> dict:
-        """The whole state as host arrays (cells, ledger, clocks, emitters); :meth:`restore` puts it back."""
-        return dict(frac=self.model.frac.numpy().copy(), temp=self.model.temp.numpy().copy(),
-                    heat_log=self.model.heat_log.numpy().copy(), time=np.float64(self.time),
-                    world_time=self.world_time.copy(), last_jet=self._last_jet.copy(), power_w=self._power_w.copy(),
+        """The whole state as host arrays (columns, ledger, clocks, emitters); :meth:`restore` puts it back."""
+        m = self.model
+        return dict(height=m.height.numpy().copy(), temp=m.temp.numpy().copy(), heat_log=m.heat_log.copy(),
+                    updates=m._updates.copy(), since_lateral=m._since_lateral.copy(),
+                    time=np.float64(self.time), world_time=self.world_time.copy(), power_w=self._power_w.copy(),
                     n_worlds=np.int64(self.n_worlds), size=np.array(self._size), **self.emitters.snapshot())
 
     def restore(self, snap: dict) -> None:
         if int(snap.get("n_worlds", -1)) != self.n_worlds or tuple(np.asarray(snap.get("size", ()))) != self._size:
             raise ValueError("snapshot of another block or world count does not fit this column simulation")
-        self.model.frac.assign(np.asarray(snap["frac"]))
-        self.model.temp.assign(np.asarray(snap["temp"]))
-        self.model.heat_log.assign(np.asarray(snap["heat_log"]))
+        m = self.model
+        m.height.assign(np.asarray(snap["height"], dtype=np.float32))
+        m.temp.assign(np.asarray(snap["temp"], dtype=np.float32))
+        m.heat_log[:] = snap["heat_log"]
+        m._updates[:] = snap["updates"]
+        m._since_lateral[:] = snap["since_lateral"]
         self.time = float(snap["time"])
         self.world_time[:] = snap["world_time"]
-        self._last_jet[:] = snap["last_jet"]
         self._power_w[:] = snap["power_w"]
         self.emitters.restore(snap)
+        self._derive()

@@ -36,17 +36,18 @@ def _robin_exact(depth: np.ndarray, t: float, h: float, t_i: float, t_inf: float
 
 @pytest.fixture(scope="module")
 def robin_runs(device):
-    """Blocks of 2 mm and 1 mm cells (30 x 30 x 40 mm) at -20 C under a -5 C room (h = 200 W/(m^2 K)) for 10 s:
-    the centre column against the semi-infinite solid, and the ledger, at two time steps for 1 mm."""
+    """Blocks of 2 mm and 1 mm cells (30 x 30 mm, 16 layers: 32 and 16 mm deep, 4.7 and 2.4 diffusion lengths
+    2 sqrt(alpha t)) at -20 C under a -5 C room (h = 200 W/(m^2 K)) for 10 s: the centre column against the
+    semi-infinite solid, and the ledger, at two time steps for 1 mm."""
     out = {}
-    for dx, n, nz, dt in ((0.002, 15, 20, 0.1), (0.001, 31, 40, 0.1), (0.001, 31, 40, 0.5)):
+    for dx, n, nz, dt in ((0.002, 15, 16, 0.1), (0.001, 31, 16, 0.1), (0.001, 31, 16, 0.5)):
         m = _model(device, (n, n, nz), -20.0, dx=dx)
         e0 = m.enthalpy()[0]
         for _ in range(int(round(10.0 / dt))):
             m.step(dt)
         depth = (nz - 0.5 - np.arange(nz)) * dx
         err = np.abs(m.temp.numpy()[0, n // 2, n // 2, :] - _robin_exact(depth, 10.0, 200.0, -20.0, -5.0)).max()
-        out[(dx, dt)] = dict(err=err, de=m.enthalpy()[0] - e0, log=m.heat_log.numpy()[0].copy())
+        out[(dx, dt)] = dict(err=err, de=m.enthalpy()[0] - e0, log=m.heat_log[0].copy())
     return out
 
 
@@ -88,7 +89,7 @@ def test_a_still_jet_melts_a_pit_and_the_ledger_closes(device):
     e0 = m.enthalpy()[0]
     for _ in range(16):
         m.step(0.25)
-    log = m.heat_log.numpy()[0]
+    log = m.heat_log[0]
     depth = 0.01 - m.top_heights()[0]
     jet_w = log[0] / m.time
     print(f"\njet {jet_w:.3f} W; depth map [mm]:\n{np.round(depth * 1e3, 2)}")
@@ -140,8 +141,8 @@ def test_replayed_tracer_carves_what_the_surface_flux_level_carved(device, lette
     got = cfg.block_size[2] - m.top_heights()[0]
     sel = z[f"{letter}.target"] | (ref > 1e-4) | (got > 1e-4)
     diff = np.abs(got - ref)[sel] / cfg.target_depth
-    melted = float((1.0 - m.frac.numpy().astype(np.float64)).sum()) * ICE.rest_density * scfg.spacing**3
-    jet_heat = float(m.heat_log.numpy()[0, 0])
+    melted = float((nz - m.height.numpy().astype(np.float64)).sum()) * ICE.rest_density * scfg.spacing**3
+    jet_heat = float(m.heat_log[0, 0])
     print(f"\n{letter}: mean |dd| {diff.mean():.4f}, max {diff.max():.4f} of the target depth; melted "
           f"{melted / float(z[f'{letter}.melted_mass']) - 1:+.4f}, jet heat "
           f"{jet_heat / float(z[f'{letter}.heat_emitter']) - 1:+.4f}")
