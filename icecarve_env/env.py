@@ -276,6 +276,19 @@ class IceCarveEnv(gym.Env):
         restore_env(self, snap, self._SNAPSHOT_FIELDS)
         self._measure()  # IoU and depth error of the restored map (its score is the snapshotted one)
 
+    def differentiable_rollout(self, actions, heat_weight: float = 0.0) -> dict:
+        """An open-loop episode of ``actions`` (steps, 3 n_emitters) from the current state at the ``column``
+        level, differentiated: the env's state is left as it was (icecarve_env/gradients.py).
+
+        Returns a dict: ``objective`` = score_smooth - heat_weight * heat / heat_ref (heat_ref as the reward's
+        energy term), ``gradient`` (steps, 3 n_emitters) its derivative with respect to each action, the final
+        ``carved`` map [m] and ``score`` (the env's), ``score_smooth`` (the smooth surrogate that is
+        differentiated), the jets' ``heat`` [J], and the emitter ``positions`` [m] and ``powers`` of the path.
+        Needs ``preset="column"``."""
+        from .gradients import differentiable_rollout
+
+        return differentiable_rollout(self, actions, heat_weight)
+
     def render(self):
         if self.render_mode != "rgb_array":
             return None

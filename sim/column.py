@@ -69,11 +69,14 @@ LATERAL_EVERY = 4
 MAX_EMITTERS = 8
 #: Radius [m] added in quadrature to the distance from a jet's axis: its gradient stays finite on the axis
 RHO_EPS = 1.0e-6
-#: Nodes of the jet's radial profile table over [0, r_max] (linear interpolation; h(r) changes by < 1e-4 of h0
-#: between nodes)
+#: Nodes of the jet's radial profile table over [0, r_max] (Catmull-Rom interpolation)
 N_PROFILE = 512
-#: A column with no jet on it whose layers are all within this of the room's temperature [K] is left as it is
-#: (its update would change nothing above this)
+#: Width [K] of the top layer's smooth onset of melting (its latent heat a softplus of the heat that would hold
+#: it at 0 C, over SMOOTH_K times its heat capacity): the melt rate is smooth in the jet's heat (for gradients)
+SMOOTH_K = 0.1
+#: A column with no jet on it whose layers are all within this of the room's temperature [K] is left as it is,
+#: and so is a line whose cells are all within this of each other (their update would change nothing above it);
+#: the tape's rollout skips none
 QUIET_K = 1.0e-4
 
 
@@ -114,10 +117,19 @@ def jet_on_top(x: wp.vec3, p: wp.vec3, d: wp.vec3, power: float, reach: float, r
     facing = wp.max(-d[2], 0.0)
     if s <= 0.0 or s > reach or rho >= r_max or facing <= 0.0:
         return wp.vec2(0.0, 0.0)
-    u = rho / r_max * float(profile.shape[0] - 1)
-    k = wp.min(int(u), profile.shape[0] - 2)
+    n = profile.shape[0]
+    u = rho / r_max * float(n - 1)
+    k = wp.min(int(u), n - 2)
     f = u - float(k)
-    v = profile[k] * (1.0 - f) + profile[k + 1] * f
+    # Catmull-Rom through the nodes k-1..k+2 (ends repeated): C1 in r, so the gradient along a path is continuous
+    p0 = profile[wp.max(k - 1, 0)]
+    p1 = profile[k]
+    p2 = profile[k + 1]
+    p3 = profile[wp.min(k + 2, n - 1)]
+    f2 = f * f
+    f3 = f2 * f
+    v = 0.5 * (2.0 * p1 + (p2 - p0) * f + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * f2
+               + (3.0 * p1 - p0 - 3.0 * p2 + p3) * f3)
     return wp.vec2(v[0], v[0] * t_amb + v[1] * power * dt_max) * facing
 
 
@@ -146,6 +158,19 @@ def _cached(key, make):
 
 def _options(backward: bool) -> dict:
     return {**MODULE_OPTIONS, "enable_backward": bool(backward), "max_unroll": MAX_LINE}
+
+
+def _load_differentiable(kernels, device) -> None:
+    """Build the tape's kernels with Warp's copy-on-write vector components (wp.config
+    .enable_vector_component_overwrites, read when a module is built): the stages overwrite a layer's value after
+    reading it, whose adjoint an in-place update would get wrong. The forward kernels keep in-place updates."""
+    before = wp.config.enable_vector_component_overwrites
+    wp.config.enable_vector_component_overwrites = True
+    try:
+        for k in kernels:
+            wp.load_module(k.module, device=device)
+    finally:
+        wp.config.enable_vector_component_overwrites = before
 
 
 def vertical_kernels(nz: int, n_emitters: int, backward: bool = False):
@@ -213,13 +238,12 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
     thomas_w = wp.func(_typed(thomas, vz=vz), name=f"column_thomas_{tag}", module="unique")
     layer_heat_w = wp.func(_typed(layer_heat, vz=vz), name=f"column_layer_heat_{tag}", module="unique")
 
-    def solve_with_melting(diag: vz, rhs: vz, rob: vz, robt: vz, cap_f: vz, t_old: vz, g: float, ktop: int,
-                           dt: float):
-        """Backward Euler with the phase change inside it: solve the column as ice; pin at 0 C every layer the
-        solve put above it and solve again; release pinned layers whose latent balance (the heat the faces bring
-        at 0 C less the sensible heat from T_old to 0, ``layer_heat + C T_old``) is negative and solve a third
-        time. Returns (temperatures, each pinned layer's latent heat [J], 0 elsewhere). A pinned layer still short
-        after the third solve keeps its balance as sensible heat (energy conserved)."""
+    def solve_pinning(diag: vz, rhs: vz, rob: vz, robt: vz, cap_f: vz, t_old: vz, g: float, ktop: int, dt: float):
+        """Layers below the top that the solve puts above 0 C (a room or tank above it): pinned at 0 C and the
+        column solved again, releasing pinned layers whose latent balance (the heat their faces bring at 0 C less
+        the sensible heat from T_old to 0, ``layer_heat + C T_old``) is negative, and solved a third time.
+        Returns (temperatures, each pinned layer's latent heat [J], 0 elsewhere); a pinned layer still short after
+        the third solve keeps its balance as sensible heat (energy conserved)."""
         pin = vz()
         x = thomas_w(diag, rhs, pin, g, ktop)
         n_pin = int(0)
@@ -240,15 +264,63 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
                             released += 1
             if released > 0:
                 x = thomas_w(diag, rhs, pin, g, ktop)
+            y = vz()
             for k in range(NZ):
+                y[k] = x[k]
                 if k <= ktop:
                     if pin[k] > 0.5:
                         e = layer_heat_w(x, k, ktop, g, rob, robt, dt) + cap_f[k] * t_old[k]
                         if e >= 0.0:
                             latent[k] = e
                         else:
-                            x[k] = e / cap_f[k]
+                            y[k] = e / cap_f[k]
+            x = y
         return x, latent
+
+    pinning_w = wp.func(_typed(solve_pinning, vz=vz), name=f"column_pinning_{tag}", module="unique")
+
+    def solve_with_melting(diag: vz, rhs: vz, rob: vz, robt: vz, cap_f: vz, t_old: vz, g: float, ktop: int,
+                           dt: float, smooth: float):
+        """Backward Euler with the phase change inside it. The top layer (the one the jet heats): solve the column
+        as ice (x), and for a unit heat sink in the top layer (z, per W); the latent heat that holds the top at
+        exactly 0 C is L0 = dt x_top / z_top, and the top takes L = max(L0, 0) -- with ``smooth`` > 0 [J] the
+        softplus smooth * log(1 + exp(L0 / smooth)), which differs from it only within a few ``smooth`` of the
+        melting point -- leaving x - (L / dt) z (energy conserved: L leaves the top layer's balance as latent
+        heat). Then :func:`solve_pinning` for layers below it. Returns (temperatures, each layer's latent heat
+        [J])."""
+        e = vz()
+        for k in range(NZ):
+            if k == ktop:
+                e[k] = 1.0
+        pin = vz()
+        x = thomas_w(diag, rhs, pin, g, ktop)
+        z = thomas_w(diag, e, pin, g, ktop)
+        xt = float(0.0)
+        zt = float(1.0)
+        for k in range(NZ):
+            if k == ktop:
+                xt = x[k]
+                zt = z[k]
+        l0 = dt * xt / zt
+        top = wp.max(l0, 0.0)
+        if smooth > 0.0:
+            u = l0 / smooth
+            top = smooth * (wp.max(u, 0.0) + wp.log(1.0 + wp.exp(-wp.abs(u))))
+        rhs2 = vz()
+        robt2 = vz()
+        for k in range(NZ):
+            rhs2[k] = rhs[k]
+            robt2[k] = robt[k]
+            if k == ktop:
+                rhs2[k] = rhs[k] - top / dt
+                robt2[k] = robt[k] - top / dt
+        y, latent = pinning_w(diag, rhs2, rob, robt2, cap_f, t_old, g, ktop, dt)
+        out = vz()
+        for k in range(NZ):
+            out[k] = latent[k]
+            if k == ktop:
+                out[k] = latent[k] + top
+        return y, out
 
     solve_w = wp.func(_typed(solve_with_melting, vz=vz), name=f"column_solve_{tag}", module="unique")
 
@@ -271,6 +343,7 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         k_ice: float,
         cap: float,
         dt: float,
+        quiet_k: float,
         # Control:
         emitter_position: wp.array[wp.vec3],
         emitter_direction: wp.array[wp.vec3],
@@ -290,7 +363,7 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         quiet = int(1)
         for k in range(NZ):
             t_old[k] = temp_in[w, i, j, k]
-            if wp.abs(t_old[k] - t_amb) > QUIET_K:
+            if wp.abs(t_old[k] - t_amb) > quiet_k:
                 quiet = 0
         q_jet = float(0.0)
         q_amb = float(0.0)
@@ -380,7 +453,7 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
                         nb += g
                     diag[k] = c_dt + nb + rob[k]
                     rhs[k] = c_dt * t_old[k] + robt[k]
-            x, lat = solve_w(diag, rhs, rob, robt, cap_f, t_old, g, ktop, dt)
+            x, lat = solve_w(diag, rhs, rob, robt, cap_f, t_old, g, ktop, dt, SMOOTH_K * cap * f_top)
             # The heat booked per face kind, at the solved temperatures.
             for k in range(NZ):
                 if k <= ktop:
@@ -401,20 +474,21 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
 
     def per_column(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
                    profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float,
-                   k_ice: float, cap: float, dt: float, emitter_position: wp.array[wp.vec3],
+                   k_ice: float, cap: float, dt: float, quiet_k: float, emitter_position: wp.array[wp.vec3],
                    emitter_direction: wp.array[wp.vec3], emitter_power: wp.array[float], height: wp.array3d[float],
                    temp_in: wp.array4d[float], temp_out: wp.array4d[float], latent: wp.array4d[float],
                    heat: wp.array3d[float]):
         """One thread per column (CUDA; the tape): :func:`vertical_column`, its heats into heat[w, i ny + j]."""
         w, i, j = wp.tid()
         q = column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice, cap,
-                     dt, emitter_position, emitter_direction, emitter_power, height, temp_in, temp_out, latent)
+                     dt, quiet_k, emitter_position, emitter_direction, emitter_power, height, temp_in, temp_out, latent)
         for s in range(3):
             heat[w, i * ny + j, s] = q[s]
 
     def per_row(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
                 profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float, k_ice: float,
-                cap: float, dt: float, emitter_position: wp.array[wp.vec3], emitter_direction: wp.array[wp.vec3],
+                cap: float, dt: float, quiet_k: float, emitter_position: wp.array[wp.vec3],
+                emitter_direction: wp.array[wp.vec3],
                 emitter_power: wp.array[float], height: wp.array3d[float], temp_in: wp.array4d[float],
                 temp_out: wp.array4d[float], latent: wp.array4d[float], heat: wp.array3d[float]):
         """One thread per row of columns (CPU, where a thread's own cost is that of a few columns' arithmetic):
@@ -423,8 +497,8 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         acc = wp.vec3()
         for j in range(ny):
             acc += column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice,
-                            cap, dt, emitter_position, emitter_direction, emitter_power, height, temp_in, temp_out,
-                            latent)
+                            cap, dt, quiet_k, emitter_position, emitter_direction, emitter_power, height, temp_in,
+                            temp_out, latent)
         for s in range(3):
             heat[w, i, s] = acc[s]
 
@@ -445,6 +519,7 @@ def _make_lateral(NL: int, backward: bool):
     def lateral_line(
         axis: int,
         inplace: int,
+        quiet_k: float,
         dx: float,
         k_ice: float,
         cap: float,
@@ -481,7 +556,7 @@ def _make_lateral(NL: int, backward: bool):
                 lo = wp.min(lo, t[p])
                 hi = wp.max(hi, t[p])
         x = t
-        if hi - lo > QUIET_K and dt > 0.0:  # else nothing flows along this line
+        if hi - lo > quiet_k and dt > 0.0:  # else nothing flows along this line
             g = k_ice * dx
             inv_dt = 1.0 / dt
             cp = vl()
@@ -725,24 +800,25 @@ class ColumnModel:
         self._pool = ThreadPoolExecutor(len(self._ranges)) if len(self._ranges) > 1 else None
         self._recorded = None  # per range, its recorded launches (made at the first update)
 
-    def _inputs(self, dt: float) -> list:
+    def _inputs(self, dt: float, quiet_k: float = QUIET_K) -> list:
         cfg, (nx, ny, _) = self.cfg, self.size
         return [nx, ny, cfg.spacing, self.origin, cfg.emitter.reach, self.r_max, self.profile,
                 cfg.emitter.max_temperature_rise, cfg.ambient_temperature, cfg.ambient_heat_transfer,
-                cfg.wall_heat_transfer, self.k_ice, self.cap, float(dt)]
+                cfg.wall_heat_transfer, self.k_ice, self.cap, float(dt), float(quiet_k)]
 
-    def _launch(self, dt: float, lateral_dt, position, power, h_in, t_in, t_v, t_x, t_y, latent, h_out, t_out,
-                readout, heat, per_row: bool = False, kernels=None) -> None:
-        """The update's stages (vertical, lateral along x and along y over each world's ``lateral_dt`` [s] (a
-        device array), melting) from (h_in, t_in) to (h_out, t_out) through the intermediate temperatures t_v,
-        t_x, t_y (the tape's separate arrays; the forward's are all the state's, :meth:`_record_range`)."""
+    def _tape_update(self, dt: float, lateral_dt, position, power, h_in, t_in, t_v, t_x, t_y, latent, h_out, t_out,
+                readout, heat, kernels) -> None:
+        """One update on the tape (the forward's is :meth:`_record_range`): the stages (vertical, lateral along x
+        and along y over each world's ``lateral_dt`` [s], a device array, melting) from (h_in, t_in) to (h_out,
+        t_out) through the intermediate temperatures t_v, t_x, t_y, each its own array."""
         (nx, ny, nz), W, dev = self.size, h_in.shape[0], self.device
-        vertical, lat_x, lat_y, melt = kernels or (self._vertical, *self._lateral, self._melt)
-        dim = (W, nx) if per_row else (W, nx, ny)
+        vertical, lat_x, lat_y, melt = kernels
+        dim = (W, nx, ny)
         direction = self.emitter_direction[:W * self.n_emitters] if self.n_emitters else self.emitter_direction
-        wp.launch(vertical, dim, inputs=[*self._inputs(dt), position, direction, power, h_in, t_in],
+        # The tape's stages skip no quiet column or line (the skip's threshold would be a step in the gradient).
+        wp.launch(vertical, dim, inputs=[*self._inputs(dt, -1.0), position, direction, power, h_in, t_in],
                   outputs=[t_v, latent, heat], device=dev)
-        args = [0, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
+        args = [0, -1.0, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
         wp.launch(lat_x, (W, ny, nz), inputs=[0, *args, t_v], outputs=[t_x], device=dev)
         wp.launch(lat_y, (W, nx, nz), inputs=[1, *args, t_x], outputs=[t_y], device=dev)
         wp.launch(melt, dim, inputs=[ny, self.cap, self.latent, h_in, t_y, latent],
@@ -759,7 +835,7 @@ class ColumnModel:
             self._latent[a:b]
         W = b - a
         dim = (W, nx) if self._per_row else (W, nx, ny)
-        lat = [1, self.cfg.spacing, self.k_ice, self.cap, self._lateral_dt[a:b], h]
+        lat = [1, QUIET_K, self.cfg.spacing, self.k_ice, self.cap, self._lateral_dt[a:b], h]
         return [
             wp.launch(self._vertical, dim, inputs=[*self._inputs(1.0), pos, direction, power, h, t],
                       outputs=[t, latent, heat], device=dev, record_cmd=True),
@@ -884,6 +960,7 @@ class ColumnRollout:
         (nx, ny, nz), W = model.size, model.n_worlds
         kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, backward=True),
                    lateral_kernel(ny, backward=True), melt_kernels(nz, backward=True)[0])
+        _load_differentiable(kernels, dev)
         readout = wp.zeros_like(model.readout)  # heights only: the tape's heats are the columns' own
         updates, since = model._updates.copy(), model._since_lateral.copy()  # the model's schedule, not advanced
         self.tape = wp.Tape()
@@ -896,8 +973,8 @@ class ColumnRollout:
                 due = updates % model.lateral_every == 0
                 lateral_dt = wp.array(np.where(due, since, 0.0).astype(np.float32), dtype=float, device=dev)
                 since = np.where(due, 0.0, since)
-                model._launch(dt, lateral_dt, self.positions[s], self.powers[s], self._h[-1], self._t[-1], t_v, t_x,
-                              t_y, latent, h, t, readout, heat, kernels=kernels)
+                model._tape_update(dt, lateral_dt, self.positions[s], self.powers[s], self._h[-1], self._t[-1], t_v,
+                                   t_x, t_y, latent, h, t, readout, heat, kernels=kernels)
                 self._h.append(h)
                 self._t.append(t)
                 self._heat.append(heat)
@@ -1103,6 +1180,12 @@ class ColumnSimulation(EmitterAccess):
 
     def temperatures(self) -> np.ndarray:
         return self.model.temp.numpy().reshape(-1).copy()
+
+    def rollout(self, positions: np.ndarray, powers: np.ndarray, duration: float) -> ColumnRollout:
+        """:meth:`ColumnModel.rollout` from the current state with the emitters' directions as set (an open-loop
+        episode on Warp's tape; the simulation's state is left as it is)."""
+        self.emitters.upload()
+        return self.model.rollout(positions, powers, duration)
 
     # Snapshots ---------------------------------------------------------------------------------------
     def snapshot(self) -> dict:

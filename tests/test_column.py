@@ -229,3 +229,47 @@ def test_column_snapshot_restores_the_episode_bit_for_bit(device):
     again = [env.step(a)[0]["depth"].copy() for a in actions[10:]]
     for x, y in zip(first, again, strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+def test_the_differentiable_rollout_matches_the_env_and_central_differences(device):
+    """IceCarveEnv.differentiable_rollout (10 steps on a 25 mm block, square target, heat weight 0.5): its
+    forward is the env's own episode (carved map, score and heat as executed, and the env left as it was); its
+    gradient is non-zero in positions and powers, and the directional derivative along 6 random unit directions
+    agrees with central differences (step 1e-3, float32) within 2e-4 |gradient| (measured <= 4.7e-5) and within
+    1e-3 relative where it is not small (measured 0.7 - 3 e-4)."""
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+
+    env = gym.make("IceCarve-v1", preset="column", device=device, target="square", block_size=(0.025, 0.025, 0.01),
+                   target_min_stroke=0.006).unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-0.3, 0.3, (10, 3))
+    a[:, 2] = rng.uniform(0.0, 0.6, 10)
+    before = env.snapshot()
+    r = env.differentiable_rollout(a, heat_weight=0.5)
+    np.testing.assert_array_equal(env.sim.model.height.numpy(), np.full((5, 5), 2.0, dtype=np.float32)[None])
+    g = r["gradient"]
+    assert np.abs(g[:, :2]).max() > 0 and np.abs(g[:, 2]).max() > 0
+    for x in a:
+        _, _, _, _, info = env.step(x)
+    print(f"\nrollout score {r['score']:.4f} heat {r['heat']:.4f} J; executed {info['score']:.4f}, "
+          f"{info['heat_injected']:.4f} J")
+    assert r["score"] == pytest.approx(info["score"], abs=1e-6)
+    assert r["heat"] == pytest.approx(info["heat_injected"], rel=1e-5)
+    assert np.abs(r["carved"] - env._carved).max() < 1e-3 * env.cfg.target_depth  # the tape skips no quiet column
+    env.restore(before)
+    scale = np.linalg.norm(g)
+    for _ in range(6):
+        d = rng.normal(size=a.shape)
+        d /= np.linalg.norm(d)
+        an = float((g * d).sum())
+        eps = 1e-3
+        fd = (env.differentiable_rollout(a + eps * d, 0.5)["objective"]
+              - env.differentiable_rollout(a - eps * d, 0.5)["objective"]) / (2 * eps)
+        print(f"directional derivative {an:+.6f}, central difference {fd:+.6f}, |diff| / |g| "
+              f"{abs(an - fd) / scale:.1e}")
+        assert abs(an - fd) <= 2e-4 * scale
+        if abs(fd) > 0.1 * scale:
+            assert an == pytest.approx(fd, rel=1e-3)
