@@ -1,9 +1,14 @@
 """References of the surface-flux level for the column level's agreement tests (tests/test_column.py).
 
-For each letter the scripted tracer runs a seeded 400-step IceCarve-v1 episode at the ``surface_flux`` level; the
-emitter's position and power after every step, the final carved-depth map, target map, melted mass and the
-ledger's jet heat are stored in ``tests/data/column_reference.npz`` with a hash of the task configuration, so the
-tests replay the actions open loop at the column level in seconds and notice a stale file.
+* For each letter the scripted tracer runs a seeded 400-step IceCarve-v1 episode at the ``surface_flux`` level;
+  the emitter's position and power after every step, the final carved-depth map, target map, melted mass and the
+  ledger's jet heat are stored.
+* ``still``: the emitter held still at full power for STILL_STEPS steps (action (0, 0, 1) from a seeded reset):
+  the jets' cumulative heat into the ice after every step.
+* ``random``: a seeded random-action episode of RANDOM_STEPS steps: the actions and the melted mass.
+
+All go to ``tests/data/column_reference.npz`` with a hash of the task configuration, so the tests replay the
+actions open loop at the column level in seconds and notice a stale file.
 
     python -m benchmarks.column_reference
 """
@@ -25,6 +30,8 @@ from agents.baselines import make_policy
 OUT = Path(__file__).resolve().parent.parent / "tests" / "data" / "column_reference.npz"
 LETTERS = ("A", "O", "X")
 STEPS = 400
+STILL_STEPS = 60
+RANDOM_STEPS = 200
 
 
 def _changed_fields(obj) -> dict:
@@ -72,6 +79,30 @@ def record(letter: str, device: str) -> dict[str, np.ndarray]:
     return out
 
 
+def record_still(device: str) -> dict[str, np.ndarray]:
+    env = gym.make("IceCarve-v1", preset="surface_flux", device=device, target="A", max_episode_steps=STILL_STEPS)
+    env.reset(seed=1)
+    heat = []
+    for _ in range(STILL_STEPS):
+        _, _, _, _, info = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
+        heat.append(info["heat_injected"])
+    out = dict(heat=np.array(heat), config_hash=config_hash(env.unwrapped.cfg))
+    env.close()
+    return out
+
+
+def record_random(device: str) -> dict[str, np.ndarray]:
+    env = gym.make("IceCarve-v1", preset="surface_flux", device=device, target="O", max_episode_steps=RANDOM_STEPS)
+    env.reset(seed=2)
+    actions = np.random.default_rng(2).uniform(-1.0, 1.0, (RANDOM_STEPS, 3)).astype(np.float32)
+    for a in actions:
+        _, _, _, _, info = env.step(a)
+    out = dict(actions=actions, melted_mass=info["melted_mass"], heat_emitter=info["heat_injected"],
+               config_hash=config_hash(env.unwrapped.cfg))
+    env.close()
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.column_reference", description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
@@ -83,6 +114,12 @@ def main() -> None:
         data.update({f"{letter}.{k}": np.asarray(v) for k, v in r.items()})
         print(f"{letter}: {len(r['power'])} steps, melted {1e3 * r['melted_mass']:.2f} g, "
               f"jet {r['heat_emitter']:.1f} J")
+    r = record_still(args.device)
+    data.update({f"still.{k}": np.asarray(v) for k, v in r.items()})
+    print(f"still: jet heat {r['heat'][-1]:.2f} J after {STILL_STEPS} steps")
+    r = record_random(args.device)
+    data.update({f"random.{k}": np.asarray(v) for k, v in r.items()})
+    print(f"random: melted {1e3 * r['melted_mass']:.3f} g, jet {r['heat_emitter']:.1f} J")
     np.savez_compressed(args.out, **data)
     print(f"wrote {args.out}")
 

@@ -38,6 +38,8 @@ class EnvConfig:
 
     Attributes:
         preset: simulator preset (``sim.PRESETS``): the speed/accuracy level.
+        spacing: particle (or cell) spacing [m] in place of the preset's; None keeps the preset's. Finer costs
+            more and resolves narrow grooves better (docs/performance.md "Speed versus accuracy").
         block_size: (x, y, z) size of the ice block [m]; the top (x, y) face is carved.
         map_resolution: cells per side of the carved-depth and target maps; default one cell per particle column.
         n_emitters: number of heat emitters, each moved and powered by the agent.
@@ -65,6 +67,7 @@ class EnvConfig:
     """
 
     preset: str = "surface_flux"
+    spacing: float | None = None
     block_size: tuple[float, float, float] = (0.16, 0.16, 0.02)
     map_resolution: int | None = None
     n_emitters: int = 1
@@ -91,6 +94,12 @@ class EnvConfig:
             raise ValueError(f"unknown preset {self.preset!r}; valid: {sorted(sim.PRESETS)}")
         if len(self.block_size) != 3 or not all(_finite(v) and v > 0 for v in self.block_size):
             raise ValueError(f"block_size must be 3 positive lengths [m], got {self.block_size!r}")
+        if self.spacing is not None:
+            from sim.config import SPACING_RANGE
+
+            if not _finite(self.spacing):
+                raise ValueError(f"spacing must be a number of metres or None, got {self.spacing!r}")
+            check_range("spacing", self.spacing, *SPACING_RANGE)
         spacing = self.sim_config().spacing
         if min(self.block_size[:2]) < 4 * spacing or self.block_size[2] < 2 * spacing:
             raise ValueError(f"block_size {self.block_size} is too small for the preset's spacing {spacing} m "
@@ -146,6 +155,8 @@ class EnvConfig:
         # The speed-up is the ice's alone: air, water and solids keep their heat capacities (F = 1).
         overrides = dict(thermal_factor=1.0, ice_thermal_factor=self.thermal_factor,
                          ambient_temperature=self.ambient_temperature, emitter=emitter)
+        if self.spacing is not None:
+            overrides["spacing"] = float(self.spacing)
         if self.jet_heat_scale is not None:
             overrides["jet_heat_scale"] = self.jet_heat_scale
         t_peak = self.ambient_temperature + self.max_temperature_rise

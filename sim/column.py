@@ -286,8 +286,8 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         exactly 0 C is L0 = dt x_top / z_top, and the top takes L = max(L0, 0) -- with ``smooth`` > 0 [J] the
         softplus smooth * log(1 + exp(L0 / smooth)), which differs from it only within a few ``smooth`` of the
         melting point -- leaving x - (L / dt) z (energy conserved: L leaves the top layer's balance as latent
-        heat). Then :func:`solve_pinning` for layers below it. Returns (temperatures, each layer's latent heat
-        [J])."""
+        heat). Then, if a layer below it is above 0 C, :func:`solve_pinning` for those. Returns (temperatures,
+        each layer's latent heat [J])."""
         e = vz()
         for k in range(NZ):
             if k == ktop:
@@ -306,20 +306,29 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         if smooth > 0.0:
             u = l0 / smooth
             top = smooth * (wp.max(u, 0.0) + wp.log(1.0 + wp.exp(-wp.abs(u))))
-        rhs2 = vz()
-        robt2 = vz()
+        y = vz()
+        warm = int(0)
         for k in range(NZ):
-            rhs2[k] = rhs[k]
-            robt2[k] = robt[k]
-            if k == ktop:
-                rhs2[k] = rhs[k] - top / dt
-                robt2[k] = robt[k] - top / dt
-        y, latent = pinning_w(diag, rhs2, rob, robt2, cap_f, t_old, g, ktop, dt)
+            y[k] = x[k] - top / dt * z[k]
+            if k < ktop and y[k] > 0.0:
+                warm = 1
         out = vz()
         for k in range(NZ):
-            out[k] = latent[k]
             if k == ktop:
-                out[k] = latent[k] + top
+                out[k] = top
+        if warm != 0:  # a layer below the top above 0 C (a room or tank above it): pin it too
+            rhs2 = vz()
+            robt2 = vz()
+            for k in range(NZ):
+                rhs2[k] = rhs[k]
+                robt2[k] = robt[k]
+                if k == ktop:
+                    rhs2[k] = rhs[k] - top / dt
+                    robt2[k] = robt[k] - top / dt
+            y2, latent = pinning_w(diag, rhs2, rob, robt2, cap_f, t_old, g, ktop, dt)
+            for k in range(NZ):
+                y[k] = y2[k]
+                out[k] = out[k] + latent[k]
         return y, out
 
     solve_w = wp.func(_typed(solve_with_melting, vz=vz), name=f"column_solve_{tag}", module="unique")
@@ -787,6 +796,8 @@ class ColumnModel:
         self._updates = np.zeros(self.n_worlds, dtype=np.int64)
         self._since_lateral = np.zeros(self.n_worlds)
         self._lateral_dt = wp.zeros(self.n_worlds, dtype=float, device=device)
+        self._lateral_host = np.zeros(self.n_worlds, dtype=np.float32)
+        self._lateral_view = wp.array(self._lateral_host, dtype=float, device="cpu", copy=False)
         # On the CPU, worlds are split into contiguous ranges updated in parallel threads (one per core the
         # process may use, at most one per world): Warp's CPU backend runs each launch on one thread.
         n_threads = 1
@@ -868,7 +879,8 @@ class ColumnModel:
         # Every stage reads and writes only its own column's or line's cells, and heights change only in the
         # last stage (in place: a column's melting reads its own height alone): the state is updated in place.
         lateral_dt = self._lateral_schedule(dt)
-        self._lateral_dt.assign(lateral_dt.astype(np.float32))
+        self._lateral_host[:] = lateral_dt
+        wp.copy(self._lateral_dt, self._lateral_view)
         if self._recorded is None:  # recording loads the kernels' modules, in one thread
             self._recorded = [self._record_range(a, b) for a, b in self._ranges]
         due = [bool((lateral_dt[a:b] > 0.0).any()) for a, b in self._ranges]

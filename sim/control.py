@@ -39,6 +39,8 @@ class EmitterControl:
         for i in range(ne):
             self.check_position(i, self.position[0, i])
         packed = wp.zeros(7 * k, dtype=wp.float32, device=device)
+        # the host buffer as a Warp array without a copy: an upload is one wp.copy, no temporary array
+        self._host_view = wp.array(self.host, dtype=wp.float32, device="cpu", copy=False)
         ptr = packed.ptr
         #: the device Control the kernels read
         self.device = Control(emitter_position=wp.array(ptr=ptr, dtype=wp.vec3, shape=(k,), device=device),
@@ -115,7 +117,7 @@ class EmitterControl:
     def upload(self) -> None:
         """Copy the host buffer to the device if anything changed since the last upload (one copy)."""
         if self.dirty and self.n_emitters:
-            self.device.packed.assign(self.host)
+            wp.copy(self.device.packed, self._host_view)
             self.dirty = False
 
     def snapshot(self) -> dict[str, np.ndarray]:

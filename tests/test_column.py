@@ -5,6 +5,7 @@ The level itself (preset, env, batching, gradients) is issue 28's; these check t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -119,8 +120,8 @@ def test_replayed_tracer_carves_what_the_surface_flux_level_carved(device, lette
     """The tracer's 400 steps at the surface-flux level (emitter positions and powers after each step, recorded by
     ``python -m benchmarks.column_reference``), replayed open loop in the column model of the same block: on the
     cells of target and carved, the mean |depth difference| <= 5 % of the target depth and no cell beyond 25 %;
-    melted mass and the jet's heat within 5 %. Measured (A / O / X): mean 1.2 / 1.1 / 1.2 %, max 4.9 / 10.1 / 4.9 %,
-    melted mass -1.3 %, jet heat -0.1 %."""
+    melted mass and the jet's heat within 5 %. Measured (A / O / X): mean 1.1 / 1.1 / 1.1 %, max 3.8 / 9.7 / 4.1 %,
+    melted mass +0.1 %, jet heat -0.1 %."""
     from benchmarks.column_reference import config_hash
     from icecarve_env.config import EnvConfig
 
@@ -273,3 +274,108 @@ def test_the_differentiable_rollout_matches_the_env_and_central_differences(devi
         assert abs(an - fd) <= 2e-4 * scale
         if abs(fd) > 0.1 * scale:
             assert an == pytest.approx(fd, rel=1e-3)
+
+
+def _column_env(device, target, **kw):
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+
+    return gym.make("IceCarve-v1", preset="column", device=device, target=target, **kw)
+
+
+def _still_heat(device, spacing=None) -> np.ndarray:
+    """The jets' cumulative heat into the ice after each of STILL_STEPS full-power steps of a still emitter (the
+    column-reference reset), at the column level's spacing or another one."""
+    from benchmarks.column_reference import STILL_STEPS
+
+    env = _column_env(device, "A", **({} if spacing is None else dict(map_resolution=32, spacing=spacing)))
+    env.reset(seed=1)
+    heat = []
+    for _ in range(STILL_STEPS):
+        _, _, _, _, info = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
+        heat.append(info["heat_injected"])
+    return np.array(heat)
+
+
+def test_a_still_emitter_heats_the_ice_as_at_the_surface_flux_level(device):
+    """The emitter held still at full power from the same seeded reset as the surface-flux reference (``python
+    -m benchmarks.column_reference``). Until the top cell under the nozzle has melted (6 steps) the jets' heat into
+    the ice after every step is within 5 % of the reference's (measured +1.8 .. +3.3 %). The pit then deepens faster
+    at the column level (benchmarks/results/column_still.md): the column level at 2.5 mm stays within 5 % of itself
+    at 5 mm over all 60 steps (measured -1.1 .. +4.7 %), while the surface-flux level at 5 mm falls to 0.89 of it
+    by 60 steps and at 2.5 mm to 0.95: the particle level's exposed area in a pit one or two particles wide is the
+    coarse one, and it converges toward the column level's."""
+    from benchmarks.column_reference import config_hash
+
+    z = np.load(REFERENCE)
+    env = _column_env(device, "A")
+    assert str(z["still.config_hash"]) == config_hash(dataclasses.replace(env.unwrapped.cfg, preset="surface_flux"))
+    heat = _still_heat(device)
+    ratio = heat[:6] / z["still.heat"][:6]
+    fine = _still_heat(device, spacing=0.0025)
+    print(f"\nheat into the ice / surface_flux's over 6 steps: {ratio.min():.4f} .. {ratio.max():.4f}; at 2.5 mm / "
+          f"at 5 mm over {len(heat)} steps: {(fine / heat).min():.4f} .. {(fine / heat).max():.4f}")
+    assert np.abs(ratio - 1.0).max() <= 0.05
+    assert np.abs(fine / heat - 1.0).max() <= 0.05
+
+
+def test_a_random_action_episode_melts_what_the_surface_flux_level_melts(device):
+    """The seeded 200-step random-action episode of the surface-flux reference, replayed from the same seeded reset
+    at the column level: melted mass within 5 %. Measured: +4.6 % (jet heat +2.9 %; the still-emitter test says
+    where the levels part: in pits one or two cells wide)."""
+    from benchmarks.column_reference import config_hash
+
+    z = np.load(REFERENCE)
+    env = _column_env(device, "O")
+    env.reset(seed=2)
+    assert str(z["random.config_hash"]) == config_hash(dataclasses.replace(env.unwrapped.cfg, preset="surface_flux"))
+    for a in z["random.actions"]:
+        _, _, _, _, info = env.step(a)
+    print(f"\nmelted {1e3 * info['melted_mass']:.3f} g against {1e3 * float(z['random.melted_mass']):.3f} g "
+          f"({info['melted_mass'] / float(z['random.melted_mass']) - 1:+.4f}); jet heat "
+          f"{info['heat_injected'] / float(z['random.heat_emitter']) - 1:+.4f}")
+    assert info["melted_mass"] == pytest.approx(float(z["random.melted_mass"]), rel=0.05)
+
+
+@pytest.mark.parametrize("case", ["touching", "melt_all", "F=1e4", "random"])
+def test_column_level_at_the_extremes_stays_finite_with_the_ledger_closed(device, case):
+    """As tests/test_extremes.py for the particle levels: two full-power emitters 2 mm above the ice for 120 steps;
+    a thin block in a 20 C room under a wide full-power jet until it is gone (the episode terminates); F = 1e4
+    with random actions; random actions at the task. Observations and rewards finite, never unstable, the ledger
+    closed to 1e-4 of the heat that crossed the faces."""
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+
+    kw = dict(touching=dict(target="O", n_emitters=2, emitter_height=0.002),
+              melt_all=dict(target="square", block_size=(0.03, 0.03, 0.01), thermal_factor=5000.0,
+                            emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, ambient_temperature=20.0,
+                            max_temperature_rise=380.0, target_min_stroke=0.005),
+              **{"F=1e4": dict(target="A", thermal_factor=1e4)}, random=dict(target="random"))[case]
+    env = gym.make("IceCarve-v1", preset="column", device=device, max_episode_steps=400 if case == "melt_all" else 120,
+                   **kw)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    ne = env.unwrapped.cfg.n_emitters
+    term = trunc = False
+    steps = 0
+    while not (term or trunc):
+        a = rng.uniform(-1, 1, 3 * ne).astype(np.float32)
+        if case in ("touching", "melt_all"):
+            a[2::3] = 1.0
+        if case == "melt_all":
+            a[:] = [0.0, 0.0, 1.0]
+        obs, r, term, trunc, info = env.step(a)
+        assert np.isfinite(r) and not info["unstable"]
+        assert all(np.isfinite(v).all() for v in obs.values())
+        steps += 1
+    led = env.unwrapped.sim.energy_ledger()
+    moved = abs(led["heat_emitter"]) + abs(led["heat_wall"]) + abs(led["heat_ambient"])
+    print(f"\n{case}: {steps} steps, score {info['score']:.3f}, melted {1e3 * info['melted_mass']:.2f} g, ledger "
+          f"error {led['balance_error']:.2e} of {moved:.2f} J")
+    assert abs(led["balance_error"]) <= 1e-4 * moved + 1e-6
+    if case == "melt_all":
+        assert term and info["melted_mass"] > 0.99 * 917.0 * 0.03 * 0.03 * 0.01
+    else:
+        assert steps == 120
