@@ -74,6 +74,9 @@ N_PROFILE = 512
 #: Width [K] of the top layer's smooth onset of melting (its latent heat a softplus of the heat that would hold
 #: it at 0 C, over SMOOTH_K times its heat capacity): the melt rate is smooth in the jet's heat (for gradients)
 SMOOTH_K = 0.1
+#: A layer below the top is pinned at the melting point when the solve puts it above this [C]: layers left at 0 C
+#: under a melted top come out of the solve a rounding error above it
+WARM_K = 1.0e-5
 #: A column with no jet on it whose layers are all within this of the room's temperature [K] is left as it is,
 #: and so is a line whose cells are all within this of each other (their update would change nothing above it);
 #: the tape's rollout skips none
@@ -281,37 +284,52 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
 
     def solve_with_melting(diag: vz, rhs: vz, rob: vz, robt: vz, cap_f: vz, t_old: vz, g: float, ktop: int,
                            dt: float, smooth: float):
-        """Backward Euler with the phase change inside it. The top layer (the one the jet heats): solve the column
-        as ice (x), and for a unit heat sink in the top layer (z, per W); the latent heat that holds the top at
-        exactly 0 C is L0 = dt x_top / z_top, and the top takes L = max(L0, 0) -- with ``smooth`` > 0 [J] the
+        """Backward Euler with the phase change inside it. The top layer (the one the jet heats): the column solved
+        as ice (x) and its response to a unit heat sink in the top layer (z, per W) give the latent heat that holds
+        the top at exactly 0 C, L0 = dt x_top / z_top; and the top takes L = max(L0, 0) -- with ``smooth`` > 0 [J] the
         softplus smooth * log(1 + exp(L0 / smooth)), which differs from it only within a few ``smooth`` of the
         melting point -- leaving x - (L / dt) z (energy conserved: L leaves the top layer's balance as latent
         heat). Then, if a layer below it is above 0 C, :func:`solve_pinning` for those. Returns (temperatures,
         each layer's latent heat [J])."""
-        e = vz()
+        # One forward sweep of the Thomas algorithm serves both: the top is the last row, so x_top = dp_top and
+        # z_top = 1 / (its pivot); the sink only changes the top's dp, and the back substitution gives x - (L/dt) z.
+        cp = vz()
+        dp = vz()
+        pc = float(0.0)
+        pd = float(0.0)
+        inv_top = float(1.0)
         for k in range(NZ):
-            if k == ktop:
-                e[k] = 1.0
-        pin = vz()
-        x = thomas_w(diag, rhs, pin, g, ktop)
-        z = thomas_w(diag, e, pin, g, ktop)
-        xt = float(0.0)
-        zt = float(1.0)
-        for k in range(NZ):
-            if k == ktop:
-                xt = x[k]
-                zt = z[k]
-        l0 = dt * xt / zt
+            if k <= ktop:
+                a = float(0.0)
+                c = float(0.0)
+                if k > 0:
+                    a = -g
+                if k < ktop:
+                    c = -g
+                inv = 1.0 / (diag[k] - a * pc)
+                pc = c * inv
+                pd = (rhs[k] - a * pd) * inv
+                cp[k] = pc
+                dp[k] = pd
+                if k == ktop:
+                    inv_top = inv
+        l0 = dt * pd / inv_top
         top = wp.max(l0, 0.0)
         if smooth > 0.0:
             u = l0 / smooth
-            top = smooth * (wp.max(u, 0.0) + wp.log(1.0 + wp.exp(-wp.abs(u))))
+            if u > -30.0 and u < 30.0:  # beyond, the softplus is max(L0, 0) to 1e-13
+                top = smooth * (wp.max(u, 0.0) + wp.log(1.0 + wp.exp(-wp.abs(u))))
         y = vz()
+        yy = pd - top / dt * inv_top
         warm = int(0)
-        for k in range(NZ):
-            y[k] = x[k] - top / dt * z[k]
-            if k < ktop and y[k] > 0.0:
-                warm = 1
+        for kk in range(NZ):
+            k = NZ - 1 - kk
+            if k <= ktop:
+                if k < ktop:
+                    yy = dp[k] - cp[k] * yy
+                    if yy > WARM_K:
+                        warm = 1
+                y[k] = yy
         out = vz()
         for k in range(NZ):
             if k == ktop:
