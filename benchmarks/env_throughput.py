@@ -11,6 +11,11 @@ env_host_time.csv: of the same timed steps, the wall time per (batched) step, th
 the env's own host work (actions, rewards, observations, infos, autoreset), which no GPU makes faster.
 
     python -m benchmarks.env_throughput --presets surface_flux paper --n-envs 1 16 64 256 --device cuda:0
+
+``--ppo`` measures instead PPO's training samples per second (stable-baselines3, the shipped hyperparameters of
+agents/hyperparams/ppo.yml, the batched env through agents.vecenv.SB3VecEnv, torch on the CPU): collecting a
+rollout of n_steps per world and the n_epochs of updates on it, after one untimed iteration. Writes
+ppo_throughput.csv (preset, n_envs, device, machine, torch_threads, samples_per_s, rollout_s, update_s, date).
 """
 
 from __future__ import annotations
@@ -83,6 +88,55 @@ def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: st
     return out
 
 
+PPO_FIELDS = ["preset", "n_envs", "device", "machine", "torch_threads", "samples_per_s", "rollout_s", "update_s",
+              "date"]
+
+
+def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int) -> tuple[float, float, float, str]:
+    """(training samples per second, seconds collecting one rollout, seconds updating on it, device) with torch on
+    ``torch_threads`` CPU threads."""
+    import torch
+    import yaml
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.vecenv import SB3VecEnv
+
+    torch.set_num_threads(torch_threads)
+    hyper = yaml.safe_load((Path(__file__).resolve().parent.parent / "agents" / "hyperparams" / "ppo.yml")
+                           .read_text())["IceCarve-v1"]
+    kw = {k: hyper[k] for k in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate",
+                                "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs")}
+    env = IceCarveVectorEnv(n_envs, preset=preset, target="random", device=device, max_episode_steps=100)
+    dev = env.sim.device
+    venv = SB3VecEnv(env)
+    marks = []
+
+    class Clock(BaseCallback):  # rollout start / end times
+        def _on_rollout_start(self):
+            marks.append(("start", time.perf_counter()))
+
+        def _on_rollout_end(self):
+            marks.append(("end", time.perf_counter()))
+
+        def _on_step(self):
+            return True
+
+    model = PPO(hyper["policy"], venv, seed=0, device="cpu", verbose=0, **kw)
+    per_iter = kw["n_steps"] * n_envs
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=3 * per_iter, callback=Clock())
+    t1 = time.perf_counter()
+    starts = [t for k, t in marks if k == "start"]
+    ends = [t for k, t in marks if k == "end"]
+    # iterations 2 and 3 (the first compiles kernels): rollout = end - start, update = next start - end
+    rollout = (ends[1] - starts[1] + ends[2] - starts[2]) / 2
+    update = ((starts[2] - ends[1]) + (t1 - ends[2])) / 2
+    venv.close()
+    del t0
+    return per_iter / (rollout + update), rollout, update, dev
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.env_throughput", description=__doc__.splitlines()[0])
     ap.add_argument("--presets", nargs="+", default=["surface_flux"])
@@ -95,7 +149,21 @@ def main() -> None:
     ap.add_argument("--sort-interval", type=int, nargs="+", default=[None],
                     help="Simulation.sort_interval values to measure in turn (default: the simulation's own); a "
                          "value other than the default is recorded as preset '<preset>_sortN'")
+    ap.add_argument("--ppo", action="store_true", help="measure PPO training samples/s instead (ppo_throughput.csv)")
+    ap.add_argument("--torch-threads", type=int, default=1, help="--ppo: torch's CPU threads")
     args = ap.parse_args()
+    if args.ppo:
+        ppo_path = Path(args.out) / "ppo_throughput.csv"
+        for preset, n in itertools.product(args.presets, args.n_envs):
+            rate, rollout, update, dev = measure_ppo(preset, n, args.device, args.torch_threads)
+            print(f"{preset:20s} N={n:4d} PPO {rate:9.1f} samples/s on {dev} ({args.machine}): rollout "
+                  f"{rollout:.2f} s, update {update:.2f} s per iteration", flush=True)
+            merge(ppo_path, PPO_FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
+                                             torch_threads=args.torch_threads, samples_per_s=f"{rate:.1f}",
+                                             rollout_s=f"{rollout:.3f}", update_s=f"{update:.3f}",
+                                             date=dt.date.today().isoformat()))
+        print(f"wrote {ppo_path}")
+        return
     path = Path(args.out) / "env_throughput.csv"
     host_path = Path(args.out) / "env_host_time.csv"
     path.parent.mkdir(parents=True, exist_ok=True)

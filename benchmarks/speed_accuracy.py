@@ -29,7 +29,7 @@ import numpy as np
 import icecarve_env  # noqa: F401
 
 RESULTS = Path(__file__).resolve().parent / "results"
-LADDER = ["surface_flux", "sph_air", "sph_air_convection", "paper", "reference"]
+LADDER = ["column", "surface_flux", "sph_air", "sph_air_convection", "paper", "reference"]
 FIELDS = ["level", "particles", "device", "machine", "s_per_env_step", "s_per_sim_second",
           "depth_error_vs_reference", "score", "iou", "steps", "date", "melted_g", "heat_kj"]
 #: The task: small enough that the finest level can run on one CPU core (its cost is in speed_accuracy.csv), so the

@@ -63,6 +63,9 @@ wp.set_module_options(MODULE_OPTIONS)
 MAX_NZ = 24
 #: Most columns along x or y; the lateral stage's loops are unrolled over a line
 MAX_LINE = 64
+#: Layers per thread of the lateral stage: their solves interleave (2 x faster than one layer per thread on the
+#: CPU), and a block of more layers takes more threads, not a bigger kernel
+LAYER_CHUNK = 4
 #: Updates per lateral stage (conduction between columns, over the time since the last one)
 LATERAL_EVERY = 4
 #: Most emitters per world (the env's n_emitters limit); the jet loop is unrolled over the world's emitters
@@ -534,18 +537,22 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
             wp.kernel(per_row, name=f"column_vertical_rows_{tag}", module="unique", module_options=opts))
 
 
-def lateral_kernel(n_line: int, backward: bool = False):
-    """The update's lateral stage along lines of ``n_line`` columns (unrolled; each variant its own module)."""
-    return _cached(("lateral", int(n_line), bool(backward)), lambda: _make_lateral(int(n_line), bool(backward)))
+def lateral_kernel(n_line: int, nz: int, backward: bool = False):
+    """The update's lateral stage along lines of ``n_line`` columns, LAYER_CHUNK (or ``nz``, if fewer) layers per
+    thread (unrolled; each variant its own module)."""
+    ch = min(int(nz), LAYER_CHUNK)
+    return _cached(("lateral", int(n_line), ch, bool(backward)), lambda: _make_lateral(int(n_line), ch, bool(backward)))
 
 
-def _make_lateral(NL: int, backward: bool):
-    vl = wp.types.vector(length=NL, dtype=float)  # a line's cells
-    tag = f"n{NL}{'_grad' if backward else ''}"
+def _make_lateral(NL: int, NZ: int, backward: bool):
+    ml = wp.types.matrix(shape=(NL, NZ), dtype=float)  # a line's cells in a chunk of NZ layers
+    vz = wp.types.vector(length=NZ, dtype=float)
+    tag = f"n{NL}_ch{NZ}{'_grad' if backward else ''}"
 
     def lateral_line(
         axis: int,
         inplace: int,
+        nz: int,
         quiet_k: float,
         dx: float,
         k_ice: float,
@@ -556,19 +563,22 @@ def _make_lateral(NL: int, backward: bool):
         # Out:
         temp_out: wp.array4d[float],
     ):
-        """Conduction between the columns along one line of layer k (along x for axis 0, y for axis 1): backward
-        Euler, (C/dt + sum g) T'_c - sum g T'_n = C T_c / dt with C = cap f and g = k dx^2 min(f_c, f_n) / dx
-        through the face the two cells' ice shares, solved exactly by the Thomas algorithm (an M-matrix: stable
-        at any dt, T' within the range of T), over the world's lateral_dt[w] [s] (nothing when 0). A cell without
+        """Conduction between the columns along one line (along x for axis 0, y for axis 1), in each layer of a
+        chunk of NZ layers (layers from NZ * chunk, those >= nz left out):
+        backward Euler, (C/dt + sum g) T'_c - sum g T'_n = C T_c / dt with C = cap f and g = k dx^2 min(f_c, f_n)
+        / dx through the face the two cells' ice shares, solved exactly by the Thomas algorithm (an M-matrix:
+        stable at any dt, T' within the range of T), over the world's lateral_dt[w] [s] (nothing when 0). The
+        layers' solves are independent and interleaved (the CPU overlaps their dependency chains). A cell without
         ice keeps its T; the exposed faces are the vertical stage's. Conservative: no heat crosses the block's
         boundary here (reads height, temp_in; writes temp_out, which is temp_in when ``inplace``: a line reads
-        only its own cells)."""
-        w, line, k = wp.tid()
+        only its own cells). A line whose cells all lie within ``quiet_k`` of each other is left as it is."""
+        w, line, chunk = wp.tid()
         dt = lateral_dt[w]
         if dt <= 0.0 and inplace != 0:
             return
-        f = vl()
-        t = vl()
+        k0 = chunk * NZ
+        f = ml()
+        t = ml()
         lo = float(1.0e30)
         hi = float(-1.0e30)
         for p in range(NL):
@@ -577,52 +587,59 @@ def _make_lateral(NL: int, backward: bool):
             if axis == 1:
                 i = line
                 j = p
-            f[p] = wp.clamp(height[w, i, j] - float(k), 0.0, 1.0)
-            t[p] = temp_in[w, i, j, k]
-            if f[p] > 0.0:
-                lo = wp.min(lo, t[p])
-                hi = wp.max(hi, t[p])
+            hc = height[w, i, j]
+            for k in range(NZ):
+                if k0 + k < nz:
+                    f[p, k] = wp.clamp(hc - float(k0 + k), 0.0, 1.0)
+                    t[p, k] = temp_in[w, i, j, k0 + k]
+                if f[p, k] > 0.0:
+                    lo = wp.min(lo, t[p, k])
+                    hi = wp.max(hi, t[p, k])
         x = t
         if hi - lo > quiet_k and dt > 0.0:  # else nothing flows along this line
             g = k_ice * dx
             inv_dt = 1.0 / dt
-            cp = vl()
-            dp = vl()
-            pc = float(0.0)
-            pd = float(0.0)
+            cp = ml()
+            dp = ml()
+            pc = vz()
+            pd = vz()
             for p in range(NL):
-                g_lo = float(0.0)
-                g_hi = float(0.0)
-                if p > 0:
-                    g_lo = g * wp.min(f[p - 1], f[p])
-                if p < NL - 1:
-                    g_hi = g * wp.min(f[p], f[p + 1])
-                c_dt = cap * f[p] * inv_dt
-                b = c_dt + g_lo + g_hi
-                r = c_dt * t[p]
-                if f[p] <= 0.0:
-                    b = 1.0
-                    r = t[p]
-                inv = 1.0 / (b + g_lo * pc)
-                pc = -g_hi * inv
-                pd = (r + g_lo * pd) * inv
-                cp[p] = pc
-                dp[p] = pd
-            xx = float(0.0)
+                for k in range(NZ):
+                    g_lo = float(0.0)
+                    g_hi = float(0.0)
+                    if p > 0:
+                        g_lo = g * wp.min(f[p - 1, k], f[p, k])
+                    if p < NL - 1:
+                        g_hi = g * wp.min(f[p, k], f[p + 1, k])
+                    c_dt = cap * f[p, k] * inv_dt
+                    b = c_dt + g_lo + g_hi
+                    r = c_dt * t[p, k]
+                    if f[p, k] <= 0.0:
+                        b = 1.0
+                        r = t[p, k]
+                    inv = 1.0 / (b + g_lo * pc[k])
+                    pc[k] = -g_hi * inv
+                    pd[k] = (r + g_lo * pd[k]) * inv
+                    cp[p, k] = pc[k]
+                    dp[p, k] = pd[k]
+            xx = vz()
             for pp in range(NL):
                 p = NL - 1 - pp
-                if p == NL - 1:
-                    xx = dp[p]
-                else:
-                    xx = dp[p] - cp[p] * xx
-                x[p] = xx
+                for k in range(NZ):
+                    if p == NL - 1:
+                        xx[k] = dp[p, k]
+                    else:
+                        xx[k] = dp[p, k] - cp[p, k] * xx[k]
+                    x[p, k] = xx[k]
         for p in range(NL):
             i = p
             j = line
             if axis == 1:
                 i = line
                 j = p
-            temp_out[w, i, j, k] = x[p]
+            for k in range(NZ):
+                if k0 + k < nz:
+                    temp_out[w, i, j, k0 + k] = x[p, k]
 
     return wp.kernel(_typed(lateral_line), name=f"column_lateral_{tag}", module="unique",
                      module_options=_options(backward))
@@ -802,7 +819,7 @@ class ColumnModel:
                   outputs=[self.profile], device=device)
         pick = 1 if self._per_row else 0
         self._vertical = vertical_kernels(nz, self.n_emitters)[pick]
-        self._lateral = (lateral_kernel(nx), lateral_kernel(ny))
+        self._lateral = (lateral_kernel(nx, nz), lateral_kernel(ny, nz))
         self._melt = melt_kernels(nz)[pick]
         ne = max(1, self.n_emitters * self.n_worlds)
         self.emitter_position = wp.zeros(ne, dtype=wp.vec3, device=device)
@@ -843,13 +860,14 @@ class ColumnModel:
         (nx, ny, nz), W, dev = self.size, h_in.shape[0], self.device
         vertical, lat_x, lat_y, melt = kernels
         dim = (W, nx, ny)
+        chunks = -(-nz // min(nz, LAYER_CHUNK))
         direction = self.emitter_direction[:W * self.n_emitters] if self.n_emitters else self.emitter_direction
         # The tape's stages skip no quiet column or line (the skip's threshold would be a step in the gradient).
         wp.launch(vertical, dim, inputs=[*self._inputs(dt, -1.0), position, direction, power, h_in, t_in],
                   outputs=[t_v, latent, heat], device=dev)
-        args = [0, -1.0, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
-        wp.launch(lat_x, (W, ny, nz), inputs=[0, *args, t_v], outputs=[t_x], device=dev)
-        wp.launch(lat_y, (W, nx, nz), inputs=[1, *args, t_x], outputs=[t_y], device=dev)
+        args = [0, nz, -1.0, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
+        wp.launch(lat_x, (W, ny, chunks), inputs=[0, *args, t_v], outputs=[t_x], device=dev)
+        wp.launch(lat_y, (W, nx, chunks), inputs=[1, *args, t_x], outputs=[t_y], device=dev)
         wp.launch(melt, dim, inputs=[ny, self.cap, self.latent, h_in, t_y, latent],
                   outputs=[h_out, t_out, readout, heat], device=dev)
 
@@ -864,12 +882,15 @@ class ColumnModel:
             self._latent[a:b]
         W = b - a
         dim = (W, nx) if self._per_row else (W, nx, ny)
-        lat = [1, QUIET_K, self.cfg.spacing, self.k_ice, self.cap, self._lateral_dt[a:b], h]
+        lat = [1, nz, QUIET_K, self.cfg.spacing, self.k_ice, self.cap, self._lateral_dt[a:b], h]
+        chunks = -(-nz // min(nz, LAYER_CHUNK))
         return [
             wp.launch(self._vertical, dim, inputs=[*self._inputs(1.0), pos, direction, power, h, t],
                       outputs=[t, latent, heat], device=dev, record_cmd=True),
-            wp.launch(self._lateral[0], (W, ny, nz), inputs=[0, *lat, t], outputs=[t], device=dev, record_cmd=True),
-            wp.launch(self._lateral[1], (W, nx, nz), inputs=[1, *lat, t], outputs=[t], device=dev, record_cmd=True),
+            wp.launch(self._lateral[0], (W, ny, chunks), inputs=[0, *lat, t], outputs=[t], device=dev,
+                      record_cmd=True),
+            wp.launch(self._lateral[1], (W, nx, chunks), inputs=[1, *lat, t], outputs=[t], device=dev,
+                      record_cmd=True),
             wp.launch(self._melt, dim, inputs=[ny, self.cap, self.latent, h, t, latent],
                       outputs=[h, t, out, heat], device=dev, record_cmd=True),
             wp.launch(world_sums, W, inputs=[nx * ny, heat], outputs=[out], device=dev, record_cmd=True),
@@ -988,8 +1009,8 @@ class ColumnRollout:
         self._t = [wp.clone(model.temp, requires_grad=True)]
         self._heat = []
         (nx, ny, nz), W = model.size, model.n_worlds
-        kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, backward=True),
-                   lateral_kernel(ny, backward=True), melt_kernels(nz, backward=True)[0])
+        kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, nz, backward=True),
+                   lateral_kernel(ny, nz, backward=True), melt_kernels(nz, backward=True)[0])
         _load_differentiable(kernels, dev)
         readout = wp.zeros_like(model.readout)  # heights only: the tape's heats are the columns' own
         updates, since = model._updates.copy(), model._since_lateral.copy()  # the model's schedule, not advanced

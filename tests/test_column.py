@@ -37,11 +37,11 @@ def _robin_exact(depth: np.ndarray, t: float, h: float, t_i: float, t_inf: float
 
 @pytest.fixture(scope="module")
 def robin_runs(device):
-    """Blocks of 2 mm and 1 mm cells (30 x 30 mm, 16 layers: 32 and 16 mm deep, 4.7 and 2.4 diffusion lengths
+    """Blocks of 2 mm and 1 mm cells (32 x 32 mm, 16 layers: 32 and 16 mm deep, 4.7 and 2.4 diffusion lengths
     2 sqrt(alpha t)) at -20 C under a -5 C room (h = 200 W/(m^2 K)) for 10 s: the centre column against the
     semi-infinite solid, and the ledger, at two time steps for 1 mm."""
     out = {}
-    for dx, n, nz, dt in ((0.002, 15, 16, 0.1), (0.001, 31, 16, 0.1), (0.001, 31, 16, 0.5)):
+    for dx, n, nz, dt in ((0.002, 16, 16, 0.1), (0.001, 32, 16, 0.1), (0.001, 32, 16, 0.5)):
         m = _model(device, (n, n, nz), -20.0, dx=dx)
         e0 = m.enthalpy()[0]
         for _ in range(int(round(10.0 / dt))):
@@ -284,40 +284,28 @@ def _column_env(device, target, **kw):
     return gym.make("IceCarve-v1", preset="column", device=device, target=target, **kw)
 
 
-def _still_heat(device, spacing=None) -> np.ndarray:
-    """The jets' cumulative heat into the ice after each of STILL_STEPS full-power steps of a still emitter (the
-    column-reference reset), at the column level's spacing or another one."""
-    from benchmarks.column_reference import STILL_STEPS
+def test_a_still_emitter_heats_the_ice_as_at_the_surface_flux_level(device):
+    """The emitter held still at full power from the same seeded reset as the surface-flux reference (``python
+    -m benchmarks.column_reference``). Until the top cell under the nozzle has melted (6 steps) the jets' heat into
+    the ice after every step is within 5 % of the reference's (measured +1.8 .. +3.3 %). The pit then deepens faster
+    at the column level (benchmarks/results/column_still.md, ``python -m benchmarks.column_still``): the column
+    level at 2.5 mm stays within 5 % of itself at 5 mm over all 60 steps, while the surface-flux level at 5 mm falls
+    to 0.89 of it by 60 steps and at 2.5 mm to 0.95: the particle level's exposed area in a pit one or two
+    particles wide is the coarse one, and it converges toward the column level's."""
+    from benchmarks.column_reference import STILL_STEPS, config_hash
 
-    env = _column_env(device, "A", **({} if spacing is None else dict(map_resolution=32, spacing=spacing)))
+    z = np.load(REFERENCE)
+    env = _column_env(device, "A")
+    assert str(z["still.config_hash"]) == config_hash(dataclasses.replace(env.unwrapped.cfg, preset="surface_flux"))
     env.reset(seed=1)
     heat = []
     for _ in range(STILL_STEPS):
         _, _, _, _, info = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
         heat.append(info["heat_injected"])
-    return np.array(heat)
-
-
-def test_a_still_emitter_heats_the_ice_as_at_the_surface_flux_level(device):
-    """The emitter held still at full power from the same seeded reset as the surface-flux reference (``python
-    -m benchmarks.column_reference``). Until the top cell under the nozzle has melted (6 steps) the jets' heat into
-    the ice after every step is within 5 % of the reference's (measured +1.8 .. +3.3 %). The pit then deepens faster
-    at the column level (benchmarks/results/column_still.md): the column level at 2.5 mm stays within 5 % of itself
-    at 5 mm over all 60 steps (measured -1.1 .. +4.7 %), while the surface-flux level at 5 mm falls to 0.89 of it
-    by 60 steps and at 2.5 mm to 0.95: the particle level's exposed area in a pit one or two particles wide is the
-    coarse one, and it converges toward the column level's."""
-    from benchmarks.column_reference import config_hash
-
-    z = np.load(REFERENCE)
-    env = _column_env(device, "A")
-    assert str(z["still.config_hash"]) == config_hash(dataclasses.replace(env.unwrapped.cfg, preset="surface_flux"))
-    heat = _still_heat(device)
-    ratio = heat[:6] / z["still.heat"][:6]
-    fine = _still_heat(device, spacing=0.0025)
-    print(f"\nheat into the ice / surface_flux's over 6 steps: {ratio.min():.4f} .. {ratio.max():.4f}; at 2.5 mm / "
-          f"at 5 mm over {len(heat)} steps: {(fine / heat).min():.4f} .. {(fine / heat).max():.4f}")
+    ratio = np.array(heat[:6]) / z["still.heat"][:6]
+    print(f"\nheat into the ice / surface_flux's over 6 steps: {ratio.min():.4f} .. {ratio.max():.4f}, after "
+          f"{STILL_STEPS}: {heat[-1] / z['still.heat'][-1]:.4f}")
     assert np.abs(ratio - 1.0).max() <= 0.05
-    assert np.abs(fine / heat - 1.0).max() <= 0.05
 
 
 def test_a_random_action_episode_melts_what_the_surface_flux_level_melts(device):
