@@ -354,6 +354,102 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
 
     solve_w = wp.func(_typed(solve_with_melting, vz=vz), name=f"column_solve_{tag}", module="unique")
 
+    def solve_column(w: int, i: int, j: int, nx: int, ny: int, dx: float, t_amb: float, h_amb: float,
+                     u_wall: float, k_ice: float, cap: float, dt: float, hc: float, t_old: vz, hs: float, hts: float,
+                     height: wp.array3d[float]):
+        """Backward Euler over ``dt`` [s] for column (i, j) of world w of height hc [cells] > 0 from t_old, its top
+        face under the jets' (hs, hts) = (sum h, sum h T_aw) [W/(m^2 K)], [W/m^2] and the room, its exposed sides
+        (neighbours' heights from ``height``), bottom and outer sides on the tank. Returns (temperatures, latent
+        heat per layer [J], (jets', room's, tank's heat [J]))."""
+        q_jet = float(0.0)
+        q_amb = float(0.0)
+        q_wall = float(0.0)
+        ktop = wp.min(int(wp.ceil(hc)) - 1, NZ - 1)
+        f_top = hc - float(ktop)
+        # Neighbour heights [cells] (-1: outside the block, the tank's wall).
+        hn0 = float(-1.0)
+        hn1 = float(-1.0)
+        hn2 = float(-1.0)
+        hn3 = float(-1.0)
+        if i > 0:
+            hn0 = height[w, i - 1, j]
+        if i < nx - 1:
+            hn1 = height[w, i + 1, j]
+        if j > 0:
+            hn2 = height[w, i, j - 1]
+        if j < ny - 1:
+            hn3 = height[w, i, j + 1]
+        # Sides to look at: none when every neighbour is inside the block and at least as high (a flat top).
+        sides = wp.min(wp.min(hn0, hn1), wp.min(hn2, hn3)) < hc
+        area = dx * dx
+        g = k_ice * dx
+        inv_dt = 1.0 / dt
+        diag = vz()
+        rhs = vz()
+        rob = vz()
+        robt = vz()
+        cap_f = vz()
+        r_amb = vz()  # the room's share of each layer's Robin conductance [W/K]
+        for k in range(NZ):
+            if k <= ktop:
+                f = float(1.0)
+                top = float(k + 1)
+                if k == ktop:
+                    f = f_top
+                    top = hc
+                ra = float(0.0)  # toward T_amb from the room
+                rw = float(0.0)  # toward T_amb from the tank
+                if k == 0:
+                    rw += u_wall * area
+                if sides:
+                    for side in range(4):
+                        hv = hn0
+                        if side == 1:
+                            hv = hn1
+                        elif side == 2:
+                            hv = hn2
+                        elif side == 3:
+                            hv = hn3
+                        if hv < 0.0:  # the block's outer side: on the tank wall and exposed
+                            ra += h_amb * area * f
+                            rw += u_wall * area * f
+                        else:
+                            ra += h_amb * area * exposed_side(k, top, hv)
+                rt = float(0.0)
+                rtt = float(0.0)
+                if k == ktop:
+                    ra += h_amb * area
+                    rt = hs * area
+                    rtt = hts * area
+                rob[k] = ra + rw + rt
+                robt[k] = (ra + rw) * t_amb + rtt
+                r_amb[k] = ra
+                c = cap * f
+                cap_f[k] = c
+                c_dt = c * inv_dt
+                nb = float(0.0)
+                if k > 0:
+                    nb += g
+                if k < ktop:
+                    nb += g
+                diag[k] = c_dt + nb + rob[k]
+                rhs[k] = c_dt * t_old[k] + robt[k]
+        x, lat = solve_w(diag, rhs, rob, robt, cap_f, t_old, g, ktop, dt, SMOOTH_K * cap * f_top)
+        # The heat booked per face kind, at the solved temperatures.
+        for k in range(NZ):
+            if k <= ktop:
+                q_face = dt * (robt[k] - rob[k] * x[k])
+                q_room = dt * r_amb[k] * (t_amb - x[k])
+                qj = float(0.0)
+                if k == ktop:
+                    qj = dt * area * (hts - hs * x[k])
+                q_jet += qj
+                q_amb += q_room
+                q_wall += q_face - q_room - qj
+        return x, lat, wp.vec3(q_jet, q_amb, q_wall)
+
+    solve_column_w = wp.func(_typed(solve_column, vz=vz), name=f"column_solve_column_{tag}", module="unique")
+
     def vertical_column(
         w: int,
         i: int,
@@ -374,6 +470,7 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         cap: float,
         dt: float,
         quiet_k: float,
+        lateral_dt: wp.array[float],
         # Control:
         emitter_position: wp.array[wp.vec3],
         emitter_direction: wp.array[wp.vec3],
@@ -381,23 +478,29 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         # State in:
         height: wp.array3d[float],
         temp_in: wp.array4d[float],
+        lag_in: wp.array3d[float],
         # Out:
         temp_out: wp.array4d[float],
+        lag_out: wp.array3d[float],
         latent: wp.array4d[float],
     ):
-        """Column (i, j) of world w through its faces and along its height (reads height, temp_in and the
-        emitters; writes temp_out (which may be temp_in: no other column reads them in this stage) and each
-        layer's latent heat [J]); returns its heats [J] (jets, room, tank) over the update."""
+        """Column (i, j) of world w through its faces and along its height (reads height, temp_in, lag_in and
+        the emitters; writes temp_out and lag_out (which may be their inputs: no other column reads them in this
+        stage) and each layer's latent heat [J]); returns its heats [J] (jets, room, tank) over the update.
+
+        A column that no jet reaches is updated in the updates that run the lateral stage (its world's
+        lateral_dt > 0), over the time since its last update (its lag [s]); one that a jet reaches, every update,
+        first over its lag without the jet if it has one. Its own slow processes (the room, the tank, conduction
+        in the column) are then as multirate as the lateral stage; what the jets heat is always current."""
         hc = height[w, i, j]
+        lag = lag_in[w, i, j]
         t_old = vz()
         quiet = int(1)
         for k in range(NZ):
             t_old[k] = temp_in[w, i, j, k]
             if wp.abs(t_old[k] - t_amb) > quiet_k:
                 quiet = 0
-        q_jet = float(0.0)
-        q_amb = float(0.0)
-        q_wall = float(0.0)
+        q = wp.vec3()
         x = t_old
         lat = vz()
         # The top face: the jets (several emitters add their h and h T_aw) and the room.
@@ -412,123 +515,61 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
             hts += hh[1]
         if hs > 0.0:
             quiet = 0
+        new_lag = float(0.0)
         if hc > 0.0 and quiet == 0:
-            ktop = wp.min(int(wp.ceil(hc)) - 1, NZ - 1)
-            f_top = hc - float(ktop)
-            # Neighbour heights [cells] (-1: outside the block, the tank's wall).
-            hn0 = float(-1.0)
-            hn1 = float(-1.0)
-            hn2 = float(-1.0)
-            hn3 = float(-1.0)
-            if i > 0:
-                hn0 = height[w, i - 1, j]
-            if i < nx - 1:
-                hn1 = height[w, i + 1, j]
-            if j > 0:
-                hn2 = height[w, i, j - 1]
-            if j < ny - 1:
-                hn3 = height[w, i, j + 1]
-            # Sides to look at: none when every neighbour is inside the block and at least as high (a flat top).
-            sides = wp.min(wp.min(hn0, hn1), wp.min(hn2, hn3)) < hc
-            area = dx * dx
-            g = k_ice * dx
-            inv_dt = 1.0 / dt
-            diag = vz()
-            rhs = vz()
-            rob = vz()
-            robt = vz()
-            cap_f = vz()
-            r_amb = vz()  # the room's share of each layer's Robin conductance [W/K]
-            for k in range(NZ):
-                if k <= ktop:
-                    f = float(1.0)
-                    top = float(k + 1)
-                    if k == ktop:
-                        f = f_top
-                        top = hc
-                    ra = float(0.0)  # toward T_amb from the room
-                    rw = float(0.0)  # toward T_amb from the tank
-                    if k == 0:
-                        rw += u_wall * area
-                    if sides:
-                        for side in range(4):
-                            hv = hn0
-                            if side == 1:
-                                hv = hn1
-                            elif side == 2:
-                                hv = hn2
-                            elif side == 3:
-                                hv = hn3
-                            if hv < 0.0:  # the block's outer side: on the tank wall and exposed
-                                ra += h_amb * area * f
-                                rw += u_wall * area * f
-                            else:
-                                ra += h_amb * area * exposed_side(k, top, hv)
-                    rt = float(0.0)
-                    rtt = float(0.0)
-                    if k == ktop:
-                        ra += h_amb * area
-                        rt = hs * area
-                        rtt = hts * area
-                    rob[k] = ra + rw + rt
-                    robt[k] = (ra + rw) * t_amb + rtt
-                    r_amb[k] = ra
-                    c = cap * f
-                    cap_f[k] = c
-                    c_dt = c * inv_dt
-                    nb = float(0.0)
-                    if k > 0:
-                        nb += g
-                    if k < ktop:
-                        nb += g
-                    diag[k] = c_dt + nb + rob[k]
-                    rhs[k] = c_dt * t_old[k] + robt[k]
-            x, lat = solve_w(diag, rhs, rob, robt, cap_f, t_old, g, ktop, dt, SMOOTH_K * cap * f_top)
-            # The heat booked per face kind, at the solved temperatures.
-            for k in range(NZ):
-                if k <= ktop:
-                    q_face = dt * (robt[k] - rob[k] * x[k])
-                    q_room = dt * r_amb[k] * (t_amb - x[k])
-                    qj = float(0.0)
-                    if k == ktop:
-                        qj = dt * area * (hts - hs * x[k])
-                    q_jet += qj
-                    q_amb += q_room
-                    q_wall += q_face - q_room - qj
+            if hs > 0.0 or lateral_dt[w] > 0.0:
+                duration = dt + lag
+                if hs > 0.0 and lag > 0.0:  # catch up without the jet, then the update with it
+                    x0, lat0, q0 = solve_column_w(w, i, j, nx, ny, dx, t_amb, h_amb, u_wall, k_ice, cap, lag, hc,
+                                                  t_old, 0.0, 0.0, height)
+                    x1, lat1, q1 = solve_column_w(w, i, j, nx, ny, dx, t_amb, h_amb, u_wall, k_ice, cap, dt, hc, x0,
+                                                  hs, hts, height)
+                    x = x1
+                    lat = lat0 + lat1
+                    q = q0 + q1
+                else:
+                    x, lat, q = solve_column_w(w, i, j, nx, ny, dx, t_amb, h_amb, u_wall, k_ice, cap, duration, hc,
+                                               t_old, hs, hts, height)
+            else:
+                new_lag = lag + dt
         for k in range(NZ):
             temp_out[w, i, j, k] = x[k]
             latent[w, i, j, k] = lat[k]
-        return wp.vec3(q_jet, q_amb, q_wall)
+        lag_out[w, i, j] = new_lag
+        return q
 
     column_w = wp.func(_typed(vertical_column), name=f"column_vertical_{tag}", module="unique")
 
     def per_column(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
                    profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float,
-                   k_ice: float, cap: float, dt: float, quiet_k: float, emitter_position: wp.array[wp.vec3],
-                   emitter_direction: wp.array[wp.vec3], emitter_power: wp.array[float], height: wp.array3d[float],
-                   temp_in: wp.array4d[float], temp_out: wp.array4d[float], latent: wp.array4d[float],
-                   heat: wp.array3d[float]):
+                   k_ice: float, cap: float, dt: float, quiet_k: float, lateral_dt: wp.array[float],
+                   emitter_position: wp.array[wp.vec3], emitter_direction: wp.array[wp.vec3],
+                   emitter_power: wp.array[float], height: wp.array3d[float], temp_in: wp.array4d[float],
+                   lag_in: wp.array3d[float], temp_out: wp.array4d[float], lag_out: wp.array3d[float],
+                   latent: wp.array4d[float], heat: wp.array3d[float]):
         """One thread per column (CUDA; the tape): :func:`vertical_column`, its heats into heat[w, i ny + j]."""
         w, i, j = wp.tid()
         q = column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice, cap,
-                     dt, quiet_k, emitter_position, emitter_direction, emitter_power, height, temp_in, temp_out, latent)
+                     dt, quiet_k, lateral_dt, emitter_position, emitter_direction, emitter_power, height, temp_in,
+                     lag_in, temp_out, lag_out, latent)
         for s in range(3):
             heat[w, i * ny + j, s] = q[s]
 
     def per_row(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
                 profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float, k_ice: float,
-                cap: float, dt: float, quiet_k: float, emitter_position: wp.array[wp.vec3],
-                emitter_direction: wp.array[wp.vec3],
+                cap: float, dt: float, quiet_k: float, lateral_dt: wp.array[float],
+                emitter_position: wp.array[wp.vec3], emitter_direction: wp.array[wp.vec3],
                 emitter_power: wp.array[float], height: wp.array3d[float], temp_in: wp.array4d[float],
-                temp_out: wp.array4d[float], latent: wp.array4d[float], heat: wp.array3d[float]):
+                lag_in: wp.array3d[float], temp_out: wp.array4d[float], lag_out: wp.array3d[float],
+                latent: wp.array4d[float], heat: wp.array3d[float]):
         """One thread per row of columns (CPU, where a thread's own cost is that of a few columns' arithmetic):
         :func:`vertical_column` along it, the row's heats into heat[w, i]."""
         w, i = wp.tid()
         acc = wp.vec3()
         for j in range(ny):
             acc += column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice,
-                            cap, dt, quiet_k, emitter_position, emitter_direction, emitter_power, height, temp_in,
-                            temp_out, latent)
+                            cap, dt, quiet_k, lateral_dt, emitter_position, emitter_direction, emitter_power, height,
+                            temp_in, lag_in, temp_out, lag_out, latent)
         for s in range(3):
             heat[w, i, s] = acc[s]
 
@@ -802,6 +843,8 @@ class ColumnModel:
         cols = (self.n_worlds, nx, ny)
         self.height = wp.full(cols, float(nz), dtype=float, device=device)
         self.temp = wp.full(cols + (nz,), float(temperature), dtype=float, device=device)
+        #: time since each column's last vertical update [s] (columns no jet reaches wait for the lateral stage)
+        self.lag = wp.zeros(cols, dtype=float, device=device)
         #: one row per world: the columns' heights [cells], then the update's sums (S_JET..S_ENTHALPY)
         self.readout = wp.zeros((self.n_worlds, nx * ny + N_SUM), dtype=float, device=device)
         #: the columns' (CUDA) or rows' (CPU) heats of the last update, summed per world by world_sums
@@ -852,8 +895,8 @@ class ColumnModel:
                 cfg.emitter.max_temperature_rise, cfg.ambient_temperature, cfg.ambient_heat_transfer,
                 cfg.wall_heat_transfer, self.k_ice, self.cap, float(dt), float(quiet_k)]
 
-    def _tape_update(self, dt: float, lateral_dt, position, power, h_in, t_in, t_v, t_x, t_y, latent, h_out, t_out,
-                readout, heat, kernels) -> None:
+    def _tape_update(self, dt: float, lateral_dt, position, power, h_in, t_in, lag_in, t_v, t_x, t_y, lag_out,
+                     latent, h_out, t_out, readout, heat, kernels) -> None:
         """One update on the tape (the forward's is :meth:`_record_range`): the stages (vertical, lateral along x
         and along y over each world's ``lateral_dt`` [s], a device array, melting) from (h_in, t_in) to (h_out,
         t_out) through the intermediate temperatures t_v, t_x, t_y, each its own array."""
@@ -863,8 +906,8 @@ class ColumnModel:
         chunks = -(-nz // min(nz, LAYER_CHUNK))
         direction = self.emitter_direction[:W * self.n_emitters] if self.n_emitters else self.emitter_direction
         # The tape's stages skip no quiet column or line (the skip's threshold would be a step in the gradient).
-        wp.launch(vertical, dim, inputs=[*self._inputs(dt, -1.0), position, direction, power, h_in, t_in],
-                  outputs=[t_v, latent, heat], device=dev)
+        wp.launch(vertical, dim, inputs=[*self._inputs(dt, -1.0), lateral_dt, position, direction, power, h_in, t_in,
+                                         lag_in], outputs=[t_v, lag_out, latent, heat], device=dev)
         args = [0, nz, -1.0, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
         wp.launch(lat_x, (W, ny, chunks), inputs=[0, *args, t_v], outputs=[t_x], device=dev)
         wp.launch(lat_y, (W, nx, chunks), inputs=[1, *args, t_x], outputs=[t_y], device=dev)
@@ -885,8 +928,9 @@ class ColumnModel:
         lat = [1, nz, QUIET_K, self.cfg.spacing, self.k_ice, self.cap, self._lateral_dt[a:b], h]
         chunks = -(-nz // min(nz, LAYER_CHUNK))
         return [
-            wp.launch(self._vertical, dim, inputs=[*self._inputs(1.0), pos, direction, power, h, t],
-                      outputs=[t, latent, heat], device=dev, record_cmd=True),
+            wp.launch(self._vertical, dim, inputs=[*self._inputs(1.0), self._lateral_dt[a:b], pos, direction, power,
+                                                   h, t, self.lag[a:b]],
+                      outputs=[t, self.lag[a:b], latent, heat], device=dev, record_cmd=True),
             wp.launch(self._lateral[0], (W, ny, chunks), inputs=[0, *lat, t], outputs=[t], device=dev,
                       record_cmd=True),
             wp.launch(self._lateral[1], (W, nx, chunks), inputs=[1, *lat, t], outputs=[t], device=dev,
@@ -961,10 +1005,11 @@ class ColumnModel:
 
     def reset(self, sel: np.ndarray) -> None:
         """The block as built in the worlds where ``sel`` (boolean, (n_worlds,)) is set."""
-        h, t = self.height.numpy(), self.temp.numpy()
-        h[sel], t[sel] = float(self.size[2]), self.temperature0
+        h, t, lag = self.height.numpy(), self.temp.numpy(), self.lag.numpy()
+        h[sel], t[sel], lag[sel] = float(self.size[2]), self.temperature0, 0.0
         self.height.assign(h)
         self.temp.assign(t)
+        self.lag.assign(lag)
         self.heat_log[sel] = 0.0
         self._updates[sel] = 0
         self._since_lateral[sel] = 0.0
@@ -1007,6 +1052,7 @@ class ColumnRollout:
         self.powers = [wp.array(p, dtype=float, device=dev, requires_grad=True) for p in powers]
         self._h = [wp.clone(model.height, requires_grad=True)]
         self._t = [wp.clone(model.temp, requires_grad=True)]
+        lag = wp.clone(model.lag)
         self._heat = []
         (nx, ny, nz), W = model.size, model.n_worlds
         kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, nz, backward=True),
@@ -1024,8 +1070,10 @@ class ColumnRollout:
                 due = updates % model.lateral_every == 0
                 lateral_dt = wp.array(np.where(due, since, 0.0).astype(np.float32), dtype=float, device=dev)
                 since = np.where(due, 0.0, since)
-                model._tape_update(dt, lateral_dt, self.positions[s], self.powers[s], self._h[-1], self._t[-1], t_v,
-                                   t_x, t_y, latent, h, t, readout, heat, kernels=kernels)
+                lag_out = wp.zeros_like(lag)
+                model._tape_update(dt, lateral_dt, self.positions[s], self.powers[s], self._h[-1], self._t[-1], lag,
+                                   t_v, t_x, t_y, lag_out, latent, h, t, readout, heat, kernels=kernels)
+                lag = lag_out
                 self._h.append(h)
                 self._t.append(t)
                 self._heat.append(heat)
@@ -1110,29 +1158,32 @@ class ColumnSimulation(EmitterAccess):
         """Cells in all worlds (the level has no particles; cells are its unit of work)."""
         return int(np.prod(self._size)) * self.n_worlds
 
-    def _derive(self, out: np.ndarray | None = None, sel=None) -> None:
-        """Depth maps, enthalpy and melted mass per world from an update's read-back ``out`` (ColumnModel.step),
-        or from the state on the device when None (after a reset or restore), into worlds ``sel``."""
+    def _derive(self, out: np.ndarray | None = None) -> None:
+        """Depth maps, enthalpy and melted mass of every world from an update's read-back ``out``
+        (ColumnModel.step), or from the state on the device when None (after a reset or restore)."""
         m = self.model
-        sel = slice(None) if sel is None else sel
+        nx_c, ny_c, nz = self._size
         if out is None:
-            hc = m.height.numpy().astype(np.float64)
+            hc = m.height.numpy()
             ent = m.enthalpy()
         else:
-            nx_c, ny_c, _ = self._size
-            hc = out[:, :nx_c * ny_c].reshape(-1, nx_c, ny_c).astype(np.float64)
-            ent = out[:, nx_c * ny_c + S_ENTHALPY].astype(np.float64)
-        dx, nz = self.config.spacing, self._size[2]
+            hc = out[:, :nx_c * ny_c].reshape(-1, nx_c, ny_c)
+            ent = out[:, nx_c * ny_c + S_ENTHALPY]
+        dx = self.config.spacing
         nx, ny = self.resolution
-        W, nx_c, ny_c = hc.shape
-        top = hc.reshape(W, nx, nx_c // nx, ny, ny_c // ny).max(axis=(2, 4))  # highest column of each map cell
+        W = hc.shape[0]
+        top = hc if (nx, ny) == (nx_c, ny_c) else \
+            hc.reshape(W, nx, nx_c // nx, ny, ny_c // ny).max(axis=(2, 4))  # highest column of each map cell
         if not hasattr(self, "_depth"):
             self._depth = np.zeros((self.n_worlds, ny, nx))
             self._enthalpy = np.zeros(self.n_worlds)
             self._melted = np.zeros(self.n_worlds)
-        self._depth[sel] = np.maximum(nz - top, 0.0).transpose(0, 2, 1)[sel] * dx
-        self._enthalpy[sel] = ent[sel]
-        self._melted[sel] = ((nz - hc).sum(axis=(1, 2)) * self._ice.rest_density * dx**3)[sel]
+        depth = self._depth.transpose(0, 2, 1)  # a view: (W, nx, ny) like the columns
+        np.subtract(nz, top, out=depth)
+        np.maximum(depth, 0.0, out=depth)
+        depth *= dx
+        self._enthalpy[:] = ent
+        self._melted[:] = (nx_c * ny_c * nz - hc.sum(axis=(1, 2), dtype=np.float64)) * self._ice.rest_density * dx**3
 
     # Stepping ----------------------------------------------------------------------------------------
     def step(self, duration: float) -> int:
@@ -1243,7 +1294,7 @@ class ColumnSimulation(EmitterAccess):
         """The whole state as host arrays (columns, ledger, clocks, emitters); :meth:`restore` puts it back."""
         m = self.model
         return dict(height=m.height.numpy().copy(), temp=m.temp.numpy().copy(), heat_log=m.heat_log.copy(),
-                    updates=m._updates.copy(), since_lateral=m._since_lateral.copy(),
+                    lag=m.lag.numpy().copy(), updates=m._updates.copy(), since_lateral=m._since_lateral.copy(),
                     time=np.float64(self.time), world_time=self.world_time.copy(), power_w=self._power_w.copy(),
                     n_worlds=np.int64(self.n_worlds), size=np.array(self._size), **self.emitters.snapshot())
 
@@ -1253,6 +1304,7 @@ class ColumnSimulation(EmitterAccess):
         m = self.model
         m.height.assign(np.asarray(snap["height"], dtype=np.float32))
         m.temp.assign(np.asarray(snap["temp"], dtype=np.float32))
+        m.lag.assign(np.asarray(snap["lag"], dtype=np.float32))
         m.heat_log[:] = snap["heat_log"]
         m._updates[:] = snap["updates"]
         m._since_lateral[:] = snap["since_lateral"]
