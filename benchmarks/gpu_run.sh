@@ -13,14 +13,17 @@
 # measured.
 set -u
 
-MODES="ladder untried-paths throughput-1m env-rates throughput-views-untried throughput-views-tests tests-views-env
-throughput-sizes reorder long"
+MODES="column ladder untried-paths throughput-1m env-rates throughput-views-untried throughput-views-tests
+tests-views-env throughput-sizes reorder long"
 
 usage() {
   cat <<'EOF'
 usage: bash benchmarks/gpu_run.sh [--out DIR] MODE [MODE ARGS]
 
 DIR: where results go (default: $OUT). MODE, with the sum of its stages' kill timeouts:
+  column                    the column level on CUDA: its tests (tests/test_column.py, the batched == single
+                            test), then env rates of column and surface_flux at N = 1..256 in one run, then its
+                            ladder row (benchmarks.speed_accuracy --levels column) (480 s)
   ladder                    the speed/accuracy ladder (benchmarks.speed_accuracy, every level with its 2.5 mm
                             reference), the trace policy at every level (benchmarks.transfer), then the SPH levels'
                             heat under a still emitter at 2.5 and 1.25 mm (benchmarks.jet_heat) (570 s)
@@ -138,6 +141,15 @@ st_summary() {
 UNTRIED=(tests/test_agreement.py tests/test_api.py tests/test_batched.py::test_cuda_graph_replay_matches_eager_steps)
 
 case "$mode" in
+column)
+  st_cuda_tests 240 tests/test_column.py "tests/test_batched.py::test_vector_env_matches_single_envs_with_the_same_seeds[column]"
+  timeout 150 python3 -m benchmarks.env_throughput --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --presets column surface_flux --n-envs 1 16 64 256 --steps 400 --max-seconds 12 > "$R/env_throughput.log" 2>&1
+  pack "env column"
+  timeout 90 python3 -m benchmarks.speed_accuracy --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
+    --levels column > "$R/speed_accuracy.log" 2>&1; pack ladder
+  st_summary
+  ;;
 ladder)
   timeout 230 python3 -m benchmarks.speed_accuracy --device cuda:0 --machine "$ICECARVE_MACHINE" --out "$R" \
     > "$R/speed_accuracy.log" 2>&1; pack ladder
