@@ -166,19 +166,6 @@ def _options(backward: bool) -> dict:
     return {**MODULE_OPTIONS, "enable_backward": bool(backward), "max_unroll": MAX_LINE}
 
 
-def _load_differentiable(kernels, device) -> None:
-    """Build the tape's kernels with Warp's copy-on-write vector components (wp.config
-    .enable_vector_component_overwrites, read when a module is built): the stages overwrite a layer's value after
-    reading it, whose adjoint an in-place update would get wrong. The forward kernels keep in-place updates."""
-    before = wp.config.enable_vector_component_overwrites
-    wp.config.enable_vector_component_overwrites = True
-    try:
-        for k in kernels:
-            wp.load_module(k.module, device=device)
-    finally:
-        wp.config.enable_vector_component_overwrites = before
-
-
 def vertical_kernels(nz: int, n_emitters: int, backward: bool = False):
     """(per column, per row) kernels of the update's first stage for blocks of ``nz`` layers and worlds of
     ``n_emitters`` emitters: each column's jet, exposed faces and vertical conduction with the phase change inside
@@ -271,16 +258,21 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
             if released > 0:
                 x = thomas_w(diag, rhs, pin, g, ktop)
             y = vz()
+            lat2 = vz()
             for k in range(NZ):
-                y[k] = x[k]
+                v = x[k]
+                lk = float(0.0)
                 if k <= ktop:
                     if pin[k] > 0.5:
                         e = layer_heat_w(x, k, ktop, g, rob, robt, dt) + cap_f[k] * t_old[k]
                         if e >= 0.0:
-                            latent[k] = e
+                            lk = e
                         else:
-                            y[k] = e / cap_f[k]
+                            v = e / cap_f[k]
+                y[k] = v
+                lat2[k] = lk
             x = y
+            latent = lat2
         return x, latent
 
     pinning_w = wp.func(_typed(solve_pinning, vz=vz), name=f"column_pinning_{tag}", module="unique")
@@ -341,15 +333,16 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
             rhs2 = vz()
             robt2 = vz()
             for k in range(NZ):
-                rhs2[k] = rhs[k]
-                robt2[k] = robt[k]
+                sink = float(0.0)
                 if k == ktop:
-                    rhs2[k] = rhs[k] - top / dt
-                    robt2[k] = robt[k] - top / dt
+                    sink = top / dt
+                rhs2[k] = rhs[k] - sink
+                robt2[k] = robt[k] - sink
             y2, latent = pinning_w(diag, rhs2, rob, robt2, cap_f, t_old, g, ktop, dt)
+            out2 = vz()
             for k in range(NZ):
-                y[k] = y2[k]
-                out[k] = out[k] + latent[k]
+                out2[k] = out[k] + latent[k]
+            return y2, out2
         return y, out
 
     solve_w = wp.func(_typed(solve_with_melting, vz=vz), name=f"column_solve_{tag}", module="unique")
@@ -636,20 +629,23 @@ def _make_lateral(NL: int, NZ: int, backward: bool):
                 if f[p, k] > 0.0:
                     lo = wp.min(lo, t[p, k])
                     hi = wp.max(hi, t[p, k])
-        x = t
+        # Every local is written once per element (no value overwritten after it was read): Warp's adjoint of an
+        # in-place update would be wrong.
         if hi - lo > quiet_k and dt > 0.0:  # else nothing flows along this line
             g = k_ice * dx
             inv_dt = 1.0 / dt
             cp = ml()
             dp = ml()
-            pc = vz()
-            pd = vz()
             for p in range(NL):
                 for k in range(NZ):
                     g_lo = float(0.0)
                     g_hi = float(0.0)
+                    pc = float(0.0)
+                    pd = float(0.0)
                     if p > 0:
                         g_lo = g * wp.min(f[p - 1, k], f[p, k])
+                        pc = cp[p - 1, k]
+                        pd = dp[p - 1, k]
                     if p < NL - 1:
                         g_hi = g * wp.min(f[p, k], f[p + 1, k])
                     c_dt = cap * f[p, k] * inv_dt
@@ -658,29 +654,36 @@ def _make_lateral(NL: int, NZ: int, backward: bool):
                     if f[p, k] <= 0.0:
                         b = 1.0
                         r = t[p, k]
-                    inv = 1.0 / (b + g_lo * pc[k])
-                    pc[k] = -g_hi * inv
-                    pd[k] = (r + g_lo * pd[k]) * inv
-                    cp[p, k] = pc[k]
-                    dp[p, k] = pd[k]
-            xx = vz()
+                    inv = 1.0 / (b + g_lo * pc)
+                    cp[p, k] = -g_hi * inv
+                    dp[p, k] = (r + g_lo * pd) * inv
+            x = ml()
             for pp in range(NL):
                 p = NL - 1 - pp
                 for k in range(NZ):
                     if p == NL - 1:
-                        xx[k] = dp[p, k]
+                        x[p, k] = dp[p, k]
                     else:
-                        xx[k] = dp[p, k] - cp[p, k] * xx[k]
-                    x[p, k] = xx[k]
-        for p in range(NL):
-            i = p
-            j = line
-            if axis == 1:
-                i = line
-                j = p
-            for k in range(NZ):
-                if k0 + k < nz:
-                    temp_out[w, i, j, k0 + k] = x[p, k]
+                        x[p, k] = dp[p, k] - cp[p, k] * x[p + 1, k]
+            for p in range(NL):
+                i = p
+                j = line
+                if axis == 1:
+                    i = line
+                    j = p
+                for k in range(NZ):
+                    if k0 + k < nz:
+                        temp_out[w, i, j, k0 + k] = x[p, k]
+        elif inplace == 0:
+            for p in range(NL):
+                i = p
+                j = line
+                if axis == 1:
+                    i = line
+                    j = p
+                for k in range(NZ):
+                    if k0 + k < nz:
+                        temp_out[w, i, j, k0 + k] = t[p, k]
 
     return wp.kernel(_typed(lateral_line), name=f"column_lateral_{tag}", module="unique",
                      module_options=_options(backward))
@@ -705,52 +708,65 @@ def _make_melt(NZ: int, backward: bool):
         drains. Writes height_out, temp_out (either may be its input) and the height into the world's read-back
         row; returns (drained heat [J], the column's enthalpy after the update [J]: sensible heat of what is
         left, latent heat of what melted)."""
+        # Each local vector element is written once (a phase each: x0 in, x1 paid, x2 out): Warp's adjoint of an
+        # in-place update of a value already read would be wrong.
         hc = height_in[w, i, j]
-        x = vz()
+        x0 = vz()
+        x2 = vz()
         budget = float(0.0)
         drained = float(0.0)
         for k in range(NZ):
-            x[k] = temp_in[w, i, j, k]
+            x0[k] = temp_in[w, i, j, k]
         if hc > 0.0:
             ktop = wp.min(int(wp.ceil(hc)) - 1, NZ - 1)
             f_top = hc - float(ktop)
+            x1 = vz()
             lat = vz()
             for k in range(NZ):
+                v = x0[k]
+                lk = float(0.0)
                 if k <= ktop:
                     f = float(1.0)
                     if k == ktop:
                         f = f_top
                     e = latent[w, i, j, k]
-                    if e > 0.0 or x[k] > 0.0:
-                        e += cap * f * x[k]
-                        if e >= 0.0:
-                            lat[k] = e
-                            x[k] = 0.0
+                    if e > 0.0 or v > 0.0:
+                        e2 = e + cap * f * v
+                        if e2 >= 0.0:
+                            lk = e2
+                            v = 0.0
                         else:
-                            x[k] = e / (cap * f)
-                    budget += lat[k]
+                            v = e2 / (cap * f)
+                    budget += lk
+                x1[k] = v
+                lat[k] = lk
             new_h = hc
             for kk in range(NZ):
                 k = NZ - 1 - kk
+                v = x1[k]
                 if k <= ktop and budget > 0.0:
                     f = float(1.0)
                     if k == ktop:
                         f = f_top
                     if lat[k] <= 0.0:  # a layer below 0 C under the melted one: sensible heat up to 0 C first
-                        sens = wp.min(budget, -cap * f * x[k])
-                        x[k] = x[k] + sens / (cap * f)
+                        sens = wp.min(budget, -cap * f * v)
+                        v = v + sens / (cap * f)
                         budget -= sens
                     take = wp.min(budget, latent_cell * f)
                     budget -= take
                     new_h -= take / latent_cell
                     if take > 0.0:
-                        x[k] = 0.0
+                        v = 0.0
+                x2[k] = v
             drained = budget
             hc = wp.max(new_h, 0.0)
+        else:
+            for k in range(NZ):
+                x2[k] = x0[k]
         ent = (float(NZ) - hc) * latent_cell
         for k in range(NZ):
-            temp_out[w, i, j, k] = x[k]
-            ent += wp.clamp(hc - float(k), 0.0, 1.0) * cap * x[k]
+            temp_out[w, i, j, k] = x2[k]
+            ent += wp.clamp(hc - float(k), 0.0, 1.0) * cap * x2[k]
         height_out[w, i, j] = hc
         readout[w, i * ny + j] = hc
         return wp.vec2(drained, ent)
@@ -1057,7 +1073,6 @@ class ColumnRollout:
         (nx, ny, nz), W = model.size, model.n_worlds
         kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, nz, backward=True),
                    lateral_kernel(ny, nz, backward=True), melt_kernels(nz, backward=True)[0])
-        _load_differentiable(kernels, dev)
         readout = wp.zeros_like(model.readout)  # heights only: the tape's heats are the columns' own
         updates, since = model._updates.copy(), model._since_lateral.copy()  # the model's schedule, not advanced
         self.tape = wp.Tape()

@@ -101,13 +101,15 @@ def test_a_still_jet_melts_a_pit_and_the_ledger_closes(device):
     assert m.temp.numpy().max() <= 0.0
 
 
-def test_bad_input_names_the_parameter():
+def test_bad_input_names_the_parameter(device):
     cfg = sim.SimConfig.preset("surface_flux")
     with pytest.raises(ValueError, match="size"):
-        ColumnModel(cfg, (0, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device="cpu")
+        ColumnModel(cfg, (0, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
     with pytest.raises(ValueError, match="temperature"):
-        ColumnModel(cfg, (4, 4, 4), (0, 0, 0), 1.0, sim.DEFAULT_MATERIALS, n_emitters=1, device="cpu")
-    m = ColumnModel(cfg, (4, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device="cpu")
+        ColumnModel(cfg, (4, 4, 4), (0, 0, 0), 1.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
+    with pytest.raises(ValueError, match="nz"):
+        ColumnModel(cfg, (4, 4, 40), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
+    m = ColumnModel(cfg, (4, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
     with pytest.raises(ValueError, match="dt"):
         m.step(0.0)
 
