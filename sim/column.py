@@ -580,7 +580,6 @@ def lateral_kernel(n_line: int, nz: int, backward: bool = False):
 
 def _make_lateral(NL: int, NZ: int, backward: bool):
     ml = wp.types.matrix(shape=(NL, NZ), dtype=float)  # a line's cells in a chunk of NZ layers
-    vz = wp.types.vector(length=NZ, dtype=float)
     tag = f"n{NL}_ch{NZ}{'_grad' if backward else ''}"
 
     def lateral_line(
