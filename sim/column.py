@@ -888,9 +888,11 @@ class ColumnModel:
         self.lateral_every = LATERAL_EVERY
         self._updates = np.zeros(self.n_worlds, dtype=np.int64)
         self._since_lateral = np.zeros(self.n_worlds)
-        self._lateral_dt = wp.zeros(self.n_worlds, dtype=float, device=device)
         self._lateral_host = np.zeros(self.n_worlds, dtype=np.float32)
         self._lateral_view = wp.array(self._lateral_host, dtype=float, device="cpu", copy=False)
+        # each world's lateral-stage duration this update (on the CPU the host array itself)
+        self._lateral_dt = self._lateral_view if wp.get_device(device).is_cpu else \
+            wp.zeros(self.n_worlds, dtype=float, device=device)
         # On the CPU, worlds are split into contiguous ranges updated in parallel threads (one per core the
         # process may use, at most one per world): Warp's CPU backend runs each launch on one thread.
         n_threads = 1
@@ -978,7 +980,8 @@ class ColumnModel:
         # last stage (in place: a column's melting reads its own height alone): the state is updated in place.
         lateral_dt = self._lateral_schedule(dt)
         self._lateral_host[:] = lateral_dt
-        wp.copy(self._lateral_dt, self._lateral_view)
+        if self._lateral_view is not self._lateral_dt:
+            wp.copy(self._lateral_dt, self._lateral_view)
         if self._recorded is None:  # recording loads the kernels' modules, in one thread
             self._recorded = [self._record_range(a, b) for a, b in self._ranges]
         due = [bool((lateral_dt[a:b] > 0.0).any()) for a, b in self._ranges]

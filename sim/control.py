@@ -38,9 +38,11 @@ class EmitterControl:
         self.power[:] = one("power").reshape(1, -1)
         for i in range(ne):
             self.check_position(i, self.position[0, i])
-        packed = wp.zeros(7 * k, dtype=wp.float32, device=device)
-        # the host buffer as a Warp array without a copy: an upload is one wp.copy, no temporary array
+        # On the CPU the device buffer is the host buffer (no upload at all); elsewhere the host buffer as a Warp
+        # array without a copy, so that an upload is one wp.copy and no temporary array.
         self._host_view = wp.array(self.host, dtype=wp.float32, device="cpu", copy=False)
+        self._aliased = wp.get_device(device).is_cpu
+        packed = self._host_view if self._aliased else wp.zeros(7 * k, dtype=wp.float32, device=device)
         ptr = packed.ptr
         #: the device Control the kernels read
         self.device = Control(emitter_position=wp.array(ptr=ptr, dtype=wp.vec3, shape=(k,), device=device),
@@ -115,10 +117,11 @@ class EmitterControl:
         self.dirty = True
 
     def upload(self) -> None:
-        """Copy the host buffer to the device if anything changed since the last upload (one copy)."""
-        if self.dirty and self.n_emitters:
+        """Copy the host buffer to the device if anything changed since the last upload (one copy; none on the
+        CPU, where they are one buffer)."""
+        if self.dirty and self.n_emitters and not self._aliased:
             wp.copy(self.device.packed, self._host_view)
-            self.dirty = False
+        self.dirty = False
 
     def snapshot(self) -> dict[str, np.ndarray]:
         """Host copies under the snapshot keys ``emit_pos``, ``emit_dir``, ``emit_pow``."""
