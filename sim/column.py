@@ -22,25 +22,33 @@ Numerics. Backward Euler, split (Lie) into a vertical stage per column with ever
 and solved exactly by the Thomas algorithm: diagonally dominant M-matrices, so every stage is unconditionally
 stable and keeps T within the range of its old values and reference temperatures. An env step at the default
 G = 50 moves heat sqrt(alpha G dt) ~ 4 mm, about a cell, where an explicit step would need four substeps, and at
-F = 200 or G = 1e4 a few hundred: each stage takes any dt. The lateral stages run every LATERAL_EVERY-th update
-over the time since their last run (a multirate split: the heat they move spreads over many updates; replaying
-the tracer's actions of the surface-flux level, docs/simulator.md "The column level", the melted mass moves by
-+0.6 % from 1 to 2, +1.4 % to 4 and +2.6 % to 8 updates per lateral stage). The error is first order in dt, like
-backward Euler itself, and the faces' flux is taken at the cell's temperature, as the particle levels take it at
-the particle's, first order in dx (tests/test_column.py measures both against the exact solution of a
-semi-infinite solid with a convective face).
+F = 200 or G = 1e4 a few hundred: each stage takes any dt. The error is first order in dt, like backward Euler
+itself, and the faces' flux is taken at the cell's temperature, as the particle levels take it at the particle's,
+first order in dx (tests/test_column.py measures both against the exact solution of a semi-infinite solid with a
+convective face).
 
-Melting is inside the vertical solve: a layer that it puts above 0 C is pinned at 0 C and the column solved
-again, releasing pinned layers whose balance is not latent heat; splitting the phase change from the solve let a
-jet-heated top cell reach tens of kelvin above 0 C within an env step at G = 50 (Stefan number ~10) and conduct
-most of the jet's heat into the block. A melting layer pays what the lateral stages take from it out of its latent
-heat; the latent heat then melts the column from its top down (:func:`_make_melt`): a column whose top layer
-empties passes what is left to the layer below it, and only what is left once the whole column is gone leaves
-with the drained water (the ledger books it).
+Multirate. The lateral stages run every LATERAL_EVERY-th update over the time since their last run, and a column
+that no jet reaches is updated with them over its lag; a column under a jet is updated every update. What the
+jets heat is therefore always current; the slow processes (the room's and the tank's heat, conduction inside the
+block) take steps of LATERAL_EVERY updates, which implicit stages allow. Replaying the tracer's actions of the
+surface-flux level (docs/simulator.md "The column level"), the melted mass is -0.7 / +0.2 / +1.4 % off the
+reference with lateral stages every 2 / 4 / 8 updates.
+
+Melting is inside the vertical solve. The top layer (the one the jets heat) takes the latent heat that holds it at
+0 C, L0 = dt x_top / z_top from the solve as ice (x) and the response to a sink in the top layer (z: the last
+pivot of the same forward sweep), as a softplus of width SMOOTH_K times its heat capacity so that the melt rate
+is smooth in the jet's heat; a layer below it that the solve puts above 0 C (a warm room or tank) is pinned there
+and the column solved again. Splitting the phase change from the solve instead let a jet-heated top cell reach
+tens of kelvin above 0 C within an env step at G = 50 (Stefan number ~10) and conduct most of the jet's heat into
+the block. A melting layer pays what the lateral stages take from it out of its latent heat; the latent heat then
+melts the column from its top down (:func:`_make_melt`): a column whose top layer empties passes what is left to
+the layer below it, and only what is left once the whole column is gone leaves with the drained water (the
+ledger books it).
 
 Every world's columns (lines) in one launch per stage, the launches recorded once and replayed, one read-back per
-update (heights and per-world sums); on the CPU, ranges of worlds in parallel threads. The stages' loops are
-unrolled over a column's layers, a world's emitters and a line's cells, so that Warp's tape differentiates them:
+update (heights and per-world sums); on the CPU, ranges of worlds in parallel threads, and one thread per row of
+columns. The stages' loops are unrolled over a column's layers, a world's emitters and a line's cells, and every
+local is written once (no value overwritten after it was read), so that Warp's tape differentiates them:
 :meth:`ColumnModel.rollout` gives an episode's heights and jet heats with their gradients with respect to every
 update's emitter positions and powers (the adjoint kernels are built only for it).
 """
@@ -62,7 +70,7 @@ wp.set_module_options(MODULE_OPTIONS)
 #: Most layers of a column (block height / spacing); the update's loops are unrolled over the block's layers
 MAX_NZ = 24
 #: Most columns along x or y; the lateral stage's loops are unrolled over a line
-MAX_LINE = 64
+MAX_LINE = 128
 #: Layers per thread of the lateral stage: their solves interleave (2 x faster than one layer per thread on the
 #: CPU), and a block of more layers takes more threads, not a bigger kernel
 LAYER_CHUNK = 4
@@ -821,7 +829,8 @@ class ColumnModel:
     Args:
         cfg: the SimConfig (spacing, ice_thermal_factor G, ambient temperature, wall and room coefficients, the
             emitter's jet constants through sim/emitters.py jet_kernel_constants).
-        size: the block's cells (nx, ny, nz) at ``cfg.spacing``; nz at most :data:`MAX_NZ`.
+        size: the block's cells (nx, ny, nz) at ``cfg.spacing``; nx, ny at most :data:`MAX_LINE`, nz at most
+            :data:`MAX_NZ`.
         origin: the block's lower corner [m] (emitter positions are in the same frame).
         temperature: the ice's initial temperature [C] (<= 0).
         materials: the media table (sim.DEFAULT_MATERIALS or a scene's), ice's entry used.
@@ -835,8 +844,11 @@ class ColumnModel:
         from .materials import Material
 
         nx, ny, nz = (int(v) for v in size)
-        if min(nx, ny, nz) < 1 or max(nx, ny) > 4096:
-            raise ValueError(f"size must be 3 positive cell counts (nx, ny <= 4096), got {size!r}")
+        if min(nx, ny, nz) < 1:
+            raise ValueError(f"size must be 3 positive cell counts, got {size!r}")
+        if max(nx, ny) > MAX_LINE:
+            raise ValueError(f"the column level holds at most {MAX_LINE} columns along x and y (block size / "
+                             f"spacing), got size {size!r}: use a smaller block or a coarser spacing")
         if nz > MAX_NZ:
             raise ValueError(f"the column level holds at most {MAX_NZ} layers of ice (block height / spacing), got "
                              f"size nz={nz}: use a shallower block or a coarser spacing")

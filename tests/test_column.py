@@ -109,6 +109,8 @@ def test_bad_input_names_the_parameter(device):
         ColumnModel(cfg, (4, 4, 4), (0, 0, 0), 1.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
     with pytest.raises(ValueError, match="nz"):
         ColumnModel(cfg, (4, 4, 40), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
+    with pytest.raises(ValueError, match="columns along x and y"):
+        ColumnModel(cfg, (200, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
     m = ColumnModel(cfg, (4, 4, 4), (0, 0, 0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=1, device=device)
     with pytest.raises(ValueError, match="dt"):
         m.step(0.0)
