@@ -256,3 +256,44 @@ def test_valid_target_names_cover_kinds():
     rng = np.random.default_rng(0)
     for n in names:
         make_target(n, (16, 16), rng)
+
+
+def test_the_train_and_held_out_split_keeps_look_alikes_apart():
+    """Held-out targets: at least 9, letters, digits and shapes; a look-alike group is on one side whole; every
+    target is on exactly one side."""
+    from icecarve_env.splits import HELD_OUT_TARGETS, LOOK_ALIKES, TRAIN_TARGETS, _all_targets
+
+    assert len(HELD_OUT_TARGETS) >= 9
+    assert {t.split(":")[0] for t in HELD_OUT_TARGETS} == {"letter", "digit", "shape"}
+    train = set(TRAIN_TARGETS)
+    assert not train.intersection(HELD_OUT_TARGETS)
+    for group in LOOK_ALIKES:
+        sides = {t in train for t in group}
+        assert len(sides) == 1, f"look-alikes {group} on both sides"
+    assert train | set(HELD_OUT_TARGETS) <= set(_all_targets())
+    held_side = set(_all_targets()) - train  # the held-out targets and their look-alikes
+    for name in held_side - set(HELD_OUT_TARGETS):
+        assert any(name in g and set(g) & set(HELD_OUT_TARGETS) for g in LOOK_ALIKES), name
+
+
+def test_the_committed_held_out_masks_load_and_are_targets_the_env_takes():
+    """The committed masks (python -m icecarve_env.splits) are the held-out targets at 32 x 32; the env takes one
+    as ``target=`` and starts at score 0; how this installation draws them now is printed beside (Pillow and the
+    font may change it: the committed ones are the reference)."""
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+    from icecarve_env.splits import HELD_OUT_TARGETS, held_out_masks, render_held_out
+
+    masks = held_out_masks()
+    assert sorted(masks) == sorted(HELD_OUT_TARGETS)
+    now = render_held_out()
+    for name, m in masks.items():
+        assert m.shape == (32, 32) and m.max() == 1.0 and m.sum() > 50
+        a, b = m >= 0.5, now[name] >= 0.5
+        iou = np.logical_and(a, b).sum() / np.logical_or(a, b).sum()
+        print(f"{name}: IoU with this installation's drawing {iou:.3f}")
+    env = gym.make("IceCarve-v1", preset="column", target=masks["letter:G"], device="cpu")
+    _, info = env.reset(seed=0)
+    assert info["score"] == 0.0
+    np.testing.assert_array_equal(env.unwrapped._target_mask >= 0.5, masks["letter:G"] >= 0.5)
