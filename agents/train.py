@@ -140,6 +140,19 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
     algo_kwargs = {k: _schedule(k, v) for k, v in entry.items() if k not in RUN_KEYS}
     if isinstance(algo_kwargs.get("train_freq"), list):
         algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
+    pk = algo_kwargs.get("policy_kwargs")
+    if isinstance(pk, dict) and isinstance(pk.get("features_extractor_class"), str):
+        # a class named by its import path in the yaml, e.g. agents.extractors.CarveCNN
+        import importlib
+
+        path = pk["features_extractor_class"]
+        module, _, name = path.rpartition(".")
+        try:
+            cls = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            raise SystemExit(f"policy_kwargs.features_extractor_class {path!r} does not name an importable class: "
+                             f"{exc}") from exc
+        algo_kwargs["policy_kwargs"] = {**pk, "features_extractor_class": cls}
     return run, algo_kwargs
 
 
