@@ -1,4 +1,4 @@
-"""Scripted heater baselines for IceCarve-v1: plain policies ``policy(obs) -> action`` over the public env.
+"""Scripted heater baselines for IceCarve-v2: plain policies ``policy(obs) -> action`` over the public env.
 
 Every policy here reads only what the environment exposes publicly: the observation (``obs["depth"]``: carved
 depth / (2 * target depth), clipped at 1; ``obs["target"]``: the target mask; ``obs["emitters"]``: per emitter
@@ -73,7 +73,7 @@ class TaskGeometry:
         """Reads the geometry from ``env.unwrapped.cfg`` (an ``icecarve_env.EnvConfig``).
 
         Args:
-            env: an IceCarve-v1 environment, wrapped or not.
+            env: an IceCarve-v2 environment, wrapped or not.
 
         Returns:
             The task geometry.
@@ -448,7 +448,7 @@ def make_policy(name: str, env: Any, seed: int | None = 0, **kwargs: Any) -> Pol
 
     Args:
         name: one of :data:`POLICY_NAMES`.
-        env: an IceCarve-v1 environment (wrapped or not); only its ``unwrapped.cfg`` (the public
+        env: an IceCarve-v2 environment (wrapped or not); only its ``unwrapped.cfg`` (the public
             ``EnvConfig``) is read, to size the policy.
         seed: seed of the random policy's generator.
         **kwargs: options of the policy (``TracePolicy``'s arguments for "trace", ``reach_cells`` for "greedy").

@@ -1,4 +1,4 @@
-"""Seeded evaluation of IceCarve-v1 policies (scripted baselines or saved SB3 models): a table, CSV and JSON.
+"""Seeded evaluation of IceCarve-v2 policies (scripted baselines or saved SB3 models): a table, CSV and JSON.
 
     python -m agents.evaluate --policies trace greedy random idle --targets A B C --episodes 3 \\
         --preset surface_flux --device cpu --out benchmarks/results/baselines [--video-dir DIR] \\
@@ -42,7 +42,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import icecarve_env  # noqa: F401  (registers IceCarve-v1)
+import icecarve_env  # noqa: F401  (registers IceCarve-v2)
 
 from .baselines import POLICY_NAMES, RandomPolicy, make_policy
 
@@ -209,7 +209,7 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
     def env_for(**extra: Any) -> gym.Env:
         key = tuple(sorted(extra.items()))
         if key not in envs:
-            envs[key] = gym.make("IceCarve-v1", **{**make_kw, **extra})
+            envs[key] = gym.make("IceCarve-v2", **{**make_kw, **extra})
         return envs[key]
 
     rows: list[dict] = []

@@ -1,9 +1,9 @@
-"""Train a PPO (or SAC) agent on IceCarve-v1 with Stable-Baselines3: one script, read top to bottom.
+"""Train a PPO (or SAC) agent on IceCarve-v2 with Stable-Baselines3: one script, read top to bottom.
 
     python -m agents.train --algo ppo --targets square --timesteps 20000 --n-envs 2 --log-dir out/runs/ppo_square
 
 The steps below follow each other in ``main``: arguments -> hyperparameters (``agents/hyperparams/{algo}.yml``,
-rl-baselines3-zoo's format, the ``IceCarve-v1`` entry; CLI flags override it) -> environments (``--n-envs`` > 1:
+rl-baselines3-zoo's format, the ``IceCarve-v2`` entry; CLI flags override it) -> environments (``--n-envs`` > 1:
 ``SubprocVecEnv`` with the ``spawn`` start method; ``--batched``: all training envs as worlds of one simulation,
 ``gym.make_vec``'s batched env through ``agents.vecenv.SB3VecEnv`` -- the fast path on a GPU) -> model (new,
 or ``--resume`` from a checkpoint) -> callbacks
@@ -48,8 +48,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 
 from agents.vecenv import SB3VecEnv
 
-ENV_ID = "icecarve_env:IceCarve-v1"  # "module:id" imports icecarve_env (and registers the env) in every process
-HP_KEY = "IceCarve-v1"  # the entry read from the hyperparameter files
+ENV_ID = "icecarve_env:IceCarve-v2"  # "module:id" imports icecarve_env (and registers the env) in every process
+HP_KEY = "IceCarve-v2"  # the entry read from the hyperparameter files
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 ALGOS = {"ppo": PPO, "sac": SAC}
 INFO_KEYWORDS = ("score", "iou", "target")  # episode-end info written by Monitor next to return and length
@@ -67,7 +67,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--algo", choices=sorted(ALGOS), default="ppo", help="default: %(default)s")
     p.add_argument("--hyperparams", type=Path, default=None,
-                   help="zoo-format yaml; default agents/hyperparams/{algo}.yml (its IceCarve-v1 entry)")
+                   help="zoo-format yaml; default agents/hyperparams/{algo}.yml (its IceCarve-v2 entry)")
     p.add_argument("--params", nargs="*", default=[], metavar="KEY=VALUE",
                    help="override algorithm hyperparameters, e.g. n_steps=64 gamma=0.98 (values parsed as yaml)")
     p.add_argument("--preset", default=None, help="simulator preset (default: the yaml's, else surface_flux)")
@@ -187,7 +187,7 @@ class TargetSet(gym.Wrapper):
 
 
 def make_env(env_kwargs: dict[str, Any], targets: list[Any], sim_device: str | None, monitor_file: str | None):
-    """A picklable thunk that builds one monitored IceCarve-v1 env (for DummyVecEnv and spawned subprocesses)."""
+    """A picklable thunk that builds one monitored IceCarve-v2 env (for DummyVecEnv and spawned subprocesses)."""
 
     def thunk() -> gym.Env:
         env = gym.make(ENV_ID, target=targets[0], device=sim_device, **env_kwargs)
@@ -383,7 +383,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         "run": run, "algo_kwargs": {k: repr(v) if callable(v) else v for k, v in algo_kwargs.items()}},
                        f, explicit_start=True, sort_keys=False)
     env_kwargs, targets, n_envs = run["env_kwargs"], run["targets"], run["n_envs"]
-    print(f"{args.algo.upper()} on IceCarve-v1 {env_kwargs}, targets {targets}, {n_envs} env(s), "
+    print(f"{args.algo.upper()} on IceCarve-v2 {env_kwargs}, targets {targets}, {n_envs} env(s), "
           f"{run['n_timesteps']} timesteps -> {log_dir}")
 
     # Environments: training envs (seeds seed..seed+n-1) and one evaluation env (seed + 1000).
@@ -450,7 +450,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"final {r['policy']:>17}: score {r['score_mean']:.3f} +- {r['score_std']:.3f}, IoU {r['iou_mean']:.3f}, "
               f"return {r['return_mean']:.3f} over {r['episodes']} episodes")
 
-    title = (f"{args.algo.upper()} on IceCarve-v1 ({env_kwargs['preset']}, {common['target']}, "
+    title = (f"{args.algo.upper()} on IceCarve-v2 ({env_kwargs['preset']}, {common['target']}, "
              f"{env_kwargs['max_episode_steps']}-step episodes): {model.num_timesteps} timesteps, {n_envs} env(s)")
     eval_label = f"evaluation ({'mean action' if args.deterministic_eval else 'sampled actions'})"
     print(f"learning curve: {plot_learning_curve(log_dir, log_dir / 'learning_curve.png', title, eval_label)}")

@@ -6,7 +6,7 @@ dicts become SB3's list of per-env dicts, ``final_obs`` becomes ``terminal_obser
 that is not a termination sets ``TimeLimit.truncated`` (so SB3 bootstraps the value there).
 
     from agents.vecenv import SB3VecEnv
-    venv = VecMonitor(SB3VecEnv(gym.make_vec("IceCarve-v1", num_envs=64, device="cuda:0")))
+    venv = VecMonitor(SB3VecEnv(gym.make_vec("IceCarve-v2", num_envs=64, device="cuda:0")))
 """
 
 from __future__ import annotations

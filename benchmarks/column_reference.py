@@ -1,6 +1,6 @@
 """References of the surface-flux level for the column level's agreement tests (tests/test_column.py).
 
-* For each letter the scripted tracer runs a seeded 400-step IceCarve-v1 episode at the ``surface_flux`` level;
+* For each letter the scripted tracer runs a seeded 400-step IceCarve-v2 episode at the ``surface_flux`` level;
   the emitter's position and power after every step, the final carved-depth map, target map, melted mass and the
   ledger's jet heat are stored.
 * ``still``: the emitter held still at full power for STILL_STEPS steps (action (0, 0, 1) from a seeded reset):
@@ -24,7 +24,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import icecarve_env  # noqa: F401  (registers IceCarve-v1)
+import icecarve_env  # noqa: F401  (registers IceCarve-v2)
 from agents.baselines import make_policy
 
 OUT = Path(__file__).resolve().parent.parent / "tests" / "data" / "column_reference.npz"
@@ -59,7 +59,7 @@ def config_hash(cfg) -> str:
 
 
 def record(letter: str, device: str) -> dict[str, np.ndarray]:
-    env = gym.make("IceCarve-v1", preset="surface_flux", device=device, target=letter, max_episode_steps=STEPS)
+    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target=letter, max_episode_steps=STEPS)
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
     policy = make_policy("trace", env)
@@ -80,7 +80,7 @@ def record(letter: str, device: str) -> dict[str, np.ndarray]:
 
 
 def record_still(device: str) -> dict[str, np.ndarray]:
-    env = gym.make("IceCarve-v1", preset="surface_flux", device=device, target="A", max_episode_steps=STILL_STEPS)
+    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target="A", max_episode_steps=STILL_STEPS)
     env.reset(seed=1)
     heat = []
     for _ in range(STILL_STEPS):
@@ -92,7 +92,7 @@ def record_still(device: str) -> dict[str, np.ndarray]:
 
 
 def record_random(device: str) -> dict[str, np.ndarray]:
-    env = gym.make("IceCarve-v1", preset="surface_flux", device=device, target="O", max_episode_steps=RANDOM_STEPS)
+    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target="O", max_episode_steps=RANDOM_STEPS)
     env.reset(seed=2)
     actions = np.random.default_rng(2).uniform(-1.0, 1.0, (RANDOM_STEPS, 3)).astype(np.float32)
     for a in actions:

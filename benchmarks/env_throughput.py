@@ -1,6 +1,6 @@
-"""Env-steps per second of IceCarve-v1 per preset and batch size on the current device (not a timed test).
+"""Env-steps per second of IceCarve-v2 per preset and batch size on the current device (not a timed test).
 
-``n_envs = 1`` is one ``gym.make("IceCarve-v1")`` env; larger N is the batched ``IceCarveVectorEnv`` (N worlds
+``n_envs = 1`` is one ``gym.make("IceCarve-v2")`` env; larger N is the batched ``IceCarveVectorEnv`` (N worlds
 in one simulation, one set of Warp launches per step), where one batched step counts as N env steps. Random
 actions, autoreset included; the first steps (kernel compilation, CUDA graph capture) are not timed.
 
@@ -45,7 +45,7 @@ def measure(preset: str, n_envs: int, steps: int, max_seconds: float, device: st
     ``n_envs`` envs with random actions; ``sort_interval`` (None: the simulation's default) sets
     Simulation.sort_interval before the first step."""
     if n_envs == 1:
-        env = gym.make("IceCarve-v1", preset=preset, target="random", device=device, **task)
+        env = gym.make("IceCarve-v2", preset=preset, target="random", device=device, **task)
         env.reset(seed=0)
         env.action_space.seed(0)
         sim = env.unwrapped.sim
@@ -104,7 +104,7 @@ def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int
 
     torch.set_num_threads(torch_threads)
     hyper = yaml.safe_load((Path(__file__).resolve().parent.parent / "agents" / "hyperparams" / "ppo.yml")
-                           .read_text())["IceCarve-v1"]
+                           .read_text())["IceCarve-v2"]
     kw = {k: hyper[k] for k in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate",
                                 "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs")}
     env = IceCarveVectorEnv(n_envs, preset=preset, target="random", device=device, max_episode_steps=100)

@@ -1,6 +1,6 @@
 """Stability at the extremes, long versions (run on demand; the CI-sized versions are tests/test_extremes.py).
 
-Each case drives IceCarve-v1 (or the simulator) at a limit of what the presets and actions allow and records
+Each case drives IceCarve-v2 (or the simulator) at a limit of what the presets and actions allow and records
 whether it stayed finite with particles in the tank and the energy ledger closed, or was refused up front
 with a clear error. Writes benchmarks/results/extremes.csv and .md.
 
@@ -50,7 +50,7 @@ def relative_balance(err: float, moved: float) -> float:
 
 
 def episode(steps: int, device, action_fn, **kw) -> dict:
-    env = gym.make("IceCarve-v1", device=device, max_episode_steps=steps, **kw)
+    env = gym.make("IceCarve-v2", device=device, max_episode_steps=steps, **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     n = 0

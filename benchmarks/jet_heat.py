@@ -1,6 +1,6 @@
 """Heat into the ice under a still emitter at every level, against the impinging-jet correlations.
 
-Task: IceCarve-v1's emitter (nozzle, speed, outlet temperature, height above the ice, room and ice temperatures,
+Task: IceCarve-v2's emitter (nozzle, speed, outlet temperature, height above the ice, room and ice temperatures,
 the ice's speed-up) held still at full power over the centre of a small block (``--block``, 2 cm of air around it at
 the SPH levels) for ``--seconds``. Per level and spacing: the heat the ice took up (enthalpy gain of the ice and its
 melt water, drained melt included) per second of the run, against what the correlations of sim/jet.py give the

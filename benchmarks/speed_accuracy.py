@@ -1,6 +1,6 @@
 """Speed versus accuracy: the same carving task at every level of the preset ladder.
 
-Runs IceCarve-v1 with one target and one scripted action sequence (the emitter traces the target's stroke
+Runs IceCarve-v2 with one target and one scripted action sequence (the emitter traces the target's stroke
 at a fixed pace, full power) at each level and reports, per level: particle count, seconds per env step and
 per simulated second, and the error of the final carved-depth map against the finest level (mean
 |d - d_ref| / target depth over the map), plus the level's own score and IoU.
@@ -59,7 +59,7 @@ def parse_level(level: str) -> tuple[str, dict]:
 
 def run_level(level: str, steps: int, device: str | None) -> dict:
     preset, extra = parse_level(level)
-    env = gym.make("IceCarve-v1", preset=preset, device=device, **TASK, **extra)
+    env = gym.make("IceCarve-v2", preset=preset, device=device, **TASK, **extra)
     obs, info = env.reset(seed=0)
     u = env.unwrapped
     # Start the emitter at the line's left end, centred in y (same for every level).

@@ -1,4 +1,4 @@
-"""Demo of the main job: a scripted heater carves a letter in IceCarve-v1, writes a video, prints the score.
+"""Demo of the main job: a scripted heater carves a letter in IceCarve-v2, writes a video, prints the score.
 
 The default policy is the path tracer of ``agents.baselines`` (it follows the target's skeleton and dwells
 until the observed depth is reached); ``--policy greedy`` heats where the remaining deficit is largest.
@@ -16,7 +16,7 @@ from pathlib import Path
 import gymnasium as gym
 import imageio.v2 as imageio
 
-import icecarve_env  # noqa: F401  (registers IceCarve-v1)
+import icecarve_env  # noqa: F401  (registers IceCarve-v2)
 from agents.baselines import POLICY_NAMES, make_policy
 
 
@@ -30,7 +30,7 @@ def main() -> None:
     ap.add_argument("--video", default="out/carve.mp4")
     args = ap.parse_args()
 
-    env = gym.make("IceCarve-v1", preset=args.preset, target=args.target, device=args.device,
+    env = gym.make("IceCarve-v2", preset=args.preset, target=args.target, device=args.device,
                    render_mode="rgb_array", max_episode_steps=args.steps)
     policy = make_policy(args.policy, env)
     obs, info = env.reset(seed=0)

@@ -17,19 +17,29 @@ OBS_MODES = ("dict", "flat")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the named reward terms (reward = sum of weight * term, every term logged in info).
+    """Weights of the named reward terms (reward = sum of the terms, every term logged in info).
 
     Attributes:
-        score_progress: weight of the change of the match score this step (score in [0, 1]).
+        score_progress: weight of the progress term ``gamma * phi' - phi``, phi the match score *before* its clip
+            at 0 (1 - sum|carved - target| / sum target): it has no dead zone and counts melt off the target once
+            (through the score). With gamma = 1 an episode's return of it telescopes to ``phi_T - phi_0``
+            (phi_0 = 0: nothing carved), the final score's.
         energy: weight of the emitter heat spent this step, in units of the heat that would melt the whole
             target volume (so spending that much once costs ``energy``).
-        off_target: weight of new carving outside the target this step, as a fraction of the target's
-            carve volume (on top of what the score already loses for it).
+        gamma: the potential's discount. 1 (default) keeps the return aligned with the final score. A learner's
+            gamma < 1 here makes its *discounted* return telescope to ``gamma^T phi_T`` instead, which values
+            every path alike once a truncated episode's value is bootstrapped: use it only where episodes end by
+            termination.
     """
 
     score_progress: float = 10.0
     energy: float = 0.05
-    off_target: float = 2.0
+    gamma: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("score_progress", "energy"):
+            check_range(name, getattr(self, name), 0.0, 1e6)
+        check_range("gamma", self.gamma, 0.0, 1.0)
 
 
 @dataclass(frozen=True)

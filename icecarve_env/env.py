@@ -1,4 +1,4 @@
-"""IceCarve-v1: move and power heat emitters over a block of ice to melt a target symbol into its top face.
+"""IceCarve-v2: move and power heat emitters over a block of ice to melt a target symbol into its top face.
 
 The paper's Fig. 12 task, over the ``sim`` simulator. See ``IceCarveEnv`` for the spaces and the reward.
 """
@@ -15,6 +15,7 @@ from gymnasium import spaces
 import sim
 
 from .config import EnvConfig
+from .observations import Observer, observation_space
 from .rewards import TargetMaps, reward_terms
 from .targets import make_target
 
@@ -93,17 +94,9 @@ def restore_env(env, snap, fields: tuple[str, ...]) -> None:
 
 
 def make_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Space]:
-    """(action space, observation space) of one IceCarve-v1 env (see :class:`IceCarveEnv`)."""
-    ne = cfg.n_emitters
-    nx, ny = cfg.resolution
-    action = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
-    # float32 maps in [0, 1]: SB3's MultiInputPolicy flattens them into its MLP as they are (a uint8 image
-    # would be sent to NatureCNN, which needs at least 36x36 pixels; our maps are one cell per particle column).
-    img = spaces.Box(0.0, 1.0, (1, ny, nx), dtype=np.float32)
-    emit = spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)
-    if cfg.obs_mode == "dict":
-        return action, spaces.Dict({"depth": img, "target": img, "emitters": emit})
-    return action, spaces.Box(-1.0, 1.0, (2 * nx * ny + 3 * ne,), dtype=np.float32)
+    """(action space, observation space) of one IceCarve-v2 env (see :class:`IceCarveEnv`)."""
+    action = spaces.Box(-1.0, 1.0, (3 * cfg.n_emitters,), dtype=np.float32)
+    return action, observation_space(cfg)
 
 
 class IceCarveEnv(gym.Env):
@@ -123,18 +116,20 @@ class IceCarveEnv(gym.Env):
     space, NaNs and wrong shapes raise ``ValueError``.
 
     ## Observation Space
-    ``obs_mode="dict"`` (default; SB3's ``MultiInputPolicy`` takes it as is):
-    ``{"depth": Box(0, 1, (1, ny, nx), float32), "target": Box(0, 1, (1, ny, nx), float32),
-    "emitters": Box(-1, 1, (3 * n_emitters,), float32)}`` — carved depth scaled so that 1 is twice the
-    target depth (clipped), the target mask, and per emitter (x, y) in the work area scaled to [-1, 1] and the power
-    scaled to [-1, 1]. Map row 0 is the block's low-y edge. ``obs_mode="flat"``: the same, concatenated into
-    one ``Box(-1, 1, float32)`` vector.
+    ``obs_mode="dict"`` (default; ``agents.extractors.CarveCNN`` or SB3's ``MultiInputPolicy`` take it as is), all
+    float32, maps (c, ny, nx) with row 0 the block's low-y edge (icecarve_env/observations.py):
+    ``depth`` (1: carved depth / twice the target depth, clipped), ``target`` (1: the mask), ``deficit`` (1: what
+    is left to carve / target depth), ``emitter_maps`` (2: each emitter's footprint, and times its power),
+    and ``emitters`` (3 n_emitters: x, y in the work area and power, scaled to [-1, 1]). ``obs_mode="flat"``: the
+    same, concatenated in that order into one ``Box(-1, 1, float32)`` vector.
 
     ## Rewards
-    The weighted sum of named terms (``EnvConfig.reward``), each logged in ``info["reward_terms"]``:
-    ``score_progress`` (change of the match score), ``energy`` (emitter heat spent, relative to the heat
-    that melts the whole target) and ``off_target`` (new carving outside the target). The match score
-    ``1 - sum|carved - target| / sum target`` lies in [0, 1] and melting off target lowers it.
+    The sum of named terms (``EnvConfig.reward``), each logged in ``info["reward_terms"]``: ``score_progress``
+    = w (gamma phi' - phi), phi the match score before its clip at 0, ``1 - sum|carved - target| / sum target``
+    (melting off target lowers it; no separate off-target term), so that an episode's discounted return of it is
+    w gamma^T phi_T, the final score's, and every step that carves or melts feels it; ``energy`` = -w heat /
+    heat_ref (the emitter heat spent, relative to the heat that melts the whole target). ``info["score"]`` is
+    phi clipped to [0, 1].
 
     ## Starting State
     The block at ``ice_temperature``, nothing carved, emitters at power 0 at uniformly random positions in
@@ -145,6 +140,12 @@ class IceCarveEnv(gym.Env):
     ``terminated`` when the score reaches ``score_threshold`` or the ice is gone; truncation by
     ``max_episode_steps`` (TimeLimit, 400 by default at registration). If the simulation becomes unstable the
     episode ends with ``truncated=True``, the last finite observation and ``info["unstable"] = True``.
+
+    ## Version History
+    * v2: the progress reward is the change of the unclipped score (no dead zone once off-target melt outweighs
+      progress, off-target melt counted once); the observation adds ``deficit`` and ``emitter_maps``.
+    * v1: the jet's heat from impinging-jet correlations; the ice's storage alone sped up.
+    * v0: the first release.
 
     ## Info
     ``score``, ``iou`` (cells carved >= iou_depth_fraction * target_depth vs target cells), ``depth_error``
@@ -160,7 +161,7 @@ class IceCarveEnv(gym.Env):
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
         bad = set(task) - valid
         if bad:
-            raise ValueError(f"unknown IceCarve-v1 keyword(s) {sorted(bad)}; valid: "
+            raise ValueError(f"unknown IceCarve-v2 keyword(s) {sorted(bad)}; valid: "
                              f"{sorted(valid | {'preset', 'target', 'n_emitters', 'render_mode', 'device'})}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
@@ -177,6 +178,7 @@ class IceCarveEnv(gym.Env):
                                 self.cfg.iou_depth_fraction * self.cfg.target_depth)
         self._lo, self._hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
         self.action_space, self.observation_space = make_spaces(self.cfg)
+        self._observer = Observer(self.cfg, self._lo, self._hi)
         self._renderer = None
         self._target_mask = None
         self._last_obs = None
@@ -214,7 +216,6 @@ class IceCarveEnv(gym.Env):
             self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=0.0)
         self._carved = np.zeros((self._ny, self._nx))
         self._measure()
-        self._off = 0.0
         self._heat = 0.0
         self._melted = 0.0
         self._steps = 0
@@ -241,19 +242,16 @@ class IceCarveEnv(gym.Env):
             if not (np.isfinite(carved).all() and all(np.isfinite(v) for v in ledger.values())):
                 raise sim.UnstableSimulationError("non-finite carved depth or ledger")
         except sim.UnstableSimulationError:
-            info = self._info(reward_terms={k: 0.0 for k in ("score_progress", "energy", "off_target")},
-                              unstable=True)
+            info = self._info(reward_terms={k: 0.0 for k in ("score_progress", "energy")}, unstable=True)
             return self._copy_obs(self._last_obs), 0.0, False, True, info
         self._steps += 1
         self._carved = carved
-        prev_score = self._score
-        score, off = self._measure()
+        prev_potential = self._potential
+        score, potential = self._measure()
         heat = ledger["heat_emitter"] - self._heat  # the ledger is cumulative: no extra read before the step
         self._heat = ledger["heat_emitter"]
         self._melted = ledger["melted_mass"]
-        terms = reward_terms(self.cfg.reward, score, prev_score, heat, self._heat_ref, off, self._off,
-                             self._target_sum)
-        self._off = off
+        terms = reward_terms(self.cfg.reward, potential, prev_potential, heat, self._heat_ref)
         reward = float(sum(terms.values()))
         # Drained mass also counts the last unmelted slivers that break off with the melt water.
         ice_gone = max(ledger["melted_mass"], ledger["drained_mass"]) >= 0.999 * self._ice_mass
@@ -263,7 +261,7 @@ class IceCarveEnv(gym.Env):
         return self._copy_obs(obs), reward, terminated, False, self._info(reward_terms=terms, unstable=False)
 
     #: the episode bookkeeping a snapshot carries besides the simulation
-    _SNAPSHOT_FIELDS = ("_emitter_xy", "_power", "_carved", "_score", "_off", "_heat", "_melted", "_steps")
+    _SNAPSHOT_FIELDS = ("_emitter_xy", "_power", "_carved", "_score", "_potential", "_heat", "_melted", "_steps")
 
     def snapshot(self) -> dict[str, np.ndarray]:
         """The episode's state: :meth:`sim.Simulation.snapshot` plus the emitters' poses and powers, the carved
@@ -306,25 +304,16 @@ class IceCarveEnv(gym.Env):
         return check_action(action, self.action_space.shape)
 
     def _measure(self) -> tuple[float, float]:
-        """Score, IoU and depth error of the carved map into the env's state; returns (score, off-target)."""
+        """Score, its potential (before the clip), IoU and depth error of the carved map into the env's state;
+        returns (score, potential)."""
         m = self._maps.evaluate(self._carved[None])
         self._score, self._iou, self._depth_error = float(m["score"][0]), float(m["iou"][0]), float(m["depth_error"][0])
-        return self._score, float(m["off_target"][0])
-
-    def _emitter_vector(self) -> np.ndarray:
-        xy = 2.0 * (self._emitter_xy - self._lo) / (self._hi - self._lo) - 1.0
-        return np.concatenate([xy, 2.0 * self._power[:, None] - 1.0], axis=1).reshape(-1).astype(np.float32)
+        self._potential = float(m["potential"][0])
+        return self._score, self._potential
 
     def _observation(self):
-        depth = np.clip(self._carved / (2.0 * self.cfg.target_depth), 0.0, 1.0)
-        emit = np.clip(self._emitter_vector(), -1.0, 1.0)
-        if self.cfg.obs_mode == "flat":
-            return np.concatenate([depth.reshape(-1), self._target_mask.reshape(-1), emit]).astype(np.float32)
-        return {
-            "depth": depth.astype(np.float32)[None],
-            "target": self._maps.mask_obs[:1].copy(),
-            "emitters": emit,
-        }
+        obs = self._observer.observe(self._carved[None], self._maps, self._emitter_xy[None], self._power[None])
+        return obs[0] if isinstance(obs, np.ndarray) else {k: v[0] for k, v in obs.items()}
 
     @staticmethod
     def _copy_obs(obs):

@@ -33,20 +33,17 @@ def off_target_volume(carved: np.ndarray, target_mask: np.ndarray) -> float:
     return float(carved[target_mask < 0.5].sum())
 
 
-def reward_terms(weights: RewardWeights, score: float, prev_score: float, heat: float, heat_ref: float,
-                 off_target: float, prev_off_target: float, target_sum: float) -> dict[str, float]:
+def reward_terms(weights: RewardWeights, potential: float, prev_potential: float, heat: float,
+                 heat_ref: float) -> dict[str, float]:
     """The weighted reward terms of one step; the reward is their sum.
 
     Args:
+        potential, prev_potential: the match score before its clip at 0 (:meth:`TargetMaps.evaluate`'s
+            ``potential``) after and before the step.
         heat: emitter heat spent this step [J]; heat_ref: heat that melts the whole target volume [J].
-        off_target, prev_off_target: :func:`off_target_volume` now and before the step; target_sum: sum of the
-            target depth map (the normaliser of the score).
     """
-    return {
-        "score_progress": weights.score_progress * (score - prev_score),
-        "energy": -weights.energy * max(heat, 0.0) / heat_ref,
-        "off_target": -weights.off_target * max(off_target - prev_off_target, 0.0) / target_sum,
-    }
+    return {k: float(v[0]) for k, v in reward_terms_batch(weights, np.array([potential]), np.array([prev_potential]),
+                                                        np.array([heat]), np.array([heat_ref])).items()}
 
 
 # Batched forms (vector env and, with one world, the single env): maps (W, ny, nx) -> (W,).
@@ -88,7 +85,8 @@ class TargetMaps:
         self._n_inside[idx] = self._inside[idx].sum(axis=(1, 2))
 
     def evaluate(self, carved: np.ndarray, idx=None) -> dict[str, np.ndarray]:
-        """``score``, ``off_target`` [m], ``iou`` and ``depth_error`` [m] of carved maps, each (W,), of every world
+        """``score``, ``potential`` (the score before its clip at 0), ``off_target`` [m], ``iou`` and
+        ``depth_error`` [m] of carved maps, each (W,), of every world
         (``carved`` (W, ny, nx)) or of worlds ``idx`` (``carved`` (len(idx), ny, nx))."""
         if idx is None:
             sel, diff, hit = slice(None), self._diff, self._hit
@@ -98,7 +96,8 @@ class TargetMaps:
         np.subtract(carved, self.depth_map[sel], out=diff)
         np.abs(diff, out=diff)
         err = diff.sum(axis=(1, 2))
-        out = dict(score=np.clip(1.0 - err / self.norm[sel], 0.0, 1.0), depth_error=err / self._cells)
+        potential = 1.0 - err / self.norm[sel]
+        out = dict(score=np.clip(potential, 0.0, 1.0), potential=potential, depth_error=err / self._cells)
         np.multiply(carved, self._outside[sel], out=diff)
         out["off_target"] = diff.sum(axis=(1, 2))
         np.greater_equal(carved, self.iou_threshold, out=hit)
@@ -110,11 +109,10 @@ class TargetMaps:
         return out
 
 
-def reward_terms_batch(weights: RewardWeights, score, prev_score, heat, heat_ref, off_target, prev_off_target,
-                       target_sum) -> dict[str, np.ndarray]:
-    """:func:`reward_terms` per world (every argument an array of shape (W,))."""
+def reward_terms_batch(weights: RewardWeights, potential, prev_potential, heat, heat_ref) -> dict[str, np.ndarray]:
+    """:func:`reward_terms` per world (every argument an array of shape (W,)): ``score_progress`` =
+    weight * (gamma * potential - prev_potential), ``energy`` = -weight * heat / heat_ref."""
     return {
-        "score_progress": weights.score_progress * (score - prev_score),
+        "score_progress": weights.score_progress * (weights.gamma * potential - prev_potential),
         "energy": -weights.energy * np.maximum(heat, 0.0) / heat_ref,
-        "off_target": -weights.off_target * np.maximum(off_target - prev_off_target, 0.0) / target_sum,
     }

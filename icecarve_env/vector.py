@@ -1,11 +1,11 @@
-"""IceCarve-v1 batched: N carving tasks simulated as N worlds of one :class:`sim.Simulation`.
+"""IceCarve-v2 batched: N carving tasks simulated as N worlds of one :class:`sim.Simulation`.
 
 Every Warp launch of a step covers all N scenes at once (the worlds share the arrays; the neighbour search
 never pairs particles of different worlds), and one packed buffer comes back to the host per step. The
 task bookkeeping (targets, scores, rewards) is vectorised over the world axis. World ``i`` behaves exactly
-like a single ``IceCarve-v1`` env reset with seed ``seed + i`` and given the same actions (tested).
+like a single ``IceCarve-v2`` env reset with seed ``seed + i`` and given the same actions (tested).
 
-    envs = gym.make_vec("IceCarve-v1", num_envs=64, vectorization_mode="vector_entry_point", device="cuda:0")
+    envs = gym.make_vec("IceCarve-v2", num_envs=64, vectorization_mode="vector_entry_point", device="cuda:0")
     envs = IceCarveVectorEnv(64, preset="surface_flux", device="cuda:0")  # the same
 
 Autoreset: ``AutoresetMode.SAME_STEP``. When world i terminates or truncates, it is reset within the same
@@ -29,17 +29,18 @@ import sim
 from . import DEFAULT_MAX_EPISODE_STEPS
 from .config import EnvConfig
 from .env import build_scene, check_action, make_spaces, restore_env, snapshot_env
+from .observations import Observer
 from .rewards import TargetMaps, reward_terms_batch
 from .targets import make_target
 
 _INFO_KEYS = ("score", "iou", "depth_error", "melted_mass", "heat_injected", "sim_time", "unstable", "target")
-_TERMS = ("score_progress", "energy", "off_target")
+_TERMS = ("score_progress", "energy")
 
 
 class IceCarveVectorEnv(VectorEnv):
-    """``num_envs`` IceCarve-v1 tasks in one batched simulation (see the module docstring).
+    """``num_envs`` IceCarve-v2 tasks in one batched simulation (see the module docstring).
 
-    Spaces: ``single_action_space`` / ``single_observation_space`` are those of one ``IceCarve-v1`` env;
+    Spaces: ``single_action_space`` / ``single_observation_space`` are those of one ``IceCarve-v2`` env;
     ``action_space`` / ``observation_space`` batch them over a leading axis of length ``num_envs``. Arguments
     are those of ``IceCarveEnv`` plus ``num_envs`` and ``max_episode_steps`` (the single env gets its time limit
     from registration; here the vector env truncates itself). ``target`` may also be a list of specs: each episode
@@ -58,11 +59,11 @@ class IceCarveVectorEnv(VectorEnv):
                                               or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}")
         if render_mode is not None:
-            raise ValueError("the vector env does not render; render one IceCarve-v1 env instead (render_mode=None)")
+            raise ValueError("the vector env does not render; render one IceCarve-v2 env instead (render_mode=None)")
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
         bad = set(task) - valid
         if bad:
-            raise ValueError(f"unknown IceCarve-v1 keyword(s) {sorted(bad)}; valid: "
+            raise ValueError(f"unknown IceCarve-v2 keyword(s) {sorted(bad)}; valid: "
                              f"{sorted(valid | {'preset', 'target', 'n_emitters', 'device', 'num_envs'})}")
         self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
         self.num_envs = int(num_envs)
@@ -90,11 +91,12 @@ class IceCarveVectorEnv(VectorEnv):
                                 self.cfg.iou_depth_fraction * self.cfg.target_depth)
         self._heat_ref = np.zeros(W)
         self._lo, self._hi = np.array(self._block_lo[:2]), np.array(self._block_hi[:2])
+        self._observer = Observer(self.cfg, self._lo, self._hi)
         self._target_name = np.empty(W, dtype=object)
         self._emitter_xy = np.zeros((W, ne, 2))
         self._power = np.zeros((W, ne))
         self._carved = np.zeros((W, self._ny, self._nx))
-        self._score, self._off, self._heat, self._melted = (np.zeros(W) for _ in range(4))
+        self._score, self._potential, self._heat, self._melted = (np.zeros(W) for _ in range(4))
         self._iou, self._depth_error = np.zeros(W), np.zeros(W)
         self._elapsed = np.zeros(W, dtype=np.int64)
         self._last_obs = None
@@ -155,14 +157,14 @@ class IceCarveVectorEnv(VectorEnv):
         if unstable.any():  # an unstable world keeps its last finite map, so its measures stay those of that map
             carved = np.where(ok[:, None, None], carved, self._carved)
         m = self._maps.evaluate(carved)
-        score, off = np.where(ok, m["score"], self._score), m["off_target"]
+        score, potential = np.where(ok, m["score"], self._score), np.where(ok, m["potential"], self._potential)
         self._iou, self._depth_error = m["iou"], m["depth_error"]
         heat_now = np.where(ok, led["heat_emitter"], self._heat)
-        terms = reward_terms_batch(self.cfg.reward, score, self._score, heat_now - self._heat, self._heat_ref, off,
-                                   self._off, self._maps.norm)
+        terms = reward_terms_batch(self.cfg.reward, potential, self._potential, heat_now - self._heat,
+                                   self._heat_ref)
         terms = {k: np.where(ok, v, 0.0) for k, v in terms.items()}
         reward = sum(terms.values())
-        self._carved, self._score, self._off, self._heat = carved, score, off, heat_now
+        self._carved, self._score, self._potential, self._heat = carved, score, potential, heat_now
         self._melted = np.where(ok, led["melted_mass"], self._melted)
         ice_gone = np.maximum(self._melted, np.where(ok, led["drained_mass"], 0.0)) >= 0.999 * self._ice_mass
         terminated = ok & ((score >= self.cfg.score_threshold) | ice_gone)
@@ -190,7 +192,8 @@ class IceCarveVectorEnv(VectorEnv):
         return self._copy(obs), reward.astype(np.float64), terminated, truncated, infos
 
     #: the per-world episode bookkeeping a snapshot carries besides the simulation
-    _SNAPSHOT_FIELDS = ("_emitter_xy", "_power", "_carved", "_score", "_off", "_heat", "_melted", "_elapsed")
+    _SNAPSHOT_FIELDS = ("_emitter_xy", "_power", "_carved", "_score", "_potential", "_heat", "_melted",
+                        "_elapsed")
 
     def snapshot(self) -> dict[str, np.ndarray]:
         """Everything that evolves during the episodes: the simulation's :meth:`sim.Simulation.snapshot` and each
@@ -228,7 +231,8 @@ class IceCarveVectorEnv(VectorEnv):
         self._carved[idx] = 0.0
         m = self._maps.evaluate(self._carved[idx], idx)
         self._score[idx], self._iou[idx], self._depth_error[idx] = m["score"], m["iou"], m["depth_error"]
-        self._off[idx] = self._heat[idx] = self._melted[idx] = 0.0
+        self._potential[idx] = m["potential"]
+        self._heat[idx] = self._melted[idx] = 0.0
         self._elapsed[idx] = 0
 
     @staticmethod
@@ -247,21 +251,8 @@ class IceCarveVectorEnv(VectorEnv):
     def _check_actions(self, actions) -> np.ndarray:
         return check_action(actions, self.action_space.shape)
 
-    def _emitter_vector(self) -> np.ndarray:
-        xy = 2.0 * (self._emitter_xy - self._lo) / (self._hi - self._lo) - 1.0
-        v = np.concatenate([xy, 2.0 * self._power[..., None] - 1.0], axis=-1)
-        return v.reshape(self.num_envs, -1).astype(np.float32)
-
     def _observation(self):
-        depth = np.divide(self._carved, 2.0 * self.cfg.target_depth)
-        np.clip(depth, 0.0, 1.0, out=depth)
-        depth = depth.astype(np.float32)
-        emit = np.clip(self._emitter_vector(), -1.0, 1.0)
-        if self.cfg.obs_mode == "flat":
-            W = self.num_envs
-            return np.concatenate([depth.reshape(W, -1), self._maps.mask.reshape(W, -1), emit],
-                                  axis=1).astype(np.float32)
-        return {"depth": depth[:, None], "target": self._maps.mask_obs[:, None].copy(), "emitters": emit}
+        return self._observer.observe(self._carved, self._maps, self._emitter_xy, self._power)
 
     def _infos(self, unstable: np.ndarray, terms: dict, terms_mask: np.ndarray | None = None) -> dict:
         W = self.num_envs

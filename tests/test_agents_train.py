@@ -89,12 +89,12 @@ def test_batched_training_envs(tmp_path, device):
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_hyperparams_are_zoo_format_and_cli_overrides_them(algo):
-    """Each yml has a zoo-style IceCarve-v1 entry; CLI flags and --params override it."""
+    """Each yml has a zoo-style IceCarve-v2 entry; CLI flags and --params override it."""
     from agents.train import ALGOS, load_hyperparams, parse_args
 
-    entry = yaml.safe_load((REPO / "agents" / "hyperparams" / f"{algo}.yml").read_text())["IceCarve-v1"]
+    entry = yaml.safe_load((REPO / "agents" / "hyperparams" / f"{algo}.yml").read_text())["IceCarve-v2"]
     assert {"n_envs", "n_timesteps", "policy", "env_kwargs"} <= set(entry)
-    gym.make("IceCarve-v1", **entry["env_kwargs"]).close()  # zoo passes env_kwargs to gym.make as they are
+    gym.make("IceCarve-v2", **entry["env_kwargs"]).close()  # zoo passes env_kwargs to gym.make as they are
     run, kwargs = load_hyperparams(parse_args(["--algo", algo, "--targets", "circle", "ring", "--obs-mode", "flat",
                                                "--timesteps", "123", "--params", "gamma=0.9"]))
     assert run["targets"] == ["circle", "ring"] and run["n_timesteps"] == 123 and run["policy"] == "MlpPolicy"
@@ -106,7 +106,7 @@ def test_target_set_draws_from_the_list_reproducibly():
     """TargetSet picks each episode's target from the list, reproducibly from the reset seed."""
     from agents.train import TargetSet
 
-    env = TargetSet(gym.make("IceCarve-v1", target="square", max_episode_steps=4), ["square", "circle", "line"])
+    env = TargetSet(gym.make("IceCarve-v2", target="square", max_episode_steps=4), ["square", "circle", "line"])
     draws = []
     for _ in range(2):
         env.reset(seed=3)
@@ -118,11 +118,11 @@ def test_target_set_draws_from_the_list_reproducibly():
 
 
 def test_rl_zoo3_trains_with_the_ppo_config(tmp_path):
-    """The documented rl_zoo3 command trains on IceCarve-v1 with agents/hyperparams/ppo.yml (shrunk by -params)."""
+    """The documented rl_zoo3 command trains on IceCarve-v2 with agents/hyperparams/ppo.yml (shrunk by -params)."""
     pytest.importorskip("rl_zoo3")
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "IceCarve-v1", "--gym-packages",
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "IceCarve-v2", "--gym-packages",
            "icecarve_env", "--conf-file", "agents/hyperparams/ppo.yml", "-n", "16", "-f", str(tmp_path),
            "-params", "n_envs:1", "n_steps:16", "batch_size:16", "n_epochs:1"]
     out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    assert (tmp_path / "ppo" / "IceCarve-v1_1" / "IceCarve-v1.zip").is_file()
+    assert (tmp_path / "ppo" / "IceCarve-v2_1" / "IceCarve-v2.zip").is_file()

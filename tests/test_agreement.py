@@ -58,7 +58,7 @@ def episode(device: str, preset: str, steps: int) -> dict[str, float]:
 
     import icecarve_env  # noqa: F401
 
-    env = gym.make("IceCarve-v1", preset=preset, device=device, target="line", block_size=(0.04, 0.04, 0.01),
+    env = gym.make("IceCarve-v2", preset=preset, device=device, target="line", block_size=(0.04, 0.04, 0.01),
                    target_min_stroke=0.008)
     env.reset(seed=0)
     info = {}

@@ -1,7 +1,7 @@
 """Batched scenes: N worlds in one simulation behave like N separate simulations, world by world.
 
 Covers the simulator's worlds (per-substep states, per-world reset, instability confined to its world), the
-batched ``IceCarveVectorEnv`` against N single ``IceCarve-v1`` envs with the same seeds and actions (including
+batched ``IceCarveVectorEnv`` against N single ``IceCarve-v2`` envs with the same seeds and actions (including
 autoreset), and the Stable-Baselines3 adapter.
 """
 
@@ -211,7 +211,7 @@ def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset, monk
     steps = 2 if preset == "sph_air" else 7
     max_steps = 1 if preset == "sph_air" else 5
     venv = IceCarveVectorEnv(N, preset=preset, device=device, max_episode_steps=max_steps, **TASK)
-    singles = [gym.make("IceCarve-v1", preset=preset, device=device, max_episode_steps=max_steps, **TASK)
+    singles = [gym.make("IceCarve-v2", preset=preset, device=device, max_episode_steps=max_steps, **TASK)
                for _ in range(N)]
     obs, info = venv.reset(seed=11)
     for i, env in enumerate(singles):
@@ -267,7 +267,7 @@ def test_vector_env_truncates_only_the_unstable_world(device):
 
 
 def test_make_vec_builds_the_batched_env_and_checks_arguments(device):
-    venv = gym.make_vec("IceCarve-v1", num_envs=2, device=device, **TASK)
+    venv = gym.make_vec("IceCarve-v2", num_envs=2, device=device, **TASK)
     assert isinstance(venv, IceCarveVectorEnv) and venv.max_episode_steps == icecarve_env.DEFAULT_MAX_EPISODE_STEPS
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     venv.reset(seed=0)

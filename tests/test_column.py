@@ -197,7 +197,7 @@ def test_env_at_the_column_level_carves_the_letter_the_tracer_carves_at_surface_
     import icecarve_env  # noqa: F401
     from agents.baselines import make_policy
 
-    env = gym.make("IceCarve-v1", preset="column", device=device, target="A", render_mode="rgb_array")
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="A", render_mode="rgb_array")
     obs, _ = env.reset(seed=0)
     policy = make_policy("trace", env)
     for _ in range(400):
@@ -212,7 +212,7 @@ def test_env_at_the_column_level_carves_the_letter_the_tracer_carves_at_surface_
     img = env.render()
     assert img.ndim == 3 and img.shape[2] == 3 and img.std() > 0
     env.close()
-    check_env(gym.make("IceCarve-v1", preset="column", device=device).unwrapped, skip_render_check=True)
+    check_env(gym.make("IceCarve-v2", preset="column", device=device).unwrapped, skip_render_check=True)
 
 
 def test_column_snapshot_restores_the_episode_bit_for_bit(device):
@@ -220,7 +220,7 @@ def test_column_snapshot_restores_the_episode_bit_for_bit(device):
 
     import icecarve_env  # noqa: F401
 
-    env = gym.make("IceCarve-v1", preset="column", device=device, target="O").unwrapped
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="O").unwrapped
     env.reset(seed=3)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (20, 3)).astype(np.float32)
@@ -246,7 +246,7 @@ def test_the_differentiable_rollout_matches_the_env_and_central_differences(devi
 
     import icecarve_env  # noqa: F401
 
-    env = gym.make("IceCarve-v1", preset="column", device=device, target="square", block_size=(0.025, 0.025, 0.01),
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="square", block_size=(0.025, 0.025, 0.01),
                    target_min_stroke=0.006).unwrapped
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -285,7 +285,7 @@ def _column_env(device, target, **kw):
 
     import icecarve_env  # noqa: F401
 
-    return gym.make("IceCarve-v1", preset="column", device=device, target=target, **kw)
+    return gym.make("IceCarve-v2", preset="column", device=device, target=target, **kw)
 
 
 def test_a_still_emitter_heats_the_ice_as_at_the_surface_flux_level(device):
@@ -345,7 +345,7 @@ def test_column_level_at_the_extremes_stays_finite_with_the_ledger_closed(device
                             emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, ambient_temperature=20.0,
                             max_temperature_rise=380.0, target_min_stroke=0.005),
               **{"F=1e4": dict(target="A", thermal_factor=1e4)}, random=dict(target="random"))[case]
-    env = gym.make("IceCarve-v1", preset="column", device=device, max_episode_steps=400 if case == "melt_all" else 120,
+    env = gym.make("IceCarve-v2", preset="column", device=device, max_episode_steps=400 if case == "melt_all" else 120,
                    **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)

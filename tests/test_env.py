@@ -1,10 +1,10 @@
-"""IceCarve-v1: the Gymnasium contract, reproducibility, errors, reward terms and the carving mechanics."""
+"""IceCarve-v2: the Gymnasium contract, reproducibility, errors, reward terms and the carving mechanics."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-import icecarve_env  # noqa: F401  (registers IceCarve-v1)
+import icecarve_env  # noqa: F401  (registers IceCarve-v2)
 from icecarve_env.env import IceCarveEnv
 
 #: A small task for the SPH presets so that a CPU runs a few steps in seconds (same step for all of them).
@@ -13,12 +13,12 @@ SMALL_SPH = dict(block_size=(0.03, 0.03, 0.01), step_duration=0.005, target_min_
 
 def _make(device, **kw):
     kw.setdefault("target", "L")
-    return gym.make("IceCarve-v1", device=device, **kw)
+    return gym.make("IceCarve-v2", device=device, **kw)
 
 
 def test_registered_without_import(device):
-    """gym.make("icecarve_env:IceCarve-v1") imports the package itself and builds the env."""
-    env = gym.make("icecarve_env:IceCarve-v1", device=device, target="O")
+    """gym.make("icecarve_env:IceCarve-v2") imports the package itself and builds the env."""
+    env = gym.make("icecarve_env:IceCarve-v2", device=device, target="O")
     assert env.spec.max_episode_steps == icecarve_env.DEFAULT_MAX_EPISODE_STEPS
     env.close()
 
@@ -95,26 +95,26 @@ def test_bad_actions_raise(device, action, match):
 def test_bad_keywords_raise(device):
     """Unknown presets, targets and keywords raise ValueError listing the valid ones."""
     with pytest.raises(ValueError, match="surface_flux"):
-        gym.make("IceCarve-v1", preset="ultra", device=device)
+        gym.make("IceCarve-v2", preset="ultra", device=device)
     with pytest.raises(ValueError, match="circle"):
-        gym.make("IceCarve-v1", target="hexagram", device=device)
+        gym.make("IceCarve-v2", target="hexagram", device=device)
     with pytest.raises(ValueError, match="block_size"):
-        gym.make("IceCarve-v1", blok_size=(0.1, 0.1, 0.02), device=device)
+        gym.make("IceCarve-v2", blok_size=(0.1, 0.1, 0.02), device=device)
     with pytest.raises(ValueError, match="map_resolution"):
-        gym.make("IceCarve-v1", map_resolution=500, device=device)
+        gym.make("IceCarve-v2", map_resolution=500, device=device)
     with pytest.raises(ValueError, match="render_mode"):
         IceCarveEnv(render_mode="human", device=device)
     env = _make(device)
     with pytest.raises(ValueError, match="target"):
         env.reset(seed=0, options={"taget": "A"})
     with pytest.raises(ValueError, match="jet_heat_scale applies to the surface_flux preset only"):
-        gym.make("IceCarve-v1", preset="sph_air", jet_heat_scale=0.5, device=device)
+        gym.make("IceCarve-v2", preset="sph_air", jet_heat_scale=0.5, device=device)
     with pytest.raises(ValueError, match="jet_heat_scale"):
-        gym.make("IceCarve-v1", jet_heat_scale=-1.0, device=device)
+        gym.make("IceCarve-v2", jet_heat_scale=-1.0, device=device)
     with pytest.raises(ValueError, match="free_ice needs a preset with fluid dynamics"):
-        gym.make("IceCarve-v1", free_ice=True, device=device)
+        gym.make("IceCarve-v2", free_ice=True, device=device)
     with pytest.raises(ValueError, match="free_ice must be True or False"):
-        gym.make("IceCarve-v1", preset="sph_air", free_ice=1, device=device)
+        gym.make("IceCarve-v2", preset="sph_air", free_ice=1, device=device)
 
 
 def test_jet_heat_scale_scales_the_surface_flux_heat(device):
@@ -124,7 +124,7 @@ def test_jet_heat_scale_scales_the_surface_flux_heat(device):
 
     heat, expect = {}, {}
     for scale in (None, 0.25):
-        env = gym.make("IceCarve-v1", target="square", device=device, jet_heat_scale=scale)
+        env = gym.make("IceCarve-v2", target="square", device=device, jet_heat_scale=scale)
         env.reset(seed=0)
         cfg = env.unwrapped.sim.config
         assert cfg.jet_heat_scale == (1.0 if scale is None else scale)
@@ -144,7 +144,7 @@ def test_reward_terms_add_up_and_info_keys(device):
         _, r, _, _, info = env.step(np.array([0.3, -0.2, 1.0 if k % 2 else -1.0], dtype=np.float32))
         assert isinstance(r, float)
         assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
-        assert set(info["reward_terms"]) == {"score_progress", "energy", "off_target"}
+        assert set(info["reward_terms"]) == {"score_progress", "energy"}
         for key in ("score", "iou", "depth_error", "melted_mass", "heat_injected", "sim_time", "unstable"):
             assert np.isfinite(info[key])
         assert 0.0 <= info["score"] <= 1.0 and 0.0 <= info["iou"] <= 1.0
@@ -172,7 +172,8 @@ def _hold(env, xy, steps, power=1.0):
 
 def test_heater_on_target_raises_score_and_off_target_lowers_it(device):
     """A heater held over the target's stroke raises the score (3 steps: the axis carves ~1 mm a step of the 3 mm
-    target depth, so longer holds overshoot there); one held off the target lowers it."""
+    target depth, so longer holds overshoot there) and is rewarded; one held off the target lowers it and is
+    penalised through the same term."""
     from scipy.ndimage import distance_transform_edt
 
     env = _make(device, target="ring")
@@ -185,10 +186,10 @@ def test_heater_on_target_raises_score_and_off_target_lowers_it(device):
     info_on = _hold(env, on, 3)
     assert info_on["score"] > score_before + 0.005, info_on["score"]
     assert info_on["reward_terms"]["score_progress"] > 0
-    # Carve on target, then heat the ring's empty centre: the score falls and the off-target term bites.
+    # Carve on target, then heat the ring's empty centre: the score falls and the progress term turns negative.
     info_off = _hold(env, (0.5, 0.5), 6)
     assert info_off["score"] < info_on["score"] - 0.005, (info_on["score"], info_off["score"])
-    assert info_off["reward_terms"]["off_target"] < 0
+    assert info_off["reward_terms"]["score_progress"] < 0
 
 
 def test_unstable_episode_is_truncated_with_last_finite_observation(device):
@@ -270,7 +271,7 @@ def test_default_footprint_is_narrower_than_the_glyph_strokes(device):
 
 
 def test_snapshot_restore_continues_the_episode(device, tmp_path):
-    """IceCarve-v1 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
+    """IceCarve-v2 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
     original: observations, rewards, score and its step count (the TimeLimit wrapper keeps its own)."""
     env = _make(device, max_episode_steps=8)
     env.reset(seed=2)
@@ -292,3 +293,54 @@ def test_snapshot_restore_continues_the_episode(device, tmp_path):
         assert info2["score"] == pytest.approx(info["score"], rel=tol, abs=tol * 1e-3)
         for k in obs:
             np.testing.assert_allclose(o[k], obs[k], rtol=tol, atol=tol)
+
+
+def test_the_progress_reward_telescopes_to_the_final_score_and_has_no_dead_zone(device):
+    """v2's score_progress is gamma * phi' - phi on the unclipped score phi (gamma = 1 by default): the
+    (gamma-discounted) sum of a whole episode's terms equals w gamma^T phi_T (phi_0 = 0) to float rounding; a
+    random policy, whose score is clipped to 0 on most steps, still gets a non-zero progress signal on most
+    steps. Measured: 73 of 120 steps clipped, a signal on 113."""
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="A", max_episode_steps=120)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    w = env.unwrapped.cfg.reward
+    ret, clipped, signal, t = 0.0, 0, 0, 0
+    done = False
+    while not done:
+        _, _, term, trunc, info = env.step(env.action_space.sample())
+        p = info["reward_terms"]["score_progress"]
+        ret += w.gamma ** t * p
+        clipped += info["score"] == 0.0
+        signal += p != 0.0
+        t += 1
+        done = term or trunc
+    phi_T = env.unwrapped._potential
+    print(f"\n{t} steps: discounted progress {ret:.6f}, w gamma^T phi_T {w.score_progress * w.gamma ** t * phi_T:.6f}"
+          f"; score clipped to 0 on {clipped}, progress signal on {signal}")
+    assert ret == pytest.approx(w.score_progress * w.gamma ** t * phi_T, rel=1e-9, abs=1e-12)
+    assert clipped > t // 2 and signal > 0.8 * t
+
+
+def test_old_versions_name_the_current_one():
+    """IceCarve-v0 and -v1 raise Gymnasium's DeprecatedEnv naming v2."""
+    from gymnasium.error import DeprecatedEnv
+
+    for old in ("IceCarve-v0", "IceCarve-v1"):
+        with pytest.raises(DeprecatedEnv, match="v2"):
+            gym.make(old)
+
+
+def test_the_observation_shows_what_is_left_and_the_emitters(device):
+    """deficit = what is left to carve (1 on the target at reset, 0 off it); emitter_maps peak under the emitter
+    (channel 1 scaled by its power)."""
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="square", max_episode_steps=50)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    np.testing.assert_allclose(obs["deficit"], np.clip(obs["target"], 0, 1), atol=1e-6)
+    obs, *_ = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
+    u = env.unwrapped
+    iy, ix = np.unravel_index(np.argmax(obs["emitter_maps"][0]), obs["emitter_maps"].shape[1:])
+    cell = (np.array(u._hi) - np.array(u._lo)) / np.array(obs["depth"].shape[:0:-1])
+    np.testing.assert_allclose(np.array(u._lo) + (np.array([ix, iy]) + 0.5) * cell, u._emitter_xy[0], atol=cell.max())
+    np.testing.assert_allclose(obs["emitter_maps"][1], obs["emitter_maps"][0] * u._power[0], atol=1e-6)
+    assert env.observation_space.contains(obs)

@@ -16,7 +16,7 @@ def test_carve_cnn_extracts_features_from_the_observation_at_any_map_size(device
 
     from agents.extractors import CarveCNN
 
-    env = gym.make("IceCarve-v1", preset="column", device=device, map_resolution=map_resolution)
+    env = gym.make("IceCarve-v2", preset="column", device=device, map_resolution=map_resolution)
     ex = CarveCNN(env.observation_space)
     obs, _ = env.reset(seed=0)
     batch = {k: torch.as_tensor(v[None]) for k, v in obs.items()}
@@ -49,7 +49,7 @@ def test_carve_cnn_trains_in_ppo_and_is_named_in_yaml_by_its_import_path(device,
 
     for path, ok in (("agents.extractors.CarveCNN", True), ("agents.extractors.NoSuch", False)):
         yml = tmp_path / "h.yml"
-        yml.write_text("IceCarve-v1:\n  n_envs: 1\n  n_timesteps: 100\n  policy: MultiInputPolicy\n"
+        yml.write_text("IceCarve-v2:\n  n_envs: 1\n  n_timesteps: 100\n  policy: MultiInputPolicy\n"
                        f"  policy_kwargs:\n    features_extractor_class: {path}\n")
         args = argparse.Namespace(hyperparams=str(yml), algo="ppo", params=[], preset=None, targets=None,
                                   max_episode_steps=None, obs_mode=None, timesteps=None, n_envs=None)

@@ -29,7 +29,7 @@ def _assert_sane(env_or_sim):
 
 def test_full_power_whole_episode_with_emitters_touching_the_ice(device):
     """Full power on two emitters 2 mm above the ice for a whole 120-step episode stays finite and balanced."""
-    env = gym.make("IceCarve-v1", target="O", n_emitters=2, emitter_height=0.002, max_episode_steps=120,
+    env = gym.make("IceCarve-v2", target="O", n_emitters=2, emitter_height=0.002, max_episode_steps=120,
                    device=device)
     env.reset(seed=0)
     done, steps = False, 0
@@ -44,7 +44,7 @@ def test_full_power_whole_episode_with_emitters_touching_the_ice(device):
 
 def test_all_ice_melted_terminates_cleanly(device):
     """A thin block in a warm room under a wide full-power jet melts away: the episode terminates, nothing NaN."""
-    env = gym.make("IceCarve-v1", target="square", block_size=(0.03, 0.03, 0.01), thermal_factor=5000.0,
+    env = gym.make("IceCarve-v2", target="square", block_size=(0.03, 0.03, 0.01), thermal_factor=5000.0,
                    emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, max_episode_steps=400,
                    ambient_temperature=20.0, max_temperature_rise=380.0,
                    target_min_stroke=0.005, device=device)
@@ -64,7 +64,7 @@ def test_all_ice_melted_terminates_cleanly(device):
                         min_size=1, max_size=25))
 def test_random_actions_never_produce_nan(device, actions):
     """Any sequence of in-space actions (hypothesis) keeps observations, rewards and the ledger finite."""
-    env = _ENV.setdefault(device, gym.make("IceCarve-v1", target="A", max_episode_steps=1000, device=device))
+    env = _ENV.setdefault(device, gym.make("IceCarve-v2", target="A", max_episode_steps=1000, device=device))
     env.reset(seed=1)
     for a in actions:
         obs, r, term, trunc, info = env.step(np.asarray(a, dtype=np.float32))

@@ -28,8 +28,8 @@ GOLDEN_WARP = "1.20.1"
 GOLDEN = {
     "batched_paper": "7e872e0c68ac0a2f",
     "batched_surface_flux": "98b9af99fc06cb9a",
-    "env_sph_air": "1bc2a23efdd17df1",
-    "env_surface_flux": "cb2ab83d53c69cda",
+    "env_sph_air": "50eb0d0967a89e07",
+    "env_surface_flux": "4e5649b69907954f",
     "free_ice": "68970f48cc279705",
     "held_solid": "21c4c2c690aabdb1",
     "paper": "3db4b2b6f0087b26",
@@ -145,9 +145,9 @@ def _env_digest(device, preset: str) -> str:
     """sha256 of an env episode's observations and rewards under a fixed seed and action sequence."""
     import gymnasium as gym
 
-    import icecarve_env  # noqa: F401 - registers IceCarve-v1
+    import icecarve_env  # noqa: F401 - registers IceCarve-v2
 
-    env = gym.make("IceCarve-v1", preset=preset, device=device, max_episode_steps=4, block_size=(0.04, 0.04, 0.01),
+    env = gym.make("IceCarve-v2", preset=preset, device=device, max_episode_steps=4, block_size=(0.04, 0.04, 0.01),
                    target="random_letter", target_min_stroke=0.008)
     obs, _ = env.reset(seed=3)
     rng = np.random.default_rng(7)

@@ -12,8 +12,8 @@ def _blocks() -> list[str]:
 
 
 def test_readme_env_example_runs(device):
-    """Executes the README's IceCarve-v1 block: make, reset, step and render work as shown."""
-    code = next(b for b in _blocks() if "IceCarve-v1" in b)
+    """Executes the README's IceCarve-v2 block: make, reset, step and render work as shown."""
+    code = next(b for b in _blocks() if "IceCarve-v2" in b)
     ns: dict = {}
     exec(compile(code, "README.md", "exec"), ns)  # noqa: S102 - our own documentation
     assert ns["frame"].shape == (384, 384, 3) and ns["env"].observation_space.contains(ns["obs"])

@@ -293,7 +293,7 @@ def test_the_committed_held_out_masks_load_and_are_targets_the_env_takes():
         a, b = m >= 0.5, now[name] >= 0.5
         iou = np.logical_and(a, b).sum() / np.logical_or(a, b).sum()
         print(f"{name}: IoU with this installation's drawing {iou:.3f}")
-    env = gym.make("IceCarve-v1", preset="column", target=masks["letter:G"], device="cpu")
+    env = gym.make("IceCarve-v2", preset="column", target=masks["letter:G"], device="cpu")
     _, info = env.reset(seed=0)
     assert info["score"] == 0.0
     np.testing.assert_array_equal(env.unwrapped._target_mask >= 0.5, masks["letter:G"] >= 0.5)

@@ -1,10 +1,10 @@
-# PPO hyperparameters for IceCarve-v1, in rl-baselines3-zoo's format (one entry per env id).
+# PPO hyperparameters for IceCarve-v2, in rl-baselines3-zoo's format (one entry per env id).
 #   python -m agents.train --algo ppo                      (reads this entry; CLI flags override it)
-#   python -m rl_zoo3.train --algo ppo --env IceCarve-v1 --gym-packages icecarve_env \
+#   python -m rl_zoo3.train --algo ppo --env IceCarve-v2 --gym-packages icecarve_env \
 #       --conf-file agents/hyperparams/ppo.yml
 # env_kwargs go to gym.make (max_episode_steps included); monitor_kwargs add the final score and IoU to the
 # Monitor logs. Budget: a simple filled shape on the surface-flux preset, sized for a 2-core CPU (~25 env-steps/s).
-IceCarve-v1:
+IceCarve-v2:
   n_envs: 2
   n_timesteps: !!float 2e4
   policy: "MultiInputPolicy"

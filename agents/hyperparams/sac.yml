@@ -1,10 +1,10 @@
-# SAC hyperparameters for IceCarve-v1, in rl-baselines3-zoo's format (one entry per env id).
+# SAC hyperparameters for IceCarve-v2, in rl-baselines3-zoo's format (one entry per env id).
 #   python -m agents.train --algo sac                      (reads this entry; CLI flags override it)
-#   python -m rl_zoo3.train --algo sac --env IceCarve-v1 --gym-packages icecarve_env \
+#   python -m rl_zoo3.train --algo sac --env IceCarve-v2 --gym-packages icecarve_env \
 #       --conf-file agents/hyperparams/sac.yml
 # The replay buffer holds float32 maps (2 x 32 x 32 per observation, twice per transition): 20k transitions
 # take ~330 MB.
-IceCarve-v1:
+IceCarve-v2:
   n_envs: 1
   n_timesteps: !!float 2e4
   policy: "MultiInputPolicy"
