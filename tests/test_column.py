@@ -371,3 +371,29 @@ def test_column_level_at_the_extremes_stays_finite_with_the_ledger_closed(device
         assert term and info["melted_mass"] > 0.99 * 917.0 * 0.03 * 0.03 * 0.01
     else:
         assert steps == 120
+
+
+def test_two_emitters_get_their_own_gradients(device):
+    """A 6-step rollout with two emitters: each emitter's positions and powers get non-zero gradients, and a
+    random unit direction's derivative agrees with central differences within 2e-4 |gradient|."""
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="square", n_emitters=2,
+                   block_size=(0.03, 0.03, 0.01), target_min_stroke=0.006).unwrapped
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    a = rng.uniform(-0.3, 0.3, (6, 6))
+    a[:, 2::3] = rng.uniform(0.2, 0.8, (6, 2))
+    r = env.differentiable_rollout(a, heat_weight=0.5)
+    g = r["gradient"].reshape(6, 2, 3)
+    for e in range(2):
+        assert np.abs(g[:, e, :2]).max() > 0 and np.abs(g[:, e, 2]).max() > 0
+    d = rng.normal(size=a.shape)
+    d /= np.linalg.norm(d)
+    an = float((r["gradient"] * d).sum())
+    fd = (env.differentiable_rollout(a + 1e-3 * d, 0.5)["objective"]
+          - env.differentiable_rollout(a - 1e-3 * d, 0.5)["objective"]) / 2e-3
+    print(f"\ntwo emitters: directional derivative {an:+.6f}, central difference {fd:+.6f}")
+    assert abs(an - fd) <= 2e-4 * np.linalg.norm(r["gradient"])
