@@ -187,13 +187,16 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
     vz = wp.types.vector(length=NZ, dtype=float)  # a column's layers
     tag = f"nz{NZ}_ne{NE}{'_grad' if backward else ''}"
 
-    def thomas(diag: vz, rhs: vz, pin: vz, g: float, ktop: int):
-        """Solve the column's tridiagonal system (diag_k, couplings -g to the layers above and below, layers
-        0..ktop) with pinned layers (pin_k = 1) held at 0 C (Thomas algorithm; an M-matrix, no pivoting)."""
+    def sweep(diag: vz, rhs: vz, pin: vz, g: float, ktop: int):
+        """Forward elimination of the Thomas algorithm for the column's tridiagonal system (diag_k, couplings -g to
+        the layers above and below, layers 0..ktop; an M-matrix, no pivoting) with pinned layers (pin_k = 1) held
+        at 0 C. Returns (cp, dp, 1 / the top row's pivot): the top is the last row, so dp_top is its solution and
+        the pivot's inverse its response to a unit source."""
         cp = vz()
         dp = vz()
         pc = float(0.0)
         pd = float(0.0)
+        inv_top = float(1.0)
         for k in range(NZ):
             if k <= ktop:
                 a = float(0.0)
@@ -214,17 +217,35 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
                 pd = (r - a * pd) * inv
                 cp[k] = pc
                 dp[k] = pd
+                if k == ktop:
+                    inv_top = inv
+        return cp, dp, inv_top
+
+    def back(cp: vz, dp: vz, x_top: float, ktop: int):
+        """Back substitution from the top row's value ``x_top``: x_k = dp_k - cp_k x_(k+1)."""
         x = vz()
         xx = float(0.0)
         for kk in range(NZ):
             k = NZ - 1 - kk
             if k <= ktop:
                 if k == ktop:
-                    xx = dp[k]
+                    xx = x_top
                 else:
                     xx = dp[k] - cp[k] * xx
                 x[k] = xx
         return x
+
+    sweep_w = wp.func(_typed(sweep, vz=vz), name=f"column_sweep_{tag}", module="unique")
+    back_w = wp.func(_typed(back, vz=vz), name=f"column_back_{tag}", module="unique")
+
+    def thomas(diag: vz, rhs: vz, pin: vz, g: float, ktop: int):
+        """Solve the column's tridiagonal system with pinned layers held at 0 C (:func:`sweep`, :func:`back`)."""
+        cp, dp, inv_top = sweep_w(diag, rhs, pin, g, ktop)
+        pd = float(0.0)
+        for k in range(NZ):
+            if k == ktop:
+                pd = dp[k]
+        return back_w(cp, dp, pd, ktop)
 
     def layer_heat(x: vz, k: int, ktop: int, g: float, rob: vz, robt: vz, dt: float):
         """Heat [J] into layer k over the update at the solved temperatures x: conduction from the layers beside
@@ -294,45 +315,24 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         melting point -- leaving x - (L / dt) z (energy conserved: L leaves the top layer's balance as latent
         heat). Then, if a layer below it is above 0 C, :func:`solve_pinning` for those. Returns (temperatures,
         each layer's latent heat [J])."""
-        # One forward sweep of the Thomas algorithm serves both: the top is the last row, so x_top = dp_top and
-        # z_top = 1 / (its pivot); the sink only changes the top's dp, and the back substitution gives x - (L/dt) z.
-        cp = vz()
-        dp = vz()
-        pc = float(0.0)
+        # One forward sweep serves both: the top is the last row, so x_top = dp_top and z_top = 1 / (its pivot);
+        # the sink only changes the top's value, and the back substitution gives x - (L/dt) z.
+        cp, dp, inv_top = sweep_w(diag, rhs, vz(), g, ktop)
         pd = float(0.0)
-        inv_top = float(1.0)
         for k in range(NZ):
-            if k <= ktop:
-                a = float(0.0)
-                c = float(0.0)
-                if k > 0:
-                    a = -g
-                if k < ktop:
-                    c = -g
-                inv = 1.0 / (diag[k] - a * pc)
-                pc = c * inv
-                pd = (rhs[k] - a * pd) * inv
-                cp[k] = pc
-                dp[k] = pd
-                if k == ktop:
-                    inv_top = inv
+            if k == ktop:
+                pd = dp[k]
         l0 = dt * pd / inv_top
         top = wp.max(l0, 0.0)
         if smooth > 0.0:
             u = l0 / smooth
             if u > -30.0 and u < 30.0:  # beyond, the softplus is max(L0, 0) to 1e-13
                 top = smooth * (wp.max(u, 0.0) + wp.log(1.0 + wp.exp(-wp.abs(u))))
-        y = vz()
-        yy = pd - top / dt * inv_top
+        y = back_w(cp, dp, pd - top / dt * inv_top, ktop)
         warm = int(0)
-        for kk in range(NZ):
-            k = NZ - 1 - kk
-            if k <= ktop:
-                if k < ktop:
-                    yy = dp[k] - cp[k] * yy
-                    if yy > WARM_K:
-                        warm = 1
-                y[k] = yy
+        for k in range(NZ):
+            if k < ktop and y[k] > WARM_K:
+                warm = 1
         out = vz()
         for k in range(NZ):
             if k == ktop:
