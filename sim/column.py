@@ -819,6 +819,15 @@ def world_sums(n_cols: int, heat: wp.array3d[float],
         readout[w, n_cols + s] = float(acc)
 
 
+def lateral_schedule(updates: np.ndarray, since: np.ndarray, dt: float, every: int):
+    """(each world's lateral stage duration in the next update [s], its updates and time since its last lateral
+    stage after it): every ``every``-th update of a world since its reset, over the time since its last one (0 in
+    the others)."""
+    updates, since = updates + 1, since + dt
+    due = updates % every == 0
+    return np.where(due, since, 0.0), updates, np.where(due, 0.0, since)
+
+
 class ColumnModel:
     """The column level's state and update for ``n_worlds`` copies of one block (host side).
 
@@ -924,50 +933,52 @@ class ColumnModel:
                 cfg.emitter.max_temperature_rise, cfg.ambient_temperature, cfg.ambient_heat_transfer,
                 cfg.wall_heat_transfer, self.k_ice, self.cap, float(dt), float(quiet_k)]
 
+    def _stage_launches(self, kernels, dim, dt: float, quiet_k: float, inplace: int, lateral_dt, position,
+                        direction, power, h_in, t_in, lag_in, t_v, lag_out, latent, heat, t_x, t_y, h_out, t_out,
+                        readout, record: bool) -> list:
+        """The update's stages (vertical, lateral along x and along y over each world's ``lateral_dt`` [s], a
+        device array, melting) for the worlds of the arrays given, from (h_in, t_in, lag_in) to (h_out, t_out,
+        lag_out) through the temperatures t_v, t_x, t_y: launched, or recorded when ``record``. The forward passes
+        the state's arrays for all of them (in place, :meth:`_record_range`); the tape one array each."""
+        vertical, lat_x, lat_y, melt = kernels
+        (nx, ny, nz), W, dev = self.size, h_in.shape[0], self.device
+        chunks = -(-nz // min(nz, LAYER_CHUNK))
+        lat = [inplace, nz, quiet_k, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
+        return [
+            wp.launch(vertical, dim, inputs=[*self._inputs(dt, quiet_k), lateral_dt, position, direction, power, h_in,
+                                             t_in, lag_in], outputs=[t_v, lag_out, latent, heat], device=dev,
+                      record_cmd=record),
+            wp.launch(lat_x, (W, ny, chunks), inputs=[0, *lat, t_v], outputs=[t_x], device=dev, record_cmd=record),
+            wp.launch(lat_y, (W, nx, chunks), inputs=[1, *lat, t_x], outputs=[t_y], device=dev, record_cmd=record),
+            wp.launch(melt, dim, inputs=[ny, self.cap, self.latent, h_in, t_y, latent],
+                      outputs=[h_out, t_out, readout, heat], device=dev, record_cmd=record),
+        ]
+
     def _tape_update(self, dt: float, lateral_dt, position, power, h_in, t_in, lag_in, t_v, t_x, t_y, lag_out,
                      latent, h_out, t_out, readout, heat, kernels) -> None:
-        """One update on the tape (the forward's is :meth:`_record_range`): the stages (vertical, lateral along x
-        and along y over each world's ``lateral_dt`` [s], a device array, melting) from (h_in, t_in) to (h_out,
-        t_out) through the intermediate temperatures t_v, t_x, t_y, each its own array."""
-        (nx, ny, nz), W, dev = self.size, h_in.shape[0], self.device
-        vertical, lat_x, lat_y, melt = kernels
-        dim = (W, nx, ny)
-        chunks = -(-nz // min(nz, LAYER_CHUNK))
-        direction = self.emitter_direction[:W * self.n_emitters] if self.n_emitters else self.emitter_direction
-        # The tape's stages skip no quiet column or line (the skip's threshold would be a step in the gradient).
-        wp.launch(vertical, dim, inputs=[*self._inputs(dt, -1.0), lateral_dt, position, direction, power, h_in, t_in,
-                                         lag_in], outputs=[t_v, lag_out, latent, heat], device=dev)
-        args = [0, nz, -1.0, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
-        wp.launch(lat_x, (W, ny, chunks), inputs=[0, *args, t_v], outputs=[t_x], device=dev)
-        wp.launch(lat_y, (W, nx, chunks), inputs=[1, *args, t_x], outputs=[t_y], device=dev)
-        wp.launch(melt, dim, inputs=[ny, self.cap, self.latent, h_in, t_y, latent],
-                  outputs=[h_out, t_out, readout, heat], device=dev)
+        """One update on the tape, every stage's output its own array; the tape's stages skip no quiet column or
+        line (the skip's threshold would be a step in the gradient)."""
+        nx, ny, _ = self.size
+        W, ne = h_in.shape[0], self.n_emitters
+        direction = self.emitter_direction[:W * ne] if ne else self.emitter_direction
+        self._stage_launches(kernels, (W, nx, ny), dt, -1.0, 0, lateral_dt, position, direction, power, h_in, t_in,
+                             lag_in, t_v, lag_out, latent, heat, t_x, t_y, h_out, t_out, readout, record=False)
 
     def _record_range(self, a: int, b: int) -> list:
         """The in-place update of worlds a..b-1 (views of the state), their sums included, as recorded launches
         (wp.Launch: replayed without packing their arguments again; only the durations change between updates)."""
-        (nx, ny, nz), ne, dev = self.size, self.n_emitters, self.device
+        (nx, ny, _), ne, dev = self.size, self.n_emitters, self.device
         pos = self.emitter_position[a * ne:b * ne] if ne else self.emitter_position
         power = self.emitter_power[a * ne:b * ne] if ne else self.emitter_power
         direction = self.emitter_direction[a * ne:b * ne] if ne else self.emitter_direction
-        h, t, out, heat, latent = self.height[a:b], self.temp[a:b], self.readout[a:b], self._heat[a:b], \
-            self._latent[a:b]
+        h, t, lag, out, heat = self.height[a:b], self.temp[a:b], self.lag[a:b], self.readout[a:b], self._heat[a:b]
         W = b - a
         dim = (W, nx) if self._per_row else (W, nx, ny)
-        lat = [1, nz, QUIET_K, self.cfg.spacing, self.k_ice, self.cap, self._lateral_dt[a:b], h]
-        chunks = -(-nz // min(nz, LAYER_CHUNK))
-        return [
-            wp.launch(self._vertical, dim, inputs=[*self._inputs(1.0), self._lateral_dt[a:b], pos, direction, power,
-                                                   h, t, self.lag[a:b]],
-                      outputs=[t, self.lag[a:b], latent, heat], device=dev, record_cmd=True),
-            wp.launch(self._lateral[0], (W, ny, chunks), inputs=[0, *lat, t], outputs=[t], device=dev,
-                      record_cmd=True),
-            wp.launch(self._lateral[1], (W, nx, chunks), inputs=[1, *lat, t], outputs=[t], device=dev,
-                      record_cmd=True),
-            wp.launch(self._melt, dim, inputs=[ny, self.cap, self.latent, h, t, latent],
-                      outputs=[h, t, out, heat], device=dev, record_cmd=True),
-            wp.launch(world_sums, W, inputs=[nx * ny, heat], outputs=[out], device=dev, record_cmd=True),
-        ]
+        kernels = (self._vertical, *self._lateral, self._melt)
+        launches = self._stage_launches(kernels, dim, 1.0, QUIET_K, 1, self._lateral_dt[a:b], pos, direction, power,
+                                        h, t, lag, t, lag, self._latent[a:b], heat, t, t, h, t, out, record=True)
+        return launches + [wp.launch(world_sums, W, inputs=[nx * ny, heat], outputs=[out], device=dev,
+                                     record_cmd=True)]
 
     #: where the vertical stage's dt sits in its recorded launch's parameters (last of _inputs)
     _DT_INDEX = 13
@@ -1009,15 +1020,10 @@ class ColumnModel:
         self.time += dt
         return out
 
-    def _lateral_schedule(self, dt: float, advance: bool = True) -> np.ndarray:
-        """Each world's lateral stage duration in this update [s]: every ``lateral_every``-th update of the world
-        since its reset, over the time since its last one (0 in the others); ``advance`` False leaves the
-        schedule as it was (the tape's rollout)."""
-        updates, since = self._updates + 1, self._since_lateral + dt
-        due = updates % self.lateral_every == 0
-        out = np.where(due, since, 0.0)
-        if advance:
-            self._updates, self._since_lateral = updates, np.where(due, 0.0, since)
+    def _lateral_schedule(self, dt: float) -> np.ndarray:
+        """Each world's lateral stage duration in this update [s] (:func:`lateral_schedule`), advancing it."""
+        out, self._updates, self._since_lateral = lateral_schedule(self._updates, self._since_lateral, dt,
+                                                                   self.lateral_every)
         return out
 
     def enthalpy(self) -> np.ndarray:
@@ -1095,10 +1101,8 @@ class ColumnRollout:
                 t_v, t_x, t_y, t, latent = (wp.zeros_like(model.temp, requires_grad=True) for _ in range(5))
                 h = wp.zeros_like(model.height, requires_grad=True)
                 heat = wp.zeros((W, nx * ny, N_SUM), dtype=float, device=dev, requires_grad=True)
-                updates, since = updates + 1, since + dt
-                due = updates % model.lateral_every == 0
-                lateral_dt = wp.array(np.where(due, since, 0.0).astype(np.float32), dtype=float, device=dev)
-                since = np.where(due, 0.0, since)
+                due, updates, since = lateral_schedule(updates, since, dt, model.lateral_every)
+                lateral_dt = wp.array(due.astype(np.float32), dtype=float, device=dev)
                 lag_out = wp.zeros_like(lag)
                 model._tape_update(dt, lateral_dt, self.positions[s], self.powers[s], self._h[-1], self._t[-1], lag,
                                    t_v, t_x, t_y, lag_out, latent, h, t, readout, heat, kernels=kernels)
