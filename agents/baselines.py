@@ -60,6 +60,7 @@ class TaskGeometry:
         cells_per_action: map cells an emitter moves in one step at action 1
             (``max_emitter_speed * step_duration / cell size``).
         flat: whether observations are one flat vector (``obs_mode="flat"``) rather than a dict.
+        goto: whether actions name goal positions (``action_mode="goto"``) rather than velocities.
     """
 
     nx: int
@@ -67,6 +68,7 @@ class TaskGeometry:
     n_emitters: int
     cells_per_action: float
     flat: bool = False
+    goto: bool = False
 
     @classmethod
     def from_env(cls, env: Any) -> TaskGeometry:
@@ -83,14 +85,15 @@ class TaskGeometry:
         cell = cfg.block_size[0] / nx
         return cls(nx=int(nx), ny=int(ny), n_emitters=int(cfg.n_emitters),
                    cells_per_action=float(cfg.max_emitter_speed * cfg.step_duration / cell),
-                   flat=cfg.obs_mode == "flat")
+                   flat=cfg.obs_mode == "flat", goto=getattr(cfg, "action_mode", "velocity") == "goto")
 
 
 def as_dict_obs(obs: Any, geom: TaskGeometry) -> dict[str, np.ndarray]:
     """Returns the observation as the dict layout whatever the env's ``obs_mode``.
 
     Args:
-        obs: a dict observation, or the flat vector (depth map, target map, emitters; maps row-major).
+        obs: a dict observation, or the flat vector (depth, target, deficit and the two emitter maps row-major,
+            then the emitters vector and time_left).
         geom: the task geometry.
 
     Returns:
@@ -101,7 +104,7 @@ def as_dict_obs(obs: Any, geom: TaskGeometry) -> dict[str, np.ndarray]:
     v = np.asarray(obs, dtype=np.float32).reshape(-1)
     n = geom.nx * geom.ny
     return {"depth": v[:n].reshape(1, geom.ny, geom.nx), "target": v[n:2 * n].reshape(1, geom.ny, geom.nx),
-            "emitters": v[2 * n:]}
+            "emitters": v[5 * n: 5 * n + 3 * geom.n_emitters]}
 
 
 def emitter_cells(obs: dict[str, np.ndarray], nx: int, ny: int) -> np.ndarray:
@@ -442,6 +445,37 @@ class TracePolicy:
         return np.clip(action, -1.0, 1.0).reshape(-1)
 
 
+def velocity_to_goto(action: np.ndarray, obs: dict[str, np.ndarray], geom: TaskGeometry) -> np.ndarray:
+    """The ``action_mode="goto"`` action that moves the emitters exactly as the velocity ``action`` does: per
+    emitter the goal = where the velocity step ends (in the work area scaled to [-1, 1]), the power unchanged.
+
+    Args:
+        action: a velocity action, ``(3 * n_emitters,)`` in [-1, 1].
+        obs: the dict observation it answers (for the emitters' positions).
+        geom: the task geometry.
+
+    Returns:
+        The goto action, float32.
+    """
+    a = np.asarray(action, dtype=np.float64).reshape(-1, 3).copy()
+    goal = emitter_cells(obs, geom.nx, geom.ny) + a[:, :2] * geom.cells_per_action
+    a[:, 0] = 2.0 * (goal[:, 0] + 0.5) / geom.nx - 1.0
+    a[:, 1] = 2.0 * (goal[:, 1] + 0.5) / geom.ny - 1.0
+    return np.clip(a, -1.0, 1.0).astype(np.float32).reshape(-1)
+
+
+def _in_goto(policy: Policy, geom: TaskGeometry) -> Policy:
+    """Wraps a velocity policy for ``action_mode="goto"`` (the same paths; ``reset`` passed through)."""
+
+    def goto(obs: Any) -> np.ndarray:
+        return velocity_to_goto(policy(obs), as_dict_obs(obs, geom), geom)
+
+    if hasattr(policy, "reset"):
+        goto.reset = policy.reset
+    goto.velocity_policy = policy
+    return goto
+
+
 # Factory --------------------------------------------------------------------------------------------------------
 def make_policy(name: str, env: Any, seed: int | None = 0, **kwargs: Any) -> Policy:
     """Builds a scripted policy for ``env`` from public information only.
@@ -454,12 +488,21 @@ def make_policy(name: str, env: Any, seed: int | None = 0, **kwargs: Any) -> Pol
         **kwargs: options of the policy (``TracePolicy``'s arguments for "trace", ``reach_cells`` for "greedy").
 
     Returns:
-        A callable ``policy(obs) -> action`` (float32 array in the action space). Stateful ones have ``reset()``.
+        A callable ``policy(obs) -> action`` (float32 array in the action space; with ``action_mode="goto"`` the
+        scripted ones give the goals their velocity paths reach, so they move the same). Stateful ones have
+        ``reset()``.
 
     Raises:
         ValueError: on an unknown name.
     """
     geom = TaskGeometry.from_env(env)
+    if name == "random":  # uniform over the action space, whatever the action mode
+        return RandomPolicy(geom.n_emitters, seed=seed)
+    policy = _velocity_policy(name, geom, **kwargs)
+    return _in_goto(policy, geom) if geom.goto else policy
+
+
+def _velocity_policy(name: str, geom: TaskGeometry, **kwargs: Any) -> Policy:
     if name == "trace":
         return TracePolicy(geom, **kwargs)
     if name == "greedy":
@@ -471,8 +514,6 @@ def make_policy(name: str, env: Any, seed: int | None = 0, **kwargs: Any) -> Pol
             return greedy_policy(as_dict_obs(obs, geom), geom.cells_per_action, geom.n_emitters, reach)
 
         return greedy
-    if name == "random":
-        return RandomPolicy(geom.n_emitters, seed=seed)
     if name == "idle":
         return lambda obs: idle_policy(obs, geom.n_emitters)
     raise ValueError(f"unknown policy {name!r}; valid: {list(POLICY_NAMES)}")

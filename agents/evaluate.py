@@ -163,7 +163,7 @@ def _run_episode(env: gym.Env, policy: Callable[[Any], np.ndarray], seed: int, t
 
 
 def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int = 3, seed: int = 0,
-             preset: str = "surface_flux", device: str | None = None, max_steps: int | None = None,
+             preset: str = "surface_flux", device: str | None = None, max_steps: int | str | None = None,
              n_emitters: int = 1, video_dir: str | os.PathLike | None = None, model: str | os.PathLike | None = None,
              algo: str = "ppo", env_kwargs: dict[str, Any] | None = None, verbose: bool = False) -> list[dict]:
     """Runs ``episodes`` seeded episodes per policy and target.
@@ -175,7 +175,8 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
         seed: first seed.
         preset: simulator preset of the env.
         device: Warp device (``"cpu"``, ``"cuda:0"``; None: the default).
-        max_steps: episode length (``gym.make(..., max_episode_steps=...)``); None: the registered default (400).
+        max_steps: episode length, the env's ``horizon`` (an int, or "auto": sized to each target); None: the env's
+            default (400).
         n_emitters: emitters of the scripted policies' env (a model's env takes the model's count).
         video_dir: if given, one mp4 per episode is written there (``{policy}_{target}_ep{i}.mp4``).
         model: a saved SB3 model (``.zip``) to evaluate too, as policy ``"{algo}:{file stem}"``.
@@ -202,7 +203,7 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
     make_kw: dict[str, Any] = dict(env_kwargs or {}, preset=preset, device=device, render_mode=render_mode,
                                    target=targets[0])
     if max_steps is not None:
-        make_kw["max_episode_steps"] = int(max_steps)
+        make_kw["horizon"] = max_steps if max_steps == "auto" else int(max_steps)
 
     envs: dict[tuple, gym.Env] = {}
 
@@ -348,6 +349,19 @@ def _fmt(v: Any) -> Any:
 
 
 # CLI ------------------------------------------------------------------------------------------------------------
+def horizon_arg(text: str) -> int | str:
+    """argparse type of an episode length: a positive number of env steps, or 'auto'."""
+    if text == "auto":
+        return text
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"a positive number of steps or 'auto', got {text!r}")
+    return n
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.splitlines()[0])
     ap.add_argument("--policies", nargs="*", default=None, choices=POLICY_NAMES,
@@ -358,7 +372,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--preset", default="surface_flux", help="simulator preset (default surface_flux)")
     ap.add_argument("--device", default=None, help="Warp device: cpu, cuda:0 (default: Warp's default)")
     ap.add_argument("--n-emitters", type=int, default=1, help="emitters for the scripted policies (default 1)")
-    ap.add_argument("--max-steps", type=int, default=None, help="episode length (default: the env's 400)")
+    ap.add_argument("--max-steps", type=horizon_arg, default=None,
+                    help="episode length: a number of steps or 'auto' (sized to each target; default: the env's 400)")
     ap.add_argument("--out", default="benchmarks/results/baselines",
                     help="output path without suffix: writes OUT.csv and OUT.json (default %(default)s)")
     ap.add_argument("--video-dir", default=None, help="write one mp4 per episode here")
@@ -386,7 +401,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     summary = summarise(rows)
     device = args.device or "default"
     meta = {
-        "preset": args.preset, "device": device, "max_steps": args.max_steps or icecarve_env.DEFAULT_MAX_EPISODE_STEPS,
+        "preset": args.preset, "device": device, "max_steps": args.max_steps or icecarve_env.DEFAULT_HORIZON,
         "n_emitters": args.n_emitters, "seed": args.seed, "episodes": args.episodes, "targets": list(args.targets),
         "machine": args.machine or f"{device.split(':')[0]}-{os.cpu_count()}core",
         "date": _dt.date.today().isoformat(), "model": args.model, "algo": args.algo if args.model else None,

@@ -46,6 +46,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Check
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 
+from agents.evaluate import horizon_arg
 from agents.vecenv import SB3VecEnv
 
 ENV_ID = "icecarve_env:IceCarve-v2"  # "module:id" imports icecarve_env (and registers the env) in every process
@@ -75,7 +76,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="target specs (separate words or one quoted string); each reset draws one, e.g. "
                         "--targets square circle, --targets random_shape "
                         "(default: the yaml's env_kwargs.target)")
-    p.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: the yaml's, else 100)")
+    p.add_argument("--horizon", type=horizon_arg, default=None,
+                   help="episode length in env steps, or 'auto' (sized to each target; default: the yaml's, else 100)")
     p.add_argument("--obs-mode", choices=["dict", "flat"], default=None,
                    help="dict -> MultiInputPolicy, flat -> MlpPolicy (default: the yaml's, else dict)")
     p.add_argument("--timesteps", type=int, default=None, help="total budget (default: the yaml's n_timesteps)")
@@ -125,7 +127,7 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
 
     env_kwargs = dict(entry.get("env_kwargs") or {})
     env_kwargs["preset"] = args.preset or env_kwargs.get("preset", "surface_flux")
-    env_kwargs["max_episode_steps"] = args.max_episode_steps or env_kwargs.get("max_episode_steps", 100)
+    env_kwargs["horizon"] = args.horizon or env_kwargs.get("horizon", 100)
     env_kwargs["obs_mode"] = args.obs_mode or env_kwargs.get("obs_mode", "dict")
     target = env_kwargs.pop("target", "square")
     targets = [t for item in args.targets for t in item.split()] if args.targets else [target]
@@ -451,7 +453,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               f"return {r['return_mean']:.3f} over {r['episodes']} episodes")
 
     title = (f"{args.algo.upper()} on IceCarve-v2 ({env_kwargs['preset']}, {common['target']}, "
-             f"{env_kwargs['max_episode_steps']}-step episodes): {model.num_timesteps} timesteps, {n_envs} env(s)")
+             f"{env_kwargs['horizon']}-step episodes): {model.num_timesteps} timesteps, {n_envs} env(s)")
     eval_label = f"evaluation ({'mean action' if args.deterministic_eval else 'sampled actions'})"
     print(f"learning curve: {plot_learning_curve(log_dir, log_dir / 'learning_curve.png', title, eval_label)}")
     return {"rows": rows, "wall_s": wall}

@@ -59,7 +59,7 @@ def config_hash(cfg) -> str:
 
 
 def record(letter: str, device: str) -> dict[str, np.ndarray]:
-    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target=letter, max_episode_steps=STEPS)
+    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target=letter, horizon=STEPS)
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
     policy = make_policy("trace", env)
@@ -80,7 +80,7 @@ def record(letter: str, device: str) -> dict[str, np.ndarray]:
 
 
 def record_still(device: str) -> dict[str, np.ndarray]:
-    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target="A", max_episode_steps=STILL_STEPS)
+    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target="A", horizon=STILL_STEPS)
     env.reset(seed=1)
     heat = []
     for _ in range(STILL_STEPS):
@@ -92,7 +92,7 @@ def record_still(device: str) -> dict[str, np.ndarray]:
 
 
 def record_random(device: str) -> dict[str, np.ndarray]:
-    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target="O", max_episode_steps=RANDOM_STEPS)
+    env = gym.make("IceCarve-v2", preset="surface_flux", device=device, target="O", horizon=RANDOM_STEPS)
     env.reset(seed=2)
     actions = np.random.default_rng(2).uniform(-1.0, 1.0, (RANDOM_STEPS, 3)).astype(np.float32)
     for a in actions:

@@ -30,7 +30,7 @@ RUNS = (("column", 0.005), ("column", 0.0025), ("surface_flux", 0.005), ("surfac
 def still(preset: str, spacing: float, device: str | None) -> tuple[np.ndarray, np.ndarray]:
     """(heat [J], melted mass [kg]) after each step of the column reference's still-emitter episode (seed 1)."""
     env = gym.make("IceCarve-v2", preset=preset, spacing=spacing, map_resolution=32, device=device, target="A",
-                   max_episode_steps=STEPS)
+                   horizon=STEPS)
     env.reset(seed=1)
     heat, melted = [], []
     for _ in range(STEPS):

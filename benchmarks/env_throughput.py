@@ -107,7 +107,7 @@ def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int
                            .read_text())["IceCarve-v2"]
     kw = {k: hyper[k] for k in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate",
                                 "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs")}
-    env = IceCarveVectorEnv(n_envs, preset=preset, target="random", device=device, max_episode_steps=100)
+    env = IceCarveVectorEnv(n_envs, preset=preset, target="random", device=device, horizon=100)
     dev = env.sim.device
     venv = SB3VecEnv(env)
     marks = []

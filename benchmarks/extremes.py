@@ -50,7 +50,7 @@ def relative_balance(err: float, moved: float) -> float:
 
 
 def episode(steps: int, device, action_fn, **kw) -> dict:
-    env = gym.make("IceCarve-v2", device=device, max_episode_steps=steps, **kw)
+    env = gym.make("IceCarve-v2", device=device, horizon=steps, **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     n = 0
@@ -91,7 +91,7 @@ def vector_case(device, preset: str, steps: int, max_seconds: float | None = Non
     from icecarve_env.vector import IceCarveVectorEnv
 
     env = IceCarveVectorEnv(worlds, preset=preset, device=device, target="O", block_size=(0.03, 0.03, 0.01),
-                            target_min_stroke=0.006, max_episode_steps=None, **kw)
+                            target_min_stroke=0.006, horizon=None, **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     unstable = np.zeros(worlds, dtype=bool)

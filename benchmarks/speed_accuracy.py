@@ -35,7 +35,7 @@ FIELDS = ["level", "particles", "device", "machine", "s_per_env_step", "s_per_si
 #: The task: small enough that the finest level can run on one CPU core (its cost is in speed_accuracy.csv), so the
 #: reference does not depend on a GPU being available. Every level observes and is scored on the same 8 x 8 maps
 #: (one cell per 5 mm column), so scores compare across spacings.
-TASK = dict(target="line", block_size=(0.04, 0.04, 0.01), target_min_stroke=0.01, max_episode_steps=10_000,
+TASK = dict(target="line", block_size=(0.04, 0.04, 0.01), target_min_stroke=0.01, horizon=10_000,
             map_resolution=8)
 
 

@@ -31,7 +31,7 @@ def main() -> None:
     args = ap.parse_args()
 
     env = gym.make("IceCarve-v2", preset=args.preset, target=args.target, device=args.device,
-                   render_mode="rgb_array", max_episode_steps=args.steps)
+                   render_mode="rgb_array", horizon=args.steps)
     policy = make_policy(args.policy, env)
     obs, info = env.reset(seed=0)
     frames = [env.render()]

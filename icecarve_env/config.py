@@ -9,10 +9,18 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 import sim
 from sim.config import check_range
 
 OBS_MODES = ("dict", "flat")
+ACTION_MODES = ("velocity", "goto")
+#: ``horizon="auto"``: env steps per target cell, and a fixed allowance. On the training targets at the default task
+#: the ``trace`` policy finishes (its last powered step) within 1.61 steps per target cell (circle: 597 steps for
+#: 456 cells, letter A: 300 for 213); the horizon gives that and 20 steps more.
+AUTO_STEPS_PER_CELL = 1.6
+AUTO_EXTRA_STEPS = 20
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,13 @@ class EnvConfig:
         score_threshold: the episode terminates once the match score reaches this value.
         target_min_stroke: minimum stroke width of drawn glyphs [m] (wider than the emitter's footprint).
         obs_mode: "dict" (images + emitter vector, for MultiInputPolicy) or "flat" (one float vector, for MLPs).
+        action_mode: "velocity" (default: per emitter dx, dy scaled to max_emitter_speed, and power) or "goto" (per
+            emitter the goal x, y in the work area and power: the emitter flies towards the goal at up to
+            max_emitter_speed and stops there; the same speed limit, fewer and larger decisions).
+        horizon: episode length in env steps, after which the env truncates itself (the observation's
+            ``time_left`` counts it down); "auto" sizes it to the target: ceil(AUTO_STEPS_PER_CELL * target cells)
+            + AUTO_EXTRA_STEPS (enough for the trace policy on every training target at the default task); None: no
+            limit (``time_left`` stays 1).
         reward: weights of the reward terms.
         jet_heat_scale: surface-flux level only: factor on the jet's heat-transfer coefficient, which comes from the
             impinging-jet correlations for this nozzle, speed and emitter height (sim/jet.py); None keeps 1.
@@ -95,6 +110,8 @@ class EnvConfig:
     score_threshold: float = 0.9
     target_min_stroke: float = 0.018
     obs_mode: str = "dict"
+    action_mode: str = "velocity"
+    horizon: int | str | None = 400
     reward: RewardWeights = dataclasses.field(default_factory=RewardWeights)
     jet_heat_scale: float | None = None
     free_ice: bool = False
@@ -144,6 +161,17 @@ class EnvConfig:
                              f"reference); preset={self.preset!r} moves nothing")
         if self.obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {list(OBS_MODES)}, got {self.obs_mode!r}")
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {self.action_mode!r}")
+        h = self.horizon
+        if not (h is None or h == "auto" or (isinstance(h, (int, np.integer)) and not isinstance(h, bool) and h >= 1)):
+            raise ValueError(f"horizon must be a positive number of env steps, 'auto' or None, got {h!r}")
+
+    def episode_horizon(self, target_cells: float) -> int | None:
+        """Env steps of an episode whose target covers ``target_cells`` map cells (see ``horizon``)."""
+        if self.horizon == "auto":
+            return int(math.ceil(AUTO_STEPS_PER_CELL * target_cells)) + AUTO_EXTRA_STEPS
+        return None if self.horizon is None else int(self.horizon)
 
     @property
     def columns(self) -> tuple[int, int]:

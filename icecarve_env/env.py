@@ -61,13 +61,28 @@ def check_action(action, shape: tuple) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"action must be a numeric array of shape {shape}") from exc
     if a.shape != shape:
-        raise ValueError(f"action must have shape {shape} (dx, dy, power per emitter), "
+        raise ValueError(f"action must have shape {shape} (3 values per emitter: x, y, power), "
                          f"got {a.shape}")
     if not np.isfinite(a).all():
         raise ValueError(f"action contains NaN or inf: {a}")
     if (np.abs(a) > 1.0 + 1e-6).any():
         raise ValueError(f"action values must lie in [-1, 1] (the action space), got {a}")
     return np.clip(a, -1.0, 1.0)
+
+
+def move_emitters(cfg: EnvConfig, xy: np.ndarray, a_xy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Emitter positions [m] after one step from ``xy`` (..., 2) under the actions' (x, y) parts ``a_xy`` (..., 2).
+
+    ``velocity``: xy + a reach, with reach = max_emitter_speed * step_duration; ``goto``: towards the goal
+    lo + (a + 1) / 2 (hi - lo), the displacement scaled down so that no component exceeds reach (the same box
+    speed limit as ``velocity``, so every velocity path is also a goto path). Either way clipped to the work area.
+    """
+    reach = cfg.max_emitter_speed * cfg.step_duration
+    if cfg.action_mode == "velocity":
+        return np.clip(xy + a_xy * reach, lo, hi)
+    d = lo + (a_xy + 1.0) / 2.0 * (hi - lo) - xy
+    scale = np.maximum(np.abs(d).max(axis=-1, keepdims=True) / reach, 1.0)
+    return np.clip(xy + d / scale, lo, hi)
 
 
 def snapshot_env(env, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -110,18 +125,21 @@ class IceCarveEnv(gym.Env):
     is to carve the target (a letter, digit, shape or user mask) ``target_depth`` deep and nothing else.
 
     ## Action Space
-    ``Box(-1, 1, (3 * n_emitters,), float32)``: per emitter (dx, dy, power). dx, dy scale to
-    ``max_emitter_speed`` [m/s]; the emitters cannot leave the block's footprint (the work area). power in
-    [-1, 1] maps to [0, 1]: outlet temperature = ambient + power * max_temperature_rise. Values outside the
-    space, NaNs and wrong shapes raise ``ValueError``.
+    ``Box(-1, 1, (3 * n_emitters,), float32)``: per emitter (dx, dy, power) with ``action_mode="velocity"``
+    (default): dx, dy scale to ``max_emitter_speed`` [m/s]; with ``action_mode="goto"`` (x, y, power): the goal in
+    the work area (scaled as the observation's ``emitters``), flown towards at up to ``max_emitter_speed`` per
+    axis. The emitters cannot leave the block's footprint (the work area). power in [-1, 1] maps to [0, 1]:
+    outlet temperature = ambient + power * max_temperature_rise. Values outside the space, NaNs and wrong shapes
+    raise ``ValueError``.
 
     ## Observation Space
     ``obs_mode="dict"`` (default; ``agents.extractors.CarveCNN`` or SB3's ``MultiInputPolicy`` take it as is), all
     float32, maps (c, ny, nx) with row 0 the block's low-y edge (icecarve_env/observations.py):
     ``depth`` (1: carved depth / twice the target depth, clipped), ``target`` (1: the mask), ``deficit`` (1: what
     is left to carve / target depth), ``emitter_maps`` (2: each emitter's footprint, and times its power),
-    and ``emitters`` (3 n_emitters: x, y in the work area and power, scaled to [-1, 1]). ``obs_mode="flat"``: the
-    same, concatenated in that order into one ``Box(-1, 1, float32)`` vector.
+    ``emitters`` (3 n_emitters: x, y in the work area and power, scaled to [-1, 1]) and ``time_left`` (1: the
+    fraction of the horizon still to go). ``obs_mode="flat"``: the same, concatenated in that order into one
+    ``Box(-1, 1, float32)`` vector.
 
     ## Rewards
     The sum of named terms (``EnvConfig.reward``), each logged in ``info["reward_terms"]``: ``score_progress``
@@ -137,13 +155,15 @@ class IceCarveEnv(gym.Env):
     ``icecarve_env.targets.make_target``); random targets are drawn from ``self.np_random``.
 
     ## Episode End
-    ``terminated`` when the score reaches ``score_threshold`` or the ice is gone; truncation by
-    ``max_episode_steps`` (TimeLimit, 400 by default at registration). If the simulation becomes unstable the
+    ``terminated`` when the score reaches ``score_threshold`` or the ice is gone; ``truncated`` after ``horizon``
+    steps (400 by default; "auto" sizes it to the target; the env counts them itself, so that ``time_left`` can,
+    and registration adds no ``TimeLimit``). If the simulation becomes unstable the
     episode ends with ``truncated=True``, the last finite observation and ``info["unstable"] = True``.
 
     ## Version History
     * v2: the progress reward is the change of the unclipped score (no dead zone once off-target melt outweighs
-      progress, off-target melt counted once); the observation adds ``deficit`` and ``emitter_maps``.
+      progress, off-target melt counted once); the observation adds ``deficit``, ``emitter_maps`` and
+      ``time_left``; the env owns its ``horizon`` (in place of the registered ``TimeLimit``); ``action_mode="goto"``.
     * v1: the jet's heat from impinging-jet correlations; the ice's storage alone sped up.
     * v0: the first release.
 
@@ -208,6 +228,7 @@ class IceCarveEnv(gym.Env):
         cell_area = self._cell[0] * self._cell[1]
         # The heat that melts the target's volume of the sped-up ice (its storage / G).
         self._heat_ref = self._heat_per_volume * self._target_sum * cell_area / self.cfg.thermal_factor
+        self._horizon = self.cfg.episode_horizon(float(self._target_mask.sum()))
 
         self.sim.reset()
         self._emitter_xy = self.np_random.uniform(self._lo, self._hi, size=(self.cfg.n_emitters, 2))
@@ -230,8 +251,7 @@ class IceCarveEnv(gym.Env):
         ne = self.cfg.n_emitters
         a = a.reshape(ne, 3)
         # The work area is the block's footprint: emitters stop at its edge.
-        self._emitter_xy = np.clip(self._emitter_xy + a[:, :2] * self.cfg.max_emitter_speed * self.cfg.step_duration,
-                                   self._lo, self._hi)
+        self._emitter_xy = move_emitters(self.cfg, self._emitter_xy, a[:, :2], self._lo, self._hi)
         self._power = (a[:, 2] + 1.0) / 2.0
         for k in range(ne):
             self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=float(self._power[k]))
@@ -256,9 +276,10 @@ class IceCarveEnv(gym.Env):
         # Drained mass also counts the last unmelted slivers that break off with the melt water.
         ice_gone = max(ledger["melted_mass"], ledger["drained_mass"]) >= 0.999 * self._ice_mass
         terminated = bool(score >= self.cfg.score_threshold or ice_gone)
+        truncated = self._horizon is not None and self._steps >= self._horizon  # as TimeLimit: with terminated too
         obs = self._observation()
         self._last_obs = obs
-        return self._copy_obs(obs), reward, terminated, False, self._info(reward_terms=terms, unstable=False)
+        return self._copy_obs(obs), reward, terminated, truncated, self._info(reward_terms=terms, unstable=False)
 
     #: the episode bookkeeping a snapshot carries besides the simulation
     _SNAPSHOT_FIELDS = ("_emitter_xy", "_power", "_carved", "_score", "_potential", "_heat", "_melted", "_steps")
@@ -312,7 +333,8 @@ class IceCarveEnv(gym.Env):
         return self._score, self._potential
 
     def _observation(self):
-        obs = self._observer.observe(self._carved[None], self._maps, self._emitter_xy[None], self._power[None])
+        left = np.ones(1) if self._horizon is None else np.array([1.0 - self._steps / self._horizon])
+        obs = self._observer.observe(self._carved[None], self._maps, self._emitter_xy[None], self._power[None], left)
         return obs[0] if isinstance(obs, np.ndarray) else {k: v[0] for k, v in obs.items()}
 
     @staticmethod

@@ -48,6 +48,9 @@ def differentiable_rollout(env, actions, heat_weight: float = 0.0) -> dict:
     if not isinstance(u.sim, column.ColumnSimulation):
         raise ValueError(f"differentiable_rollout needs the column level (preset='column'), this env runs "
                          f"preset={u.cfg.preset!r}")
+    if u.cfg.action_mode != "velocity":
+        raise ValueError(f"differentiable_rollout takes velocity actions (action_mode='velocity'), this env has "
+                         f"action_mode={u.cfg.action_mode!r}")
     if not (isinstance(heat_weight, (int, float)) and np.isfinite(heat_weight)):
         raise ValueError(f"heat_weight must be a finite number, got {heat_weight!r}")
     ne = u.cfg.n_emitters

@@ -9,7 +9,9 @@ Maps, all (ny, nx) float32 in [0, 1], row 0 the block's low-y edge, one cell per
   max(one map cell, the nozzle's diameter)), channel 0 its position (height 1 at the emitter), channel 1 the
   same times its power; overlapping emitters take the maximum.
 
-Vector: ``emitters`` (per emitter x, y in the work area and the power, each scaled to [-1, 1]).
+Vectors: ``emitters`` (per emitter x, y in the work area and the power, each scaled to [-1, 1]) and ``time_left``
+(1: the fraction of the episode's horizon still to go, 1 at reset, 0 at the last step; 1 throughout without a
+horizon).
 """
 
 from __future__ import annotations
@@ -34,10 +36,11 @@ def observation_space(cfg) -> spaces.Space:
     one = spaces.Box(0.0, 1.0, (1, ny, nx), dtype=np.float32)
     d = {"depth": one, "target": one, "deficit": one,
          "emitter_maps": spaces.Box(0.0, 1.0, (2, ny, nx), dtype=np.float32),
-         "emitters": spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32)}
+         "emitters": spaces.Box(-1.0, 1.0, (3 * ne,), dtype=np.float32),
+         "time_left": spaces.Box(0.0, 1.0, (1,), dtype=np.float32)}
     if cfg.obs_mode == "dict":
         return spaces.Dict(d)
-    return spaces.Box(-1.0, 1.0, (5 * nx * ny + 3 * ne,), dtype=np.float32)
+    return spaces.Box(-1.0, 1.0, (5 * nx * ny + 3 * ne + 1,), dtype=np.float32)
 
 
 class Observer:
@@ -69,18 +72,20 @@ class Observer:
         v = np.concatenate([s, 2.0 * power[..., None] - 1.0], axis=-1)
         return np.clip(v.reshape(xy.shape[0], -1), -1.0, 1.0).astype(np.float32)
 
-    def observe(self, carved: np.ndarray, maps, xy: np.ndarray, power: np.ndarray):
+    def observe(self, carved: np.ndarray, maps, xy: np.ndarray, power: np.ndarray, time_left: np.ndarray):
         """Observations of every world: ``carved`` (W, ny, nx) [m], ``maps`` the worlds' TargetMaps, emitters at
-        ``xy`` (W, ne, 2) with ``power`` (W, ne). A dict of (W, ...) arrays, or (W, n) for obs_mode "flat"."""
+        ``xy`` (W, ne, 2) with ``power`` (W, ne), ``time_left`` (W,) in [0, 1]. A dict of (W, ...) arrays, or (W, n)
+        for obs_mode "flat"."""
         td = self.cfg.target_depth
         depth = np.clip(carved / (2.0 * td), 0.0, 1.0).astype(np.float32)
         deficit = np.clip((maps.depth_map - carved) / td, 0.0, 1.0).astype(np.float32)
         em = self.emitter_maps(xy, power)
         emit = self.emitter_vector(xy, power)
         target = maps.mask_obs
+        left = np.clip(np.asarray(time_left, dtype=np.float32).reshape(-1, 1), 0.0, 1.0)
         if self.cfg.obs_mode == "flat":
             W = carved.shape[0]
             return np.concatenate([depth.reshape(W, -1), target.reshape(W, -1), deficit.reshape(W, -1),
-                                   em.reshape(W, -1), emit], axis=1).astype(np.float32)
+                                   em.reshape(W, -1), emit, left], axis=1).astype(np.float32)
         return {"depth": depth[:, None], "target": target[:, None].copy(), "deficit": deficit[:, None],
-                "emitter_maps": em, "emitters": emit}
+                "emitter_maps": em, "emitters": emit, "time_left": left}

@@ -26,9 +26,8 @@ from gymnasium.vector.utils import batch_space
 
 import sim
 
-from . import DEFAULT_MAX_EPISODE_STEPS
 from .config import EnvConfig
-from .env import build_scene, check_action, make_spaces, restore_env, snapshot_env
+from .env import build_scene, check_action, make_spaces, move_emitters, restore_env, snapshot_env
 from .observations import Observer
 from .rewards import TargetMaps, reward_terms_batch
 from .targets import make_target
@@ -42,22 +41,16 @@ class IceCarveVectorEnv(VectorEnv):
 
     Spaces: ``single_action_space`` / ``single_observation_space`` are those of one ``IceCarve-v2`` env;
     ``action_space`` / ``observation_space`` batch them over a leading axis of length ``num_envs``. Arguments
-    are those of ``IceCarveEnv`` plus ``num_envs`` and ``max_episode_steps`` (the single env gets its time limit
-    from registration; here the vector env truncates itself). ``target`` may also be a list of specs: each episode
-    then draws one of them.
+    are those of ``IceCarveEnv`` plus ``num_envs`` (each world truncates at its episode's ``horizon``, as the single
+    env does). ``target`` may also be a list of specs: each episode then draws one of them.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, preset: str = "surface_flux", target: Any = "random_letter",
-                 n_emitters: int = 1, device: str | None = None,
-                 max_episode_steps: int | None = DEFAULT_MAX_EPISODE_STEPS, render_mode: str | None = None,
-                 **task: Any):
+                 n_emitters: int = 1, device: str | None = None, render_mode: str | None = None, **task: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer))
-                                              or max_episode_steps < 1):
-            raise ValueError(f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}")
         if render_mode is not None:
             raise ValueError("the vector env does not render; render one IceCarve-v2 env instead (render_mode=None)")
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
@@ -67,7 +60,6 @@ class IceCarveVectorEnv(VectorEnv):
                              f"{sorted(valid | {'preset', 'target', 'n_emitters', 'device', 'num_envs'})}")
         self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
         self.num_envs = int(num_envs)
-        self.max_episode_steps = max_episode_steps
         self.render_mode = None
         self._target_spec = target
         self._nx, self._ny = self.cfg.resolution
@@ -99,6 +91,7 @@ class IceCarveVectorEnv(VectorEnv):
         self._score, self._potential, self._heat, self._melted = (np.zeros(W) for _ in range(4))
         self._iou, self._depth_error = np.zeros(W), np.zeros(W)
         self._elapsed = np.zeros(W, dtype=np.int64)
+        self._horizon = np.zeros(W, dtype=np.int64)  # steps of each world's episode; 0: no limit
         self._last_obs = None
         self._ready = False
 
@@ -136,8 +129,7 @@ class IceCarveVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         W, ne = self.num_envs, self.cfg.n_emitters
         a = self._check_actions(actions).reshape(W, ne, 3)
-        self._emitter_xy = np.clip(self._emitter_xy + a[..., :2] * self.cfg.max_emitter_speed * self.cfg.step_duration,
-                                   self._lo, self._hi)
+        self._emitter_xy = move_emitters(self.cfg, self._emitter_xy, a[..., :2], self._lo, self._hi)
         self._power = (a[..., 2] + 1.0) / 2.0
         self.sim.set_emitters(position=self._positions(), power=self._power)
         unstable = np.zeros(W, dtype=bool)
@@ -169,8 +161,8 @@ class IceCarveVectorEnv(VectorEnv):
         ice_gone = np.maximum(self._melted, np.where(ok, led["drained_mass"], 0.0)) >= 0.999 * self._ice_mass
         terminated = ok & ((score >= self.cfg.score_threshold) | ice_gone)
         truncated = unstable.copy()
-        if self.max_episode_steps is not None:  # as gymnasium's TimeLimit: may be set together with terminated
-            truncated |= self._elapsed >= self.max_episode_steps
+        # as gymnasium's TimeLimit: may be set together with terminated
+        truncated |= (self._horizon > 0) & (self._elapsed >= self._horizon)
         obs = self._observation()
         if unstable.any():  # the last finite observation, as the single env returns
             obs = self._where(unstable, self._last_obs, obs)
@@ -225,6 +217,7 @@ class IceCarveVectorEnv(VectorEnv):
             self._emitter_xy[i] = self._rngs[i].uniform(self._lo, self._hi, size=(cfg.n_emitters, 2))
         self._maps.set(idx, masks)
         self._heat_ref[idx] = self._heat_per_volume * self._maps.norm[idx] * cell_area / cfg.thermal_factor
+        self._horizon[idx] = [cfg.episode_horizon(float(self._maps.mask[i].sum())) or 0 for i in idx]
         self.sim.reset(worlds=idx)
         self._power[idx] = 0.0
         self.sim.set_emitters(position=self._positions(), power=self._power)
@@ -252,7 +245,8 @@ class IceCarveVectorEnv(VectorEnv):
         return check_action(actions, self.action_space.shape)
 
     def _observation(self):
-        return self._observer.observe(self._carved, self._maps, self._emitter_xy, self._power)
+        left = np.where(self._horizon > 0, 1.0 - self._elapsed / np.maximum(self._horizon, 1), 1.0)
+        return self._observer.observe(self._carved, self._maps, self._emitter_xy, self._power, left)
 
     def _infos(self, unstable: np.ndarray, terms: dict, terms_mask: np.ndarray | None = None) -> dict:
         W = self.num_envs

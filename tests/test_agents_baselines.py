@@ -76,7 +76,7 @@ def test_cli_writes_csv_and_json_with_the_documented_columns(device, tmp_path):
 def test_policies_give_valid_actions_with_several_emitters_and_flat_observations(device):
     """Every scripted policy returns in-space float32 actions for 2 emitters, on dict and flat observations."""
     for obs_mode in ("dict", "flat"):
-        env = gym.make("IceCarve-v2", target="O", n_emitters=2, obs_mode=obs_mode, device=device, max_episode_steps=4)
+        env = gym.make("IceCarve-v2", target="O", n_emitters=2, obs_mode=obs_mode, device=device, horizon=4)
         for name in POLICY_NAMES:
             policy = make_policy(name, env, seed=0)
             obs, _ = env.reset(seed=0)

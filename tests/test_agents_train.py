@@ -14,7 +14,7 @@ import icecarve_env  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[1]
 #: A tiny PPO run: 16-step episodes, 32-step rollouts, a checkpoint and an evaluation every 32 timesteps.
-TINY = ["--max-episode-steps", "16", "--params", "n_steps=32", "batch_size=32", "n_epochs=1",
+TINY = ["--horizon", "16", "--params", "n_steps=32", "batch_size=32", "n_epochs=1",
         "--checkpoint-freq", "32", "--eval-freq", "32", "--eval-episodes", "1"]
 
 
@@ -80,7 +80,7 @@ def test_two_spawned_envs(tmp_path, device):
 def test_batched_training_envs(tmp_path, device):
     """--batched trains on gym.make_vec's batched env (one simulation of n worlds) through the SB3 adapter."""
     stdout = _train(tmp_path, device, "--timesteps", "64", "--n-envs", "4", "--batched", "--no-progress-bar",
-                    "--max-episode-steps", "8", "--params", "n_steps=16", "batch_size=32")
+                    "--horizon", "8", "--params", "n_steps=16", "batch_size=32")
     assert (tmp_path / "monitor" / "train_batched.monitor.csv").is_file()
     assert (tmp_path / "final_model.zip").is_file() and "4 env(s)" in stdout
     rows = _rows(tmp_path / "episodes.csv")
@@ -106,7 +106,7 @@ def test_target_set_draws_from_the_list_reproducibly():
     """TargetSet picks each episode's target from the list, reproducibly from the reset seed."""
     from agents.train import TargetSet
 
-    env = TargetSet(gym.make("IceCarve-v2", target="square", max_episode_steps=4), ["square", "circle", "line"])
+    env = TargetSet(gym.make("IceCarve-v2", target="square", horizon=4), ["square", "circle", "line"])
     draws = []
     for _ in range(2):
         env.reset(seed=3)

@@ -206,12 +206,14 @@ def _compare_obs(a, b, err=""):
 
 @pytest.mark.parametrize("preset", ["column", "surface_flux", "sph_air"])
 def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset, monkeypatch):
-    """World i of the batch == a single env reset with seed + i, step by step, through autoreset."""
+    """World i of the batch == a single env reset with seed + i, step by step, through autoreset (the column
+    level with goto actions)."""
     _fresh_lists(monkeypatch)
     steps = 2 if preset == "sph_air" else 7
     max_steps = 1 if preset == "sph_air" else 5
-    venv = IceCarveVectorEnv(N, preset=preset, device=device, max_episode_steps=max_steps, **TASK)
-    singles = [gym.make("IceCarve-v2", preset=preset, device=device, max_episode_steps=max_steps, **TASK)
+    task = dict(TASK, action_mode="goto") if preset == "column" else TASK
+    venv = IceCarveVectorEnv(N, preset=preset, device=device, horizon=max_steps, **task)
+    singles = [gym.make("IceCarve-v2", preset=preset, device=device, horizon=max_steps, **task)
                for _ in range(N)]
     obs, info = venv.reset(seed=11)
     for i, env in enumerate(singles):
@@ -250,7 +252,7 @@ def test_vector_env_matches_single_envs_with_the_same_seeds(device, preset, monk
 
 
 def test_vector_env_truncates_only_the_unstable_world(device):
-    venv = IceCarveVectorEnv(N, device=device, max_episode_steps=50, **TASK)
+    venv = IceCarveVectorEnv(N, device=device, horizon=50, **TASK)
     obs, _ = venv.reset(seed=0)
     s = venv.sim
     e = s.state.particle_enthalpy.numpy().copy()
@@ -268,7 +270,7 @@ def test_vector_env_truncates_only_the_unstable_world(device):
 
 def test_make_vec_builds_the_batched_env_and_checks_arguments(device):
     venv = gym.make_vec("IceCarve-v2", num_envs=2, device=device, **TASK)
-    assert isinstance(venv, IceCarveVectorEnv) and venv.max_episode_steps == icecarve_env.DEFAULT_MAX_EPISODE_STEPS
+    assert isinstance(venv, IceCarveVectorEnv) and venv.cfg.horizon == icecarve_env.DEFAULT_HORIZON
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     venv.reset(seed=0)
     with pytest.raises(ValueError, match="shape"):
@@ -287,7 +289,7 @@ def test_sb3_adapter_trains_and_reports_terminal_observations(device):
 
     from agents.vecenv import SB3VecEnv
 
-    venv = SB3VecEnv(IceCarveVectorEnv(2, device=device, max_episode_steps=3, obs_mode="flat", **TASK))
+    venv = SB3VecEnv(IceCarveVectorEnv(2, device=device, horizon=3, obs_mode="flat", **TASK))
     venv.seed(5)
     obs = venv.reset()
     assert obs.shape == (2,) + venv.observation_space.shape
@@ -360,7 +362,7 @@ def test_default_sort_interval_by_device_and_world_size(device, monkeypatch):
 def test_vector_env_snapshot_restore_continues_the_episodes(device, tmp_path):
     """An env restored from a snapshot (after reset with the same seed) steps on exactly like the original:
     same observations, rewards and scores (benchmarks/extremes.py resumes long episodes this way)."""
-    venv = IceCarveVectorEnv(N, preset="surface_flux", device=device, max_episode_steps=None, **TASK)
+    venv = IceCarveVectorEnv(N, preset="surface_flux", device=device, horizon=None, **TASK)
     venv.reset(seed=5)
     rng = np.random.default_rng(1)
     actions = [rng.uniform(-1, 1, venv.action_space.shape).astype(np.float32) for _ in range(6)]
@@ -368,7 +370,7 @@ def test_vector_env_snapshot_restore_continues_the_episodes(device, tmp_path):
         venv.step(a)
     np.savez(tmp_path / "env.npz", **venv.snapshot())
     ref = [venv.step(a) for a in actions[3:]]
-    other = IceCarveVectorEnv(N, preset="surface_flux", device=device, max_episode_steps=None, **TASK)
+    other = IceCarveVectorEnv(N, preset="surface_flux", device=device, horizon=None, **TASK)
     with pytest.raises(RuntimeError, match="reset"):
         other.restore(np.load(tmp_path / "env.npz"))
     other.reset(seed=5)

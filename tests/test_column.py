@@ -345,7 +345,7 @@ def test_column_level_at_the_extremes_stays_finite_with_the_ledger_closed(device
                             emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, ambient_temperature=20.0,
                             max_temperature_rise=380.0, target_min_stroke=0.005),
               **{"F=1e4": dict(target="A", thermal_factor=1e4)}, random=dict(target="random"))[case]
-    env = gym.make("IceCarve-v2", preset="column", device=device, max_episode_steps=400 if case == "melt_all" else 120,
+    env = gym.make("IceCarve-v2", preset="column", device=device, horizon=400 if case == "melt_all" else 120,
                    **kw)
     env.reset(seed=0)
     rng = np.random.default_rng(0)

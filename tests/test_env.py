@@ -19,7 +19,7 @@ def _make(device, **kw):
 def test_registered_without_import(device):
     """gym.make("icecarve_env:IceCarve-v2") imports the package itself and builds the env."""
     env = gym.make("icecarve_env:IceCarve-v2", device=device, target="O")
-    assert env.spec.max_episode_steps == icecarve_env.DEFAULT_MAX_EPISODE_STEPS
+    assert env.spec.max_episode_steps is None and env.unwrapped.cfg.horizon == icecarve_env.DEFAULT_HORIZON
     env.close()
 
 
@@ -212,7 +212,7 @@ def test_multi_input_policy_trains_on_the_dict_observation(device):
     """SB3's PPO with MultiInputPolicy takes the dict observation as is (a few updates run end to end)."""
     from stable_baselines3 import PPO
 
-    env = _make(device, target="random", max_episode_steps=16)
+    env = _make(device, target="random", horizon=16)
     model = PPO("MultiInputPolicy", env, n_steps=16, batch_size=8, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=32)
     obs, _ = env.reset(seed=0)
@@ -224,7 +224,7 @@ def test_rgb_render_and_record_video(device, tmp_path):
     """render() gives an RGB frame; RecordVideo writes a video file of a short episode."""
     from gymnasium.wrappers import RecordVideo
 
-    env = _make(device, render_mode="rgb_array", max_episode_steps=5)
+    env = _make(device, render_mode="rgb_array", horizon=5)
     env.reset(seed=0)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 5
@@ -273,14 +273,14 @@ def test_default_footprint_is_narrower_than_the_glyph_strokes(device):
 def test_snapshot_restore_continues_the_episode(device, tmp_path):
     """IceCarve-v2 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
     original: observations, rewards, score and its step count (the TimeLimit wrapper keeps its own)."""
-    env = _make(device, max_episode_steps=8)
+    env = _make(device, horizon=8)
     env.reset(seed=2)
     acts = [env.action_space.sample() for _ in range(7)]
     for a in acts[:3]:
         env.step(a)
     np.savez(tmp_path / "s.npz", **env.unwrapped.snapshot())
     ref = [env.step(a) for a in acts[3:]]
-    other = _make(device, max_episode_steps=8)
+    other = _make(device, horizon=8)
     with pytest.raises(RuntimeError, match="reset"):
         other.unwrapped.restore(np.load(tmp_path / "s.npz"))
     other.reset(seed=2)
@@ -300,7 +300,7 @@ def test_the_progress_reward_telescopes_to_the_final_score_and_has_no_dead_zone(
     (gamma-discounted) sum of a whole episode's terms equals w gamma^T phi_T (phi_0 = 0) to float rounding; a
     random policy, whose score is clipped to 0 on most steps, still gets a non-zero progress signal on most
     steps. Measured: 73 of 120 steps clipped, a signal on 113."""
-    env = gym.make("IceCarve-v2", preset="column", device=device, target="A", max_episode_steps=120)
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="A", horizon=120)
     env.reset(seed=0)
     env.action_space.seed(0)
     w = env.unwrapped.cfg.reward
@@ -333,7 +333,7 @@ def test_old_versions_name_the_current_one():
 def test_the_observation_shows_what_is_left_and_the_emitters(device):
     """deficit = what is left to carve (1 on the target at reset, 0 off it); emitter_maps peak under the emitter
     (channel 1 scaled by its power)."""
-    env = gym.make("IceCarve-v2", preset="column", device=device, target="square", max_episode_steps=50)
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="square", horizon=50)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     np.testing.assert_allclose(obs["deficit"], np.clip(obs["target"], 0, 1), atol=1e-6)
@@ -344,3 +344,68 @@ def test_the_observation_shows_what_is_left_and_the_emitters(device):
     np.testing.assert_allclose(np.array(u._lo) + (np.array([ix, iy]) + 0.5) * cell, u._emitter_xy[0], atol=cell.max())
     np.testing.assert_allclose(obs["emitter_maps"][1], obs["emitter_maps"][0] * u._power[0], atol=1e-6)
     assert env.observation_space.contains(obs)
+
+
+def test_the_env_counts_its_horizon_and_time_left(device):
+    """time_left falls from 1 by 1/horizon per step and the env truncates itself at the horizon; "auto" sizes the
+    horizon to the target (1.6 steps per target cell + 20); None never truncates; bad values are refused."""
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="square", horizon=5)
+    obs, _ = env.reset(seed=0)
+    assert obs["time_left"][0] == 1.0
+    for k in range(1, 6):
+        obs, _, _, trunc, _ = env.step(np.array([0.0, 0.0, -1.0], dtype=np.float32))
+        assert obs["time_left"][0] == pytest.approx(1.0 - k / 5) and trunc == (k == 5)
+    from icecarve_env.config import AUTO_EXTRA_STEPS, AUTO_STEPS_PER_CELL
+
+    for target in ("L", "circle"):
+        env = gym.make("IceCarve-v2", preset="column", device=device, target=target, horizon="auto")
+        obs, _ = env.reset(seed=0)
+        n = int(np.ceil(AUTO_STEPS_PER_CELL * obs["target"].sum())) + AUTO_EXTRA_STEPS
+        for k in range(n):
+            obs, _, term, trunc, _ = env.step(np.array([0.0, 0.0, -1.0], dtype=np.float32))
+            assert trunc == (k == n - 1) and not term
+        assert obs["time_left"][0] == 0.0
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="L", horizon=None)
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, _, _, trunc, _ = env.step(np.array([0.0, 0.0, -1.0], dtype=np.float32))
+        assert not trunc and obs["time_left"][0] == 1.0
+    for bad in (0, -3, 2.5, "long", True):
+        with pytest.raises(ValueError, match="horizon"):
+            gym.make("IceCarve-v2", preset="column", device=device, horizon=bad)
+
+
+def test_goto_actions_fly_at_the_speed_limit_and_trace_carves_the_same(device):
+    """action_mode="goto": the emitter flies towards its goal at max_emitter_speed per axis and stops on it; the
+    trace policy in goto mode (goals where its velocity steps end) carves the same map as in velocity mode."""
+    from agents.baselines import make_policy
+
+    env = gym.make("IceCarve-v2", preset="column", device=device, target="A", action_mode="goto", horizon=60)
+    env.reset(seed=0)
+    u = env.unwrapped
+    reach = u.cfg.max_emitter_speed * u.cfg.step_duration
+    goal = np.array(u._lo) + 0.25 * (np.array(u._hi) - np.array(u._lo))  # action (-0.5, -0.5)
+    for _ in range(40):
+        before = u._emitter_xy[0].copy()
+        env.step(np.array([-0.5, -0.5, -1.0], dtype=np.float32))
+        d = u._emitter_xy[0] - before
+        assert np.abs(d).max() <= reach * (1 + 1e-9)
+        assert np.abs(d).max() == pytest.approx(reach) or np.allclose(u._emitter_xy[0], goal)
+    np.testing.assert_allclose(u._emitter_xy[0], goal)
+
+    carved = {}
+    for mode in ("velocity", "goto"):
+        env = gym.make("IceCarve-v2", preset="column", device=device, target="A", action_mode=mode, horizon=60)
+        policy = make_policy("trace", env)
+        obs, _ = env.reset(seed=1)
+        done = False
+        while not done:
+            a = policy(obs)
+            assert env.action_space.contains(a)
+            obs, _, term, trunc, info = env.step(a)
+            done = term or trunc
+        carved[mode] = env.unwrapped._carved.copy()
+    assert carved["velocity"].max() > 1e-3
+    np.testing.assert_allclose(carved["goto"], carved["velocity"], atol=2e-5)
+    with pytest.raises(ValueError, match="action_mode"):
+        gym.make("IceCarve-v2", preset="column", device=device, action_mode="teleport")

@@ -39,7 +39,7 @@ def test_carve_cnn_trains_in_ppo_and_is_named_in_yaml_by_its_import_path(device,
     from agents.vecenv import SB3VecEnv
     from icecarve_env.vector import IceCarveVectorEnv
 
-    venv = SB3VecEnv(IceCarveVectorEnv(2, preset="column", device=device, target="square", max_episode_steps=16))
+    venv = SB3VecEnv(IceCarveVectorEnv(2, preset="column", device=device, target="square", horizon=16))
     model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu",
                 policy_kwargs=dict(features_extractor_class=CarveCNN))
     before = [p.detach().clone() for p in model.policy.features_extractor.parameters()]
@@ -52,7 +52,7 @@ def test_carve_cnn_trains_in_ppo_and_is_named_in_yaml_by_its_import_path(device,
         yml.write_text("IceCarve-v2:\n  n_envs: 1\n  n_timesteps: 100\n  policy: MultiInputPolicy\n"
                        f"  policy_kwargs:\n    features_extractor_class: {path}\n")
         args = argparse.Namespace(hyperparams=str(yml), algo="ppo", params=[], preset=None, targets=None,
-                                  max_episode_steps=None, obs_mode=None, timesteps=None, n_envs=None)
+                                  horizon=None, obs_mode=None, timesteps=None, n_envs=None)
         if ok:
             _, algo = load_hyperparams(args)
             assert algo["policy_kwargs"]["features_extractor_class"] is CarveCNN

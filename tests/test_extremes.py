@@ -29,7 +29,7 @@ def _assert_sane(env_or_sim):
 
 def test_full_power_whole_episode_with_emitters_touching_the_ice(device):
     """Full power on two emitters 2 mm above the ice for a whole 120-step episode stays finite and balanced."""
-    env = gym.make("IceCarve-v2", target="O", n_emitters=2, emitter_height=0.002, max_episode_steps=120,
+    env = gym.make("IceCarve-v2", target="O", n_emitters=2, emitter_height=0.002, horizon=120,
                    device=device)
     env.reset(seed=0)
     done, steps = False, 0
@@ -45,7 +45,7 @@ def test_full_power_whole_episode_with_emitters_touching_the_ice(device):
 def test_all_ice_melted_terminates_cleanly(device):
     """A thin block in a warm room under a wide full-power jet melts away: the episode terminates, nothing NaN."""
     env = gym.make("IceCarve-v2", target="square", block_size=(0.03, 0.03, 0.01), thermal_factor=5000.0,
-                   emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, max_episode_steps=400,
+                   emitter_height=0.004, cone_angle=60.0, nozzle_radius=0.03, horizon=400,
                    ambient_temperature=20.0, max_temperature_rise=380.0,
                    target_min_stroke=0.005, device=device)
     env.reset(seed=0)
@@ -64,7 +64,7 @@ def test_all_ice_melted_terminates_cleanly(device):
                         min_size=1, max_size=25))
 def test_random_actions_never_produce_nan(device, actions):
     """Any sequence of in-space actions (hypothesis) keeps observations, rewards and the ledger finite."""
-    env = _ENV.setdefault(device, gym.make("IceCarve-v2", target="A", max_episode_steps=1000, device=device))
+    env = _ENV.setdefault(device, gym.make("IceCarve-v2", target="A", horizon=1000, device=device))
     env.reset(seed=1)
     for a in actions:
         obs, r, term, trunc, info = env.step(np.asarray(a, dtype=np.float32))
@@ -204,7 +204,7 @@ def test_random_actions_at_the_sph_levels_stay_finite(device, preset, actions):
     venv = _VENV.get((device, preset))
     if venv is None:
         venv = _VENV[device, preset] = IceCarveVectorEnv(4, preset=preset, target="O", emitter_height=0.004,
-                                                         max_episode_steps=None, device=device,
+                                                         horizon=None, device=device,
                                                          **_SPH_RANDOM[preset])
     _drive_batched(venv, actions, seed=2)
 
@@ -240,7 +240,7 @@ def test_random_actions_with_free_rigid_ice_stay_finite(device, actions):
     if venv is None:
         venv = _VENV[key] = IceCarveVectorEnv(4, preset="paper", target="O", block_size=(0.03, 0.03, 0.01),
                                               target_min_stroke=0.006, step_duration=0.02, emitter_height=0.004,
-                                              max_episode_steps=None, device=device, free_ice=True)
+                                              horizon=None, device=device, free_ice=True)
     s = _drive_batched(venv, actions, seed=3)
     for w in range(4):
         st_w = s.rigid_body_states(w)

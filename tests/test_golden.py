@@ -28,8 +28,8 @@ GOLDEN_WARP = "1.20.1"
 GOLDEN = {
     "batched_paper": "7e872e0c68ac0a2f",
     "batched_surface_flux": "98b9af99fc06cb9a",
-    "env_sph_air": "50eb0d0967a89e07",
-    "env_surface_flux": "4e5649b69907954f",
+    "env_sph_air": "3c0ca0945c6befe5",
+    "env_surface_flux": "1dd0c5f862329a42",
     "free_ice": "68970f48cc279705",
     "held_solid": "21c4c2c690aabdb1",
     "paper": "3db4b2b6f0087b26",
@@ -147,7 +147,7 @@ def _env_digest(device, preset: str) -> str:
 
     import icecarve_env  # noqa: F401 - registers IceCarve-v2
 
-    env = gym.make("IceCarve-v2", preset=preset, device=device, max_episode_steps=4, block_size=(0.04, 0.04, 0.01),
+    env = gym.make("IceCarve-v2", preset=preset, device=device, horizon=4, block_size=(0.04, 0.04, 0.01),
                    target="random_letter", target_min_stroke=0.008)
     obs, _ = env.reset(seed=3)
     rng = np.random.default_rng(7)

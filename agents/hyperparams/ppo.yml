@@ -2,7 +2,7 @@
 #   python -m agents.train --algo ppo                      (reads this entry; CLI flags override it)
 #   python -m rl_zoo3.train --algo ppo --env IceCarve-v2 --gym-packages icecarve_env \
 #       --conf-file agents/hyperparams/ppo.yml
-# env_kwargs go to gym.make (max_episode_steps included); monitor_kwargs add the final score and IoU to the
+# env_kwargs go to gym.make (horizon: the episode length, included); monitor_kwargs add the final score and IoU to the
 # Monitor logs. Budget: a simple filled shape on the surface-flux preset, sized for a 2-core CPU (~25 env-steps/s).
 IceCarve-v2:
   n_envs: 2
@@ -11,7 +11,7 @@ IceCarve-v2:
   env_kwargs:
     preset: "surface_flux"
     target: "square"
-    max_episode_steps: 100
+    horizon: 100
   monitor_kwargs: "dict(info_keywords=('score', 'iou'))"
   n_steps: 256
   batch_size: 64

@@ -11,7 +11,7 @@ IceCarve-v2:
   env_kwargs:
     preset: "surface_flux"
     target: "square"
-    max_episode_steps: 100
+    horizon: 100
   monitor_kwargs: "dict(info_keywords=('score', 'iou'))"
   learning_rate: !!float 3e-4
   buffer_size: 20000
