@@ -434,9 +434,11 @@ class TracePolicy:
 
         action = np.zeros((g.n_emitters, 3), dtype=np.float32)
         action[:, 2] = -1.0
+        self.goals = pos.copy()  # where each emitter is headed [cells]: its stop, or where it is when done
         for k, lane in enumerate(self._lanes):
             if lane.i >= len(lane.stops):
                 continue  # this emitter's share is done: idle, power off
+            self.goals[k] = lane.stops[lane.i].xy
             move, arrives = _move_towards(pos[k], lane.stops[lane.i].xy, g.cells_per_action)
             action[k, :2] = move
             if arrives:  # the heat of a step lands where the emitter ends it: heat on arrival and while dwelling
@@ -465,10 +467,17 @@ def velocity_to_goto(action: np.ndarray, obs: dict[str, np.ndarray], geom: TaskG
 
 
 def _in_goto(policy: Policy, geom: TaskGeometry) -> Policy:
-    """Wraps a velocity policy for ``action_mode="goto"`` (the same paths; ``reset`` passed through)."""
+    """Wraps a velocity policy for ``action_mode="goto"`` (the same paths; ``reset`` passed through). A policy
+    that says where it is headed (``goals`` [cells], as :class:`TracePolicy`) gets that as its goal: the env flies
+    there along the same line at the same speed, so the path is the same and the goal is the waypoint itself."""
 
     def goto(obs: Any) -> np.ndarray:
-        return velocity_to_goto(policy(obs), as_dict_obs(obs, geom), geom)
+        a = velocity_to_goto(policy(obs), as_dict_obs(obs, geom), geom).reshape(-1, 3)
+        goals = getattr(policy, "goals", None)
+        if goals is not None:
+            a[:, 0] = 2.0 * (goals[:, 0] + 0.5) / geom.nx - 1.0
+            a[:, 1] = 2.0 * (goals[:, 1] + 0.5) / geom.ny - 1.0
+        return np.clip(a, -1.0, 1.0).astype(np.float32).reshape(-1)
 
     if hasattr(policy, "reset"):
         goto.reset = policy.reset

@@ -115,6 +115,34 @@ def _check_spaces(model: Any, env: gym.Env, path: Any) -> None:
                          "(match --preset / --n-emitters and the training task's keywords)")
 
 
+def read_sidecar(model_path: str | os.PathLike) -> dict[str, Any] | None:
+    """The sidecar json next to a model (``name.zip`` -> ``name.json``: algo, env_id, env_kwargs), or None."""
+    p = Path(model_path).with_suffix(".json")
+    if not p.exists():
+        return None
+    data = json.loads(p.read_text())
+    if not isinstance(data, dict) or not isinstance(data.get("env_kwargs", {}), dict):
+        raise ValueError(f"{p}: a model sidecar is a json object with 'algo', 'env_id' and 'env_kwargs' (a dict)")
+    return data
+
+
+#: ``--targets held_out``: the committed held-out masks of icecarve_env.splits
+HELD_OUT = "held_out"
+
+
+def expand_targets(targets: Sequence[Any]) -> list[tuple[str, Any]]:
+    """(label, spec) per target; ``"held_out"`` stands for the committed held-out masks (labels their names)."""
+    out: list[tuple[str, Any]] = []
+    for t in targets:
+        if isinstance(t, str) and t == HELD_OUT:
+            from icecarve_env.splits import held_out_masks
+
+            out += [(name.split(":", 1)[1], mask) for name, mask in held_out_masks().items()]
+        else:
+            out.append((str(t), t))
+    return out
+
+
 # Evaluation -----------------------------------------------------------------------------------------------------
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "x"
@@ -170,7 +198,8 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
 
     Args:
         policy_names: scripted policies (:data:`agents.baselines.POLICY_NAMES`).
-        targets: target specs (``"A"``, ``"digit:7"``, ``"ring"``, ...), set with ``reset(options={"target": ...})``.
+        targets: target specs (``"A"``, ``"digit:7"``, ``"ring"``, ...), set with ``reset(options={"target": ...})``;
+            ``"held_out"`` stands for the committed held-out masks (``icecarve_env.splits``).
         episodes: episodes per policy and target; episode ``i`` is reset with seed ``seed + i``.
         seed: first seed.
         preset: simulator preset of the env.
@@ -197,11 +226,12 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
         raise ValueError("nothing to evaluate: give policy names and/or a model")
     if not targets:
         raise ValueError("give at least one target")
+    targets = expand_targets(targets)
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     render_mode = "rgb_array" if video_dir is not None else None
     make_kw: dict[str, Any] = dict(env_kwargs or {}, preset=preset, device=device, render_mode=render_mode,
-                                   target=targets[0])
+                                   target=targets[0][1])
     if max_steps is not None:
         make_kw["horizon"] = max_steps if max_steps == "auto" else int(max_steps)
 
@@ -225,20 +255,20 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
             _check_spaces(sb3_model, env, model)
             jobs.append((f"{algo.lower()}:{Path(model).stem}", env, policy))
         for name, env, policy in jobs:
-            for target in targets:
+            for label, target in targets:
                 for i in range(episodes):
                     frames: list | None = [] if video_dir is not None else None
-                    row = {"policy": name, "target": str(target), "episode": i, "seed": seed + i}
+                    row = {"policy": name, "target": label, "episode": i, "seed": seed + i}
                     row.update(_run_episode(env, policy, seed + i, target, frames))
                     rows.append(row)
                     if frames is not None:
                         import imageio.v2 as imageio
 
                         Path(video_dir).mkdir(parents=True, exist_ok=True)
-                        path = Path(video_dir) / f"{_safe(name)}_{_safe(str(target))}_ep{i}.mp4"
+                        path = Path(video_dir) / f"{_safe(name)}_{_safe(label)}_ep{i}.mp4"
                         imageio.mimsave(path, frames, fps=env.metadata.get("render_fps", 10))
                     if verbose:
-                        print(f"{name:>8} {target!s:>6} ep {i} (seed {seed + i}): score {row['score']:.3f} "
+                        print(f"{name:>8} {label:>6} ep {i} (seed {seed + i}): score {row['score']:.3f} "
                               f"IoU {row['iou']:.3f} steps {row['steps']} {row['wall_s']:.1f} s", flush=True)
     finally:
         for env in envs.values():
@@ -366,10 +396,13 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.splitlines()[0])
     ap.add_argument("--policies", nargs="*", default=None, choices=POLICY_NAMES,
                     help="scripted policies (default: all of them, or none when --model is given)")
-    ap.add_argument("--targets", nargs="+", default=["A", "B", "C"], help="target specs (default: A B C)")
+    ap.add_argument("--targets", nargs="+", default=None,
+                    help="target specs; 'held_out' = the committed held-out masks (default: held_out with a model, "
+                         "else A B C)")
     ap.add_argument("--episodes", type=int, default=3, help="episodes per policy and target (default 3)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (episode i: seed + i)")
-    ap.add_argument("--preset", default="surface_flux", help="simulator preset (default surface_flux)")
+    ap.add_argument("--preset", default=None,
+                    help="simulator preset (default: the model's sidecar's, else surface_flux)")
     ap.add_argument("--device", default=None, help="Warp device: cpu, cuda:0 (default: Warp's default)")
     ap.add_argument("--n-emitters", type=int, default=1, help="emitters for the scripted policies (default 1)")
     ap.add_argument("--max-steps", type=horizon_arg, default=None,
@@ -378,7 +411,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="output path without suffix: writes OUT.csv and OUT.json (default %(default)s)")
     ap.add_argument("--video-dir", default=None, help="write one mp4 per episode here")
     ap.add_argument("--model", default=None, help="a saved Stable-Baselines3 model (.zip) to evaluate")
-    ap.add_argument("--algo", default="ppo", choices=SB3_ALGOS, help="the model's algorithm (default ppo)")
+    ap.add_argument("--algo", default=None, choices=SB3_ALGOS,
+                    help="the model's algorithm (default: its sidecar's, else ppo)")
     ap.add_argument("--machine", default=None, help="machine label for the results (default: DEVICE-NCORE)")
     ap.add_argument("--quiet", action="store_true", help="no per-episode lines")
     return ap
@@ -395,9 +429,22 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     """
     args = _parser().parse_args(argv)
     policies = args.policies if args.policies is not None else ([] if args.model else list(POLICY_NAMES))
+    # A model's sidecar json (agents/models/<name>.json) gives its algorithm and the task it was trained on: every
+    # policy of this run is evaluated on that task, so the comparison is like for like.
+    side = read_sidecar(args.model) if args.model else None
+    env_kwargs = dict((side or {}).get("env_kwargs", {}))
+    args.algo = args.algo or (side or {}).get("algo", "ppo")
+    args.preset = args.preset or env_kwargs.pop("preset", "surface_flux")
+    env_kwargs.pop("preset", None)
+    if args.max_steps is None and "horizon" in env_kwargs:
+        args.max_steps = env_kwargs.pop("horizon")
+    env_kwargs.pop("horizon", None)
+    if args.targets is None:
+        args.targets = [HELD_OUT] if args.model else ["A", "B", "C"]
     rows = evaluate(policies, args.targets, episodes=args.episodes, seed=args.seed, preset=args.preset,
                     device=args.device, max_steps=args.max_steps, n_emitters=args.n_emitters,
-                    video_dir=args.video_dir, model=args.model, algo=args.algo, verbose=not args.quiet)
+                    video_dir=args.video_dir, model=args.model, algo=args.algo, env_kwargs=env_kwargs,
+                    verbose=not args.quiet)
     summary = summarise(rows)
     device = args.device or "default"
     meta = {
@@ -405,6 +452,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
         "n_emitters": args.n_emitters, "seed": args.seed, "episodes": args.episodes, "targets": list(args.targets),
         "machine": args.machine or f"{device.split(':')[0]}-{os.cpu_count()}core",
         "date": _dt.date.today().isoformat(), "model": args.model, "algo": args.algo if args.model else None,
+        "env_kwargs": env_kwargs,
         "command": "python -m agents.evaluate " + " ".join(sys.argv[1:] if argv is None else argv),
     }
     print_table(summary)

@@ -101,6 +101,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--compare-random", action="store_true",
                    help="also evaluate the random policy on the final evaluation's seeded episodes")
     p.add_argument("--resume", type=Path, default=None, help="model .zip to continue training from")
+    p.add_argument("--imitate", choices=["trace"], default=None,
+                   help="warm start: DAgger from this scripted teacher before RL (agents/imitate.py; needs the policy "
+                        "agents.policies.CarvePolicy, action_mode goto)")
+    p.add_argument("--imitate-iterations", type=int, default=6, help="DAgger iterations (default: %(default)s)")
+    p.add_argument("--imitate-episodes", type=int, default=32, help="episodes per iteration (default: %(default)s)")
+    p.add_argument("--imitate-epochs", type=int, default=4,
+                   help="cloning epochs over all data after each iteration (default: %(default)s)")
+    p.add_argument("--imitate-n-envs", type=int, default=16,
+                   help="batched worlds of the DAgger rollouts (default: %(default)s)")
     p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True, help="SB3's (tqdm + rich)")
     return p.parse_args(argv)
 
@@ -134,8 +143,10 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
     run = {
         "n_envs": args.n_envs or int(entry.get("n_envs", 1)),
         "n_timesteps": args.timesteps or int(float(entry["n_timesteps"])),
-        # The observation mode decides the policy: a Dict space needs MultiInputPolicy.
-        "policy": "MultiInputPolicy" if env_kwargs["obs_mode"] == "dict" else "MlpPolicy",
+        # A policy class named by its import path (agents.policies.CarvePolicy), else the observation mode decides
+        # it: a Dict space needs MultiInputPolicy.
+        "policy": _import_path(entry["policy"], "policy") if "." in str(entry.get("policy", ""))
+        else ("MultiInputPolicy" if env_kwargs["obs_mode"] == "dict" else "MlpPolicy"),
         "env_kwargs": env_kwargs,
         "targets": targets,
     }
@@ -145,17 +156,20 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
     pk = algo_kwargs.get("policy_kwargs")
     if isinstance(pk, dict) and isinstance(pk.get("features_extractor_class"), str):
         # a class named by its import path in the yaml, e.g. agents.extractors.CarveCNN
-        import importlib
-
-        path = pk["features_extractor_class"]
-        module, _, name = path.rpartition(".")
-        try:
-            cls = getattr(importlib.import_module(module), name)
-        except (ImportError, AttributeError, ValueError) as exc:
-            raise SystemExit(f"policy_kwargs.features_extractor_class {path!r} does not name an importable class: "
-                             f"{exc}") from exc
+        cls = _import_path(pk["features_extractor_class"], "policy_kwargs.features_extractor_class")
         algo_kwargs["policy_kwargs"] = {**pk, "features_extractor_class": cls}
     return run, algo_kwargs
+
+
+def _import_path(path: str, what: str) -> type:
+    """The class a yaml names by its import path (``agents.policies.CarvePolicy``)."""
+    import importlib
+
+    module, _, name = str(path).rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise SystemExit(f"{what} {path!r} does not name an importable class: {exc}") from exc
 
 
 def _schedule(key: str, value: Any) -> Any:
@@ -318,7 +332,38 @@ def machine_name(device: str, sim_device: str | None) -> str:
     return f"cpu-{os.cpu_count()}core"
 
 
+def write_sidecar(path: Path, algo: str, env_kwargs: dict[str, Any]) -> Path:
+    """The model's sidecar json (algorithm, env id, env kwargs): what ``agents.evaluate --model`` needs to rebuild
+    its env without other flags."""
+    import json
+
+    path.write_text(json.dumps({"algo": algo, "env_id": HP_KEY, "env_kwargs": env_kwargs}, indent=2) + "\n")
+    return path
+
+
 # 6. Learning curve ------------------------------------------------------------------------------------------------
+def plot_imitation_curve(csv_path: Path, out: Path) -> Path:
+    """Held-out score of the imitating policy after each DAgger iteration, against env steps and wall time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = _read_csv(csv_path)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, key, label in ((axes[0], "env_steps", "env steps"), (axes[1], "wall_s", "wall time [s]")):
+        ax.plot(rows[key], rows["held_out_score"], "o-", label="held-out score (mean action)")
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("final score, 9 held-out targets")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
+
 def plot_learning_curve(log_dir: Path, out: Path, title: str, eval_label: str = "evaluation") -> Path:
     """Episode return and final score vs timesteps: training episodes, evaluations and the random baseline."""
     import matplotlib
@@ -381,8 +426,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     log_dir.mkdir(parents=True, exist_ok=True)
     (log_dir / "monitor").mkdir(exist_ok=True)
     with open(log_dir / "config.yml", "a") as f:  # one document per (re)start
+        plain = {k: v if isinstance(v, (str, int, float, list, dict)) else f"{v.__module__}.{v.__qualname__}"
+                 for k, v in run.items()}  # a policy class by its import path
         yaml.safe_dump({"args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
-                        "run": run, "algo_kwargs": {k: repr(v) if callable(v) else v for k, v in algo_kwargs.items()}},
+                        "run": plain,
+                        "algo_kwargs": {k: repr(v) if callable(v) else v for k, v in algo_kwargs.items()}},
                        f, explicit_start=True, sort_keys=False)
     env_kwargs, targets, n_envs = run["env_kwargs"], run["targets"], run["n_envs"]
     print(f"{args.algo.upper()} on IceCarve-v2 {env_kwargs}, targets {targets}, {n_envs} env(s), "
@@ -406,6 +454,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                      tensorboard_log=str(log_dir / "tb"), **algo_kwargs)
     for name in ("episodes.csv", "eval.csv"):  # forget what an earlier run in this log dir logged past this point
         _truncate_csv(log_dir / name, model.num_timesteps)
+    write_sidecar(log_dir / "final_model.json", args.algo, env_kwargs)
+
+    # Warm start: DAgger from the scripted teacher into the policy (its env steps are not SB3 timesteps).
+    imitation_wall = 0.0
+    if args.imitate and args.resume is None:
+        from agents.imitate import dagger
+
+        t0 = time.perf_counter()
+        dagger(model, env_kwargs, targets, args.sim_device, args.imitate_n_envs, args.imitate_iterations,
+               args.imitate_episodes, args.imitate_epochs, seed=args.seed, log_dir=log_dir,
+               progress=args.progress_bar)
+        imitation_wall = time.perf_counter() - t0
+        model.save(log_dir / "imitation_model")
+        print(f"imitation: {imitation_wall:.0f} s; model at {log_dir / 'imitation_model.zip'}")
+        plot_imitation_curve(log_dir / "imitation.csv", log_dir / "imitation_curve.png")
 
     # Callbacks: score/IoU logging, checkpoints, evaluation. Their frequencies count vec-env steps.
     callbacks: list[BaseCallback] = [EpisodeInfoCallback(log_dir / "episodes.csv")]
@@ -422,9 +485,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     # Learn: --timesteps is the total budget, so a resumed run trains what is left of it.
     remaining = max(run["n_timesteps"] - model.num_timesteps, 0)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), tb_log_name=args.algo,
-                reset_num_timesteps=args.resume is None, progress_bar=args.progress_bar)
-    wall = time.perf_counter() - t0
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), tb_log_name=args.algo,
+                    reset_num_timesteps=args.resume is None, progress_bar=args.progress_bar)
+    wall = time.perf_counter() - t0 + imitation_wall
     model.save(log_dir / "final_model")
     train_env.close()
     eval_env.close()

@@ -46,7 +46,7 @@ DIGITS: tuple[str, ...] = tuple(string.digits)
 #: Filled shapes first, then outline / bar shapes (whose bar width follows ``min_stroke``).
 SHAPES: tuple[str, ...] = ("circle", "square", "triangle", "diamond", "star", "ring", "frame", "cross", "plus", "line")
 _OUTLINE_SHAPES = frozenset({"ring", "frame", "cross", "plus", "line"})
-RANDOM_SPECS: tuple[str, ...] = ("random", "random_letter", "random_digit", "random_shape")
+RANDOM_SPECS: tuple[str, ...] = ("random", "random_letter", "random_digit", "random_shape", "random_train")
 
 SUPERSAMPLE = 8  #: internal drawing resolution per map cell along each axis
 FILL = 0.75  #: fraction of the map (per axis) that a glyph's bounding box or a shape's square spans
@@ -89,7 +89,9 @@ def make_target(spec, resolution: tuple[int, int], rng: np.random.Generator | No
         spec: what to carve. A single character ``"A"``-``"Z"``, ``"a"``-``"z"``, ``"0"``-``"9"`` (or
             ``"letter:A"``, ``"digit:7"``); a shape from ``SHAPES`` (``"circle"`` or ``"shape:circle"``);
             ``"random"`` (uniform over upper-case letters, digits and shapes), ``"random_letter"`` (upper-case),
-            ``"random_digit"`` or ``"random_shape"``; a 2-D numeric or bool array (row 0 = low y; values outside
+            ``"random_digit"``, ``"random_shape"`` or ``"random_train"`` (uniform over
+            ``icecarve_env.splits.TRAIN_TARGETS``, none of them or their look-alikes held out); a 2-D numeric or
+            bool array (row 0 = low y; values outside
             [0, 1] are rescaled to it: divided by the maximum if none is negative, else min-max); or the path of an
             image file (``str`` or ``pathlib.Path``, also ``"image:<path>"``), read as grayscale with bright =
             carve, or as its alpha channel if it has a non-uniform one. Arrays and images are resized to
@@ -159,7 +161,12 @@ def _parse_name(spec: str, rng) -> tuple[str, str]:
             raise ValueError(f"target {spec!r} is random and needs an rng (a numpy Generator), got None")
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        pool = _RANDOM_POOLS[low]
+        if low == "random_train":  # the training side of the held-out split (icecarve_env/splits.py)
+            from .splits import TRAIN_TARGETS
+
+            pool = TRAIN_TARGETS
+        else:
+            pool = _RANDOM_POOLS[low]
         return _parse_name(pool[int(rng.integers(len(pool)))], None)
     if low in SHAPES:
         return "shape", low
