@@ -33,6 +33,8 @@ from .policies import imitation_loss
 
 __all__ = ["Dataset", "collect", "dagger", "fit", "held_out_score"]
 
+#: Fraction of the teacher's dwelling steps kept (see :func:`collect`)
+STAY_FRACTION = 1.0 / 3.0
 CSV_FIELDS = ("iteration", "beta", "episodes", "samples", "env_steps", "wall_s", "loss_goal", "loss_power",
               "held_out_score", "held_out_iou")
 
@@ -56,12 +58,25 @@ class Dataset:
         return {k: np.concatenate(v) for k, v in self.obs.items()}, np.concatenate(self.actions)
 
 
+def moves(labels: np.ndarray, obs: dict[str, np.ndarray], goto: bool) -> np.ndarray:
+    """(W,) whether the teacher's action moves any emitter (goto: its goal is not where the emitter is)."""
+    a = labels.reshape(len(labels), -1, 3)[..., :2]
+    if goto:
+        a = a - np.asarray(obs["emitters"], dtype=np.float32).reshape(a.shape[0], -1, 3)[..., :2]
+    return (np.abs(a) > 1e-3).any(axis=(1, 2))
+
+
 def collect(venv: IceCarveVectorEnv, student: Callable[[dict], np.ndarray] | None, episodes: int, beta: float,
-            rng: np.random.Generator, seed: int, progress: bool = True) -> tuple[Dataset, int, list[float]]:
+            rng: np.random.Generator, seed: int, progress: bool = True,
+            stay_fraction: float = 1.0) -> tuple[Dataset, int, list[float]]:
     """Runs ``episodes`` episodes over the worlds of ``venv``, each step acting with the teacher (probability
-    ``beta``, or always when ``student`` is None) or the student, and records the teacher's action for every
-    observation. Returns (data, env steps, final scores of the finished episodes)."""
+    ``beta``, or always when ``student`` is None) or the student, and records the teacher's action for the
+    observation: every step where the teacher moves on, and a random ``stay_fraction`` of those where it dwells
+    (four in five of the tracer's steps, alike but for a little more depth; keeping a third of them weighs the
+    decisions to move three times as much for half the cloning time). Returns (data, env steps, final scores of
+    the finished episodes)."""
     W = venv.num_envs
+    goto = venv.cfg.action_mode == "goto"
     teachers = [make_policy("trace", venv) for _ in range(W)]
     data = Dataset()
     obs, _ = venv.reset(seed=seed)
@@ -73,7 +88,8 @@ def collect(venv: IceCarveVectorEnv, student: Callable[[dict], np.ndarray] | Non
         bar = tqdm(total=episodes, desc=f"collect (beta {beta:.2f})", unit="ep", leave=False)
     while done_eps < episodes:
         labels = np.stack([teachers[i]({k: v[i] for k, v in obs.items()}) for i in range(W)])
-        data.add(obs, labels)
+        keep = moves(labels, obs, goto) | (rng.random(W) < stay_fraction)
+        data.add({k: v[keep] for k, v in obs.items()}, labels[keep])
         act = labels
         if student is not None and beta < 1.0:
             mine = student(obs)
@@ -92,10 +108,20 @@ def collect(venv: IceCarveVectorEnv, student: Callable[[dict], np.ndarray] | Non
     return data, steps, scores
 
 
+def mean_action_loss(policy, obs: dict[str, torch.Tensor], action: torch.Tensor) -> tuple[torch.Tensor, dict]:
+    """Behaviour cloning of any SB3 actor-critic policy: mean squared error of its mean action against the
+    teacher's (for the velocity-action comparison; a goal-map policy uses :func:`agents.policies.imitation_loss`)."""
+    mean = policy.get_distribution(obs).distribution.mean
+    loss = ((mean - action) ** 2).mean()
+    return loss, {"goal": float(loss.detach()), "power": 0.0}
+
+
 def fit(net: torch.nn.Module, data: Dataset, epochs: int, batch_size: int, optimizer: torch.optim.Optimizer,
-        rng: np.random.Generator, device: str = "cpu", progress: bool = True) -> dict[str, float]:
-    """Behaviour cloning: ``epochs`` passes of minibatch steps of :func:`agents.policies.imitation_loss` over
-    ``data``. Returns the last epoch's mean losses."""
+        rng: np.random.Generator, device: str = "cpu", progress: bool = True,
+        loss_fn: Callable | None = None) -> dict[str, float]:
+    """Behaviour cloning: ``epochs`` passes of minibatch steps of ``loss_fn(net, obs, action)`` (default
+    :func:`agents.policies.imitation_loss`) over ``data``. Returns the last epoch's mean losses."""
+    loss_fn = loss_fn or imitation_loss
     obs, actions = data.arrays()
     n = len(actions)
     net.train()
@@ -112,7 +138,7 @@ def fit(net: torch.nn.Module, data: Dataset, epochs: int, batch_size: int, optim
         for s in range(0, n, batch_size):
             idx = order[s: s + batch_size]
             ob = {k: torch.as_tensor(v[idx], dtype=torch.float32, device=device) for k, v in obs.items()}
-            loss, parts = imitation_loss(net, ob, torch.as_tensor(actions[idx], device=device))
+            loss, parts = loss_fn(net, ob, torch.as_tensor(actions[idx], device=device))
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -144,17 +170,22 @@ def held_out_score(act: Callable[[Any], np.ndarray], env_kwargs: dict[str, Any],
 
 def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: str | None, n_envs: int,
            iterations: int, episodes: int, epochs: int, batch_size: int = 256, learning_rate: float = 1e-3,
-           beta0: float = 1.0, decay: float = 0.5, seed: int = 0, log_dir: Path | None = None,
-           progress: bool = True) -> list[dict[str, Any]]:
-    """DAgger into ``model.policy`` (an SB3 model whose policy is :class:`agents.policies.CarvePolicy`; its
-    features extractor is trained in place). ``episodes`` per iteration over ``n_envs`` batched worlds drawing from
-    ``targets``; ``epochs`` of cloning over all data so far after each. Returns (and writes to
-    ``log_dir/imitation.csv``) one row per iteration: the data, the env steps and wall time so far, the losses
-    and the held-out score of the student's mean action."""
-    if env_kwargs.get("action_mode") != "goto" or env_kwargs.get("obs_mode", "dict") != "dict":
-        raise ValueError("DAgger into CarvePolicy needs action_mode='goto' and obs_mode='dict' in env_kwargs")
+           beta0: float = 1.0, decay: float = 0.5, stay_fraction: float = STAY_FRACTION, seed: int = 0,
+           log_dir: Path | None = None, progress: bool = True) -> list[dict[str, Any]]:
+    """DAgger into ``model.policy``, trained in place: a :class:`agents.policies.CarvePolicy` (goto actions) by
+    :func:`agents.policies.imitation_loss`, any other SB3 actor-critic policy (velocity actions, e.g.
+    MultiInputPolicy with ``agents.extractors.CarveCNN``) by :func:`mean_action_loss`. ``episodes`` per iteration
+    over ``n_envs`` batched worlds drawing from ``targets``; ``epochs`` of cloning over all data so far after each.
+    Returns (and writes to ``log_dir/imitation.csv``) one row per iteration: the data, the env steps and wall time
+    so far, the losses and the held-out score of the student's mean action."""
+    from .policies import CarvePolicy
+
     policy = model.policy
-    net = policy.features_extractor
+    goal_map = isinstance(policy, CarvePolicy)
+    if goal_map and (env_kwargs.get("action_mode") != "goto" or env_kwargs.get("obs_mode", "dict") != "dict"):
+        raise ValueError("DAgger into CarvePolicy needs action_mode='goto' and obs_mode='dict' in env_kwargs")
+    net = policy.features_extractor if goal_map else policy
+    loss_fn = imitation_loss if goal_map else mean_action_loss
     optimizer = torch.optim.Adam(net.parameters(), lr=learning_rate)
     venv = IceCarveVectorEnv(n_envs, target=list(targets), device=sim_device, **env_kwargs)
     rng = np.random.default_rng(seed)
@@ -170,11 +201,12 @@ def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: st
     for it in range(iterations):
         beta = 1.0 if it == 0 else beta0 * decay ** it
         new, steps, train_scores = collect(venv, None if it == 0 else student, episodes, beta, rng,
-                                           seed + 7919 * it, progress)
+                                           seed + 7919 * it, progress, stay_fraction)
         data.obs = {k: data.obs.get(k, []) + v for k, v in new.obs.items()}
         data.actions += new.actions
         env_steps += steps
-        losses = fit(net, data, epochs, batch_size, optimizer, rng, device=str(policy.device), progress=progress)
+        losses = fit(net, data, epochs, batch_size, optimizer, rng, device=str(policy.device), progress=progress,
+                     loss_fn=loss_fn)
         score, iou = held_out_score(student, env_kwargs, sim_device, seed)
         row = {"iteration": it, "beta": round(beta, 4), "episodes": episodes, "samples": len(data),
                "env_steps": env_steps, "wall_s": round(time.perf_counter() - t0, 1),

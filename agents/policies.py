@@ -40,8 +40,9 @@ __all__ = ["CarvePolicy", "GoalMapNet", "imitation_loss"]
 
 MAP_KEYS = ("depth", "target", "deficit", "emitter_maps")
 DILATIONS = (1, 2, 4, 8, 1)
-#: weight of a teacher step that moves on, relative to one that dwells (see imitation_loss)
-MOVE_WEIGHT = 3.0
+#: weight of a teacher step that moves on, relative to one that dwells (see imitation_loss); 1: agents/imitate.py
+#: keeps only a third of the dwelling steps instead, which weighs the same for less cloning time
+MOVE_WEIGHT = 1.0
 
 
 class GoalMapNet(BaseFeaturesExtractor):
@@ -175,8 +176,8 @@ def imitation_loss(net: GoalMapNet, obs: dict[str, torch.Tensor], action: torch.
                    move_weight: float = MOVE_WEIGHT) -> tuple[torch.Tensor, dict]:
     """Behaviour-cloning loss of ``net`` against teacher goto ``action`` (B, 3 ne): cross-entropy of the goal map
     against the teacher's goal (on the half-cell lattice) + binary cross-entropy of the power read out at the
-    teacher's goal. Steps where the teacher moves on weigh ``move_weight`` times a dwelling step's: they are a
-    fifth of the tracer's steps and every one of them decides where the next few steps' heat goes. Returns (loss,
+    teacher's goal. Steps where the teacher moves on weigh ``move_weight`` times a dwelling step's (they are a
+    fifth of the tracer's steps and every one of them decides where the next few steps' heat goes). Returns (loss,
     {"goal": ..., "power": ...} as floats)."""
     g, p, _ = net.logits(obs)
     B, ne, ny, nx = g.shape

@@ -154,6 +154,8 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
     if isinstance(algo_kwargs.get("train_freq"), list):
         algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
     pk = algo_kwargs.get("policy_kwargs")
+    if isinstance(pk, str):  # rl-zoo3's form: a Python expression (the zoo evaluates it the same way)
+        pk = algo_kwargs["policy_kwargs"] = eval(pk, {"__builtins__": __builtins__})  # noqa: S307 - our own yaml
     if isinstance(pk, dict) and isinstance(pk.get("features_extractor_class"), str):
         # a class named by its import path in the yaml, e.g. agents.extractors.CarveCNN
         cls = _import_path(pk["features_extractor_class"], "policy_kwargs.features_extractor_class")

@@ -79,7 +79,7 @@ def test_dagger_runs_and_logs_its_learning_curve(device, tmp_path):
     rows = dagger(model, SMALL, ["letter:L", "shape:plus"], device, n_envs=2, iterations=2, episodes=2, epochs=1,
                   log_dir=tmp_path, progress=False)
     assert [r["beta"] for r in rows] == [1.0, 0.5]
-    assert rows[1]["samples"] > rows[0]["samples"] > 0 and rows[1]["env_steps"] == rows[1]["samples"]
+    assert rows[1]["samples"] > rows[0]["samples"] > 0 and rows[1]["env_steps"] >= rows[1]["samples"]
     assert all(0.0 <= r["held_out_score"] <= 1.0 for r in rows)
     assert (tmp_path / "imitation.csv").read_text().count("\n") == 3
     with pytest.raises(ValueError, match="goto"):
