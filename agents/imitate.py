@@ -8,9 +8,10 @@ so it learns to recover from the states its own mistakes lead to, which plain cl
 never shows it. The teacher is the closed-loop tracer: it plans its stops once per episode and then moves on by
 the observed depth, so it gives a sensible action in any state the student reaches.
 
-After each iteration the student (its mean action) is scored on the committed held-out targets
-(``icecarve_env.splits``), one seeded episode each: that is the learning curve (score against env steps and wall
-time), written to ``imitation.csv``.
+After each iteration the student (its mean action) is scored on nine training targets (validation: the model of
+the best iteration by this score is kept as ``imitation_model.zip``; every iteration's is in ``imitation/``) and
+on the committed held-out targets (``icecarve_env.splits``), one seeded episode each: the held-out score against
+env steps and wall time is the learning curve, written to ``imitation.csv``.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ __all__ = ["Dataset", "collect", "dagger", "fit", "held_out_score"]
 #: Fraction of the teacher's dwelling steps kept (see :func:`collect`)
 STAY_FRACTION = 1.0 / 3.0
 CSV_FIELDS = ("iteration", "beta", "episodes", "samples", "env_steps", "wall_s", "loss_goal", "loss_power",
-              "held_out_score", "held_out_iou")
+              "validation_score", "held_out_score", "held_out_iou")
 
 
 class Dataset:
@@ -150,13 +151,25 @@ def fit(net: torch.nn.Module, data: Dataset, epochs: int, batch_size: int, optim
     return last
 
 
+#: Training targets the imitating policy is validated on (its model is kept by their score, never the held-out's)
+VALIDATION_TARGETS = ("letter:A", "letter:E", "letter:H", "letter:N", "letter:T", "digit:3", "digit:9", "shape:plus",
+                      "shape:circle")
+
+
+def validation_score(act: Callable[[Any], np.ndarray], env_kwargs: dict[str, Any], sim_device: str | None,
+                     seed: int = 0) -> float:
+    """Mean final score of ``act`` over :data:`VALIDATION_TARGETS` (seeds apart from the training rollouts')."""
+    return held_out_score(act, env_kwargs, sim_device, seed + 100_000, targets=VALIDATION_TARGETS)[0]
+
+
 def held_out_score(act: Callable[[Any], np.ndarray], env_kwargs: dict[str, Any], sim_device: str | None,
-                   seed: int = 0) -> tuple[float, float]:
-    """Mean final (score, IoU) of ``act`` over the committed held-out masks, one seeded episode each."""
+                   seed: int = 0, targets=None) -> tuple[float, float]:
+    """Mean final (score, IoU) of ``act`` over the committed held-out masks (or ``targets``), one seeded episode
+    each."""
     kw = {k: v for k, v in env_kwargs.items() if k != "target"}
     env = gym.make("IceCarve-v2", device=sim_device, **kw)
     scores, ious = [], []
-    for mask in held_out_masks().values():
+    for mask in (held_out_masks().values() if targets is None else targets):
         obs, _ = env.reset(seed=seed, options={"target": mask})
         done = False
         while not done:
@@ -192,6 +205,7 @@ def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: st
     data = Dataset()
     rows: list[dict[str, Any]] = []
     env_steps, t0 = 0, time.perf_counter()
+    best = -1.0
 
     def student(obs: Any) -> np.ndarray:
         with torch.no_grad():
@@ -208,14 +222,21 @@ def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: st
         losses = fit(net, data, epochs, batch_size, optimizer, rng, device=str(policy.device), progress=progress,
                      loss_fn=loss_fn)
         score, iou = held_out_score(student, env_kwargs, sim_device, seed)
+        val = validation_score(student, env_kwargs, sim_device, seed)
+        if log_dir is not None:
+            model.save(Path(log_dir) / "imitation" / f"iteration_{it}")
+            if val >= best:  # the model kept is chosen on training targets, not on the held-out ones
+                best = val
+                model.save(Path(log_dir) / "imitation_model")
         row = {"iteration": it, "beta": round(beta, 4), "episodes": episodes, "samples": len(data),
                "env_steps": env_steps, "wall_s": round(time.perf_counter() - t0, 1),
                "loss_goal": round(losses["goal"], 4), "loss_power": round(losses["power"], 4),
-               "held_out_score": round(score, 4), "held_out_iou": round(iou, 4)}
+               "validation_score": round(val, 4), "held_out_score": round(score, 4), "held_out_iou": round(iou, 4)}
         rows.append(row)
         print(f"DAgger {it}: beta {beta:.2f}, {len(data)} samples, {env_steps} env steps, {row['wall_s']:.0f} s, "
               f"loss goal {losses['goal']:.3f} power {losses['power']:.3f}, training episodes' score "
-              f"{np.mean(train_scores):.3f}, held-out score {score:.3f} (IoU {iou:.3f})", flush=True)
+              f"{np.mean(train_scores):.3f}, validation {val:.3f}, held-out score {score:.3f} (IoU {iou:.3f})",
+              flush=True)
         if csv_path is not None:
             new_file = not csv_path.exists()
             with open(csv_path, "a", newline="") as f:

@@ -163,6 +163,17 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
     return run, algo_kwargs
 
 
+def _plain(v: Any) -> Any:
+    """A value as yaml can write it: classes by their import path, schedules and other callables by repr."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, type):
+        return f"{v.__module__}.{v.__qualname__}"
+    return repr(v) if callable(v) else v
+
+
 def _import_path(path: str, what: str) -> type:
     """The class a yaml names by its import path (``agents.policies.CarvePolicy``)."""
     import importlib
@@ -428,11 +439,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     log_dir.mkdir(parents=True, exist_ok=True)
     (log_dir / "monitor").mkdir(exist_ok=True)
     with open(log_dir / "config.yml", "a") as f:  # one document per (re)start
-        plain = {k: v if isinstance(v, (str, int, float, list, dict)) else f"{v.__module__}.{v.__qualname__}"
-                 for k, v in run.items()}  # a policy class by its import path
         yaml.safe_dump({"args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
-                        "run": plain,
-                        "algo_kwargs": {k: repr(v) if callable(v) else v for k, v in algo_kwargs.items()}},
+                        "run": _plain(run), "algo_kwargs": _plain(algo_kwargs)},
                        f, explicit_start=True, sort_keys=False)
     env_kwargs, targets, n_envs = run["env_kwargs"], run["targets"], run["n_envs"]
     print(f"{args.algo.upper()} on IceCarve-v2 {env_kwargs}, targets {targets}, {n_envs} env(s), "
@@ -468,7 +476,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                args.imitate_episodes, args.imitate_epochs, seed=args.seed, log_dir=log_dir,
                progress=args.progress_bar)
         imitation_wall = time.perf_counter() - t0
-        model.save(log_dir / "imitation_model")
+        model = algo.load(log_dir / "imitation_model", env=train_env, device=args.device,
+                          tensorboard_log=str(log_dir / "tb"))  # the best iteration by validation score
         print(f"imitation: {imitation_wall:.0f} s; model at {log_dir / 'imitation_model.zip'}")
         plot_imitation_curve(log_dir / "imitation.csv", log_dir / "imitation_curve.png")
 
