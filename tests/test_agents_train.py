@@ -49,7 +49,9 @@ def test_train_end_to_end_writes_model_checkpoints_logs_and_plot(tiny_run):
     assert (tiny_run / "eval" / "evaluations.npz").is_file()
     assert [int(r["timesteps"]) for r in _rows(tiny_run / "eval.csv")] == [32, 64]
     episodes = _rows(tiny_run / "episodes.csv")
-    assert len(episodes) == 4 and all(r["target"] == "shape:square" and 0 <= float(r["score"]) <= 1 for r in episodes)
+    from icecarve_env.splits import TRAIN_TARGETS
+
+    assert len(episodes) == 4 and all(r["target"] in TRAIN_TARGETS and 0 <= float(r["score"]) <= 1 for r in episodes)
     final = {r["policy"]: r for r in _rows(tiny_run / "final_eval.csv")}
     assert set(final) == {"ppo_deterministic", "ppo_stochastic", "random"}
     assert final["ppo_deterministic"]["timesteps"] == final["ppo_stochastic"]["timesteps"] == "64"
