@@ -286,8 +286,8 @@ class IceCarveEnv(gym.Env):
 
     def snapshot(self) -> dict[str, np.ndarray]:
         """The episode's state: :meth:`sim.Simulation.snapshot` plus the emitters' poses and powers, the carved
-        map, score and step count (host arrays; ``np.savez`` stores them). The target, the random generator and
-        wrappers' counters (``TimeLimit``) are not in it: :meth:`restore` after ``reset`` with the same seed."""
+        map, score and step count (so the horizon's countdown too; host arrays, ``np.savez`` stores them). The target
+        and the random generator are not in it: :meth:`restore` after ``reset`` with the same seed."""
         return snapshot_env(self, self._SNAPSHOT_FIELDS)
 
     def restore(self, snap) -> None:

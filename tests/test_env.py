@@ -272,10 +272,10 @@ def test_default_footprint_is_narrower_than_the_glyph_strokes(device):
 
 def test_snapshot_restore_continues_the_episode(device, tmp_path):
     """IceCarve-v2 restored from a snapshot (into a new env reset with the same seed) steps on exactly like the
-    original: observations, rewards, score and its step count (the TimeLimit wrapper keeps its own)."""
+    original: observations (time_left too), rewards, score, its step count and the truncation at the horizon."""
     env = _make(device, horizon=8)
     env.reset(seed=2)
-    acts = [env.action_space.sample() for _ in range(7)]
+    acts = [env.action_space.sample() for _ in range(8)]
     for a in acts[:3]:
         env.step(a)
     np.savez(tmp_path / "s.npz", **env.unwrapped.snapshot())
@@ -287,9 +287,10 @@ def test_snapshot_restore_continues_the_episode(device, tmp_path):
     other.unwrapped.restore(np.load(tmp_path / "s.npz"))
     assert other.unwrapped._steps == 3
     tol = 0 if device == "cpu" else 1e-5
-    for a, (obs, r, term, _, info) in zip(acts[3:], ref, strict=True):
-        o, r2, term2, _, info2 = other.step(a)
-        assert r2 == pytest.approx(r, rel=tol, abs=tol * 1e-3) and term2 == term
+    assert ref[-1][3] or ref[-1][2]  # the episode ends at the horizon (step 8) or before
+    for a, (obs, r, term, trunc, info) in zip(acts[3:], ref, strict=True):
+        o, r2, term2, trunc2, info2 = other.step(a)
+        assert r2 == pytest.approx(r, rel=tol, abs=tol * 1e-3) and term2 == term and trunc2 == trunc
         assert info2["score"] == pytest.approx(info["score"], rel=tol, abs=tol * 1e-3)
         for k in obs:
             np.testing.assert_allclose(o[k], obs[k], rtol=tol, atol=tol)

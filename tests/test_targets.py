@@ -250,8 +250,8 @@ def test_bad_resolution_and_min_stroke_raise():
 def test_valid_target_names_cover_kinds():
     """valid_target_names lists every letter, digit, shape and random spec, each accepted by make_target."""
     names = valid_target_names()
-    assert len(names) == 52 + 10 + len(SHAPES) + 4 and len(set(names)) == len(names)
-    assert {"letter:A", "letter:z", "digit:0", "shape:circle", "random", "random_shape"} <= set(names)
+    assert len(names) == 52 + 10 + len(SHAPES) + 5 and len(set(names)) == len(names)
+    assert {"letter:A", "letter:z", "digit:0", "shape:circle", "random", "random_shape", "random_train"} <= set(names)
     assert {"circle", "square", "triangle", "ring", "cross", "line", "plus"} <= set(SHAPES)
     rng = np.random.default_rng(0)
     for n in names:
