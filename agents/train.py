@@ -102,11 +102,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="also evaluate the random policy on the final evaluation's seeded episodes")
     p.add_argument("--resume", type=Path, default=None, help="model .zip to continue training from")
     p.add_argument("--imitate", choices=["trace"], default=None,
-                   help="warm start: DAgger from this scripted teacher before RL (agents/imitate.py; needs the policy "
-                        "agents.policies.CarvePolicy, action_mode goto)")
-    p.add_argument("--imitate-iterations", type=int, default=6, help="DAgger iterations (default: %(default)s)")
+                   help="warm start: DAgger from this scripted teacher before RL (agents/imitate.py; the recipe is "
+                        "agents/hyperparams/ppo_carve.yml: agents.policies.CarvePolicy with goto actions)")
+    p.add_argument("--imitate-iterations", type=int, default=2, help="DAgger iterations (default: %(default)s)")
     p.add_argument("--imitate-episodes", type=int, default=32, help="episodes per iteration (default: %(default)s)")
-    p.add_argument("--imitate-epochs", type=int, default=4,
+    p.add_argument("--imitate-epochs", type=int, default=6,
                    help="cloning epochs over all data after each iteration (default: %(default)s)")
     p.add_argument("--imitate-n-envs", type=int, default=16,
                    help="batched worlds of the DAgger rollouts (default: %(default)s)")
@@ -374,7 +374,6 @@ def plot_imitation_curve(csv_path: Path, out: Path) -> Path:
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
-
 
 
 def plot_learning_curve(log_dir: Path, out: Path, title: str, eval_label: str = "evaluation") -> Path:
