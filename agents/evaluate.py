@@ -434,11 +434,9 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     side = read_sidecar(args.model) if args.model else None
     env_kwargs = dict((side or {}).get("env_kwargs", {}))
     args.algo = args.algo or (side or {}).get("algo", "ppo")
-    args.preset = args.preset or env_kwargs.pop("preset", "surface_flux")
-    env_kwargs.pop("preset", None)
-    if args.max_steps is None and "horizon" in env_kwargs:
-        args.max_steps = env_kwargs.pop("horizon")
-    env_kwargs.pop("horizon", None)
+    preset, horizon = env_kwargs.pop("preset", "surface_flux"), env_kwargs.pop("horizon", None)
+    args.preset = args.preset or preset
+    args.max_steps = args.max_steps or horizon  # flags win over the sidecar
     if args.targets is None:
         args.targets = [HELD_OUT] if args.model else ["A", "B", "C"]
     rows = evaluate(policies, args.targets, episodes=args.episodes, seed=args.seed, preset=args.preset,
