@@ -60,8 +60,13 @@ class Observer:
         powers (W, ne) in [0, 1]; the Gaussian is separable, so it costs ne (nx + ny) exponentials per world."""
         gx = np.exp(-self.k * (xy[..., 0:1] - self.cx) ** 2)  # (W, ne, nx)
         gy = np.exp(-self.k * (xy[..., 1:2] - self.cy) ** 2)  # (W, ne, ny)
+        out = np.empty((xy.shape[0], 2, gy.shape[-1], gx.shape[-1]), dtype=np.float32)
+        if xy.shape[1] == 1:  # one emitter: its footprint, no maximum to take
+            foot = gy[:, 0, :, None] * gx[:, 0, None, :]
+            out[:, 0] = foot
+            np.multiply(foot, power[:, 0, None, None], out=out[:, 1])
+            return out
         foot = gy[..., :, None] * gx[..., None, :]  # (W, ne, ny, nx)
-        out = np.empty((xy.shape[0], 2) + foot.shape[2:], dtype=np.float32)
         out[:, 0] = foot.max(axis=1)
         out[:, 1] = (foot * power[..., None, None]).max(axis=1)
         return out
@@ -87,5 +92,6 @@ class Observer:
             W = carved.shape[0]
             return np.concatenate([depth.reshape(W, -1), target.reshape(W, -1), deficit.reshape(W, -1),
                                    em.reshape(W, -1), emit, left], axis=1).astype(np.float32)
-        return {"depth": depth[:, None], "target": target[:, None].copy(), "deficit": deficit[:, None],
+        # the target image is the maps' own array: both envs hand out copies of every observation
+        return {"depth": depth[:, None], "target": target[:, None], "deficit": deficit[:, None],
                 "emitter_maps": em, "emitters": emit, "time_left": left}

@@ -28,11 +28,6 @@ def carved_iou(carved: np.ndarray, target_mask: np.ndarray, depth_threshold: flo
     return float(np.logical_and(a, b).sum() / union) if union else 0.0
 
 
-def off_target_volume(carved: np.ndarray, target_mask: np.ndarray) -> float:
-    """Sum of carved depth [m] over cells outside the target (mask < 0.5), per cell area."""
-    return float(carved[target_mask < 0.5].sum())
-
-
 def reward_terms(weights: RewardWeights, potential: float, prev_potential: float, heat: float,
                  heat_ref: float) -> dict[str, float]:
     """The weighted reward terms of one step; the reward is their sum.
@@ -53,9 +48,9 @@ class TargetMaps:
     What depends only on the target (depth map, its sum, the cells inside and outside it, the observation's
     target image) is computed once per episode in :meth:`set`; :meth:`evaluate` measures a step's carved maps
     (W, ny, nx) [m] into buffers allocated once, sharing |carved - target| between the score and the depth
-    error. Its results equal :func:`match_score`, :func:`carved_iou`, :func:`off_target_volume` and the mean
-    absolute depth error per world (tests/test_rewards.py), which are the definitions; both envs use this class,
-    whose point is the env's host time per step (``benchmarks/results/env_host_time.csv``).
+    error. Its results equal :func:`match_score`, :func:`carved_iou` and the mean absolute depth error per world
+    (tests/test_rewards.py), which are the definitions; both envs use this class, whose point is the env's host
+    time per step (``benchmarks/results/env_host_time.csv``).
     """
 
     def __init__(self, n_worlds: int, shape: tuple[int, int], target_depth: float, iou_threshold: float):
@@ -65,7 +60,6 @@ class TargetMaps:
         self.mask_obs = np.zeros((W, ny, nx), dtype=np.float32)  #: the observation's target image (clipped)
         self.depth_map = np.zeros((W, ny, nx))  #: depth wanted per cell [m]
         self.norm = np.ones(W)  #: sum of the depth map (the score's normaliser) [m]
-        self._outside = np.zeros((W, ny, nx))  # 1.0 on cells outside the target (mask < 0.5), else 0.0
         self._inside = np.zeros((W, ny, nx), dtype=bool)  # mask >= 0.5
         self._n_inside = np.zeros(W, dtype=np.int64)
         self._cells = ny * nx
@@ -81,11 +75,10 @@ class TargetMaps:
             raise ValueError("the target carves nothing: its depth map sums to 0")
         self.mask[idx], self.mask_obs[idx], self.depth_map[idx], self.norm[idx] = m, np.clip(m, 0.0, 1.0), depth, norm
         self._inside[idx] = m >= 0.5
-        self._outside[idx] = m < 0.5
         self._n_inside[idx] = self._inside[idx].sum(axis=(1, 2))
 
     def evaluate(self, carved: np.ndarray, idx=None) -> dict[str, np.ndarray]:
-        """``score``, ``potential`` (the score before its clip at 0), ``off_target`` [m], ``iou`` and
+        """``score``, ``potential`` (the score before its clip at 0), ``iou`` and
         ``depth_error`` [m] of carved maps, each (W,), of every world
         (``carved`` (W, ny, nx)) or of worlds ``idx`` (``carved`` (len(idx), ny, nx))."""
         if idx is None:
@@ -98,8 +91,6 @@ class TargetMaps:
         err = diff.sum(axis=(1, 2))
         potential = 1.0 - err / self.norm[sel]
         out = dict(score=np.clip(potential, 0.0, 1.0), potential=potential, depth_error=err / self._cells)
-        np.multiply(carved, self._outside[sel], out=diff)
-        out["off_target"] = diff.sum(axis=(1, 2))
         np.greater_equal(carved, self.iou_threshold, out=hit)
         n_hit = np.count_nonzero(hit, axis=(1, 2))
         np.logical_and(hit, self._inside[sel], out=hit)

@@ -30,9 +30,13 @@ convective face).
 Multirate. The lateral stages run every LATERAL_EVERY-th update over the time since their last run, and a column
 that no jet reaches is updated with them over its lag; a column under a jet is updated every update. What the
 jets heat is therefore always current; the slow processes (the room's and the tank's heat, conduction inside the
-block) take steps of LATERAL_EVERY updates, which implicit stages allow. Replaying the tracer's actions of the
-surface-flux level (docs/simulator.md "The column level"), the melted mass is -0.7 / +0.2 / +1.4 % off the
-reference with lateral stages every 2 / 4 / 8 updates.
+block) take steps of LATERAL_EVERY updates, which implicit stages allow. A column's lag is kept as a mark (its
+world's clock, the time since the last lateral stage, when the column was last updated), so a waiting column is
+not written at all: between lateral stages the vertical and melting stages visit only the rows and columns the
+jets can reach (:func:`jet_windows`), with results bit for bit those of visiting every column. Replaying the
+tracer's actions of the surface-flux level (docs/simulator.md "The column level"), the melted mass is -0.7 / +0.2 /
++1.4 % off the reference with lateral stages every 2 / 4 / 8 updates (and a seeded random episode's +4.6 / +6.6 %
+at 4 / 8, beyond the level's 5 % bound at 8).
 
 Melting is inside the vertical solve. The top layer (the one the jets heat) takes the latent heat that holds it at
 0 C, L0 = dt x_top / z_top from the solve as ice (x) and the response to a sink in the top layer (z: the last
@@ -71,6 +75,8 @@ wp.set_module_options(MODULE_OPTIONS)
 MAX_NZ = 24
 #: Most columns along x or y; the lateral stage's loops are unrolled over a line
 MAX_LINE = 128
+#: Longest loop the CPU's forward variants unroll (:func:`_options`)
+CPU_UNROLL = 1
 #: Layers per thread of the lateral stage: their solves interleave (2 x faster than one layer per thread on the
 #: CPU), and a block of more layers takes more threads, not a bigger kernel
 LAYER_CHUNK = 4
@@ -170,8 +176,12 @@ def _cached(key, make):
     return _KERNELS[key]
 
 
-def _options(backward: bool) -> dict:
-    return {**MODULE_OPTIONS, "enable_backward": bool(backward), "max_unroll": MAX_LINE}
+def _options(backward: bool, cpu: bool = False) -> dict:
+    """Module options of a variant: the tape's (``backward``) and CUDA's loops unrolled (Warp's adjoint needs
+    each local written once; on the GPU unrolled vectors stay in registers), the CPU's forward loops left as
+    loops (fully unrolled, a lateral line's code outgrew the instruction cache: 2.5 x slower, same results)."""
+    unroll = CPU_UNROLL if cpu and not backward else MAX_LINE
+    return {**MODULE_OPTIONS, "enable_backward": bool(backward), "max_unroll": unroll}
 
 
 def vertical_kernels(nz: int, n_emitters: int, backward: bool = False):
@@ -472,6 +482,7 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         dt: float,
         quiet_k: float,
         lateral_dt: wp.array[float],
+        clock: wp.array2d[float],
         # Control:
         emitter_position: wp.array[wp.vec3],
         emitter_direction: wp.array[wp.vec3],
@@ -479,22 +490,27 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
         # State in:
         height: wp.array3d[float],
         temp_in: wp.array4d[float],
-        lag_in: wp.array3d[float],
+        mark_in: wp.array3d[float],
         # Out:
         temp_out: wp.array4d[float],
-        lag_out: wp.array3d[float],
+        mark_out: wp.array3d[float],
         latent: wp.array4d[float],
     ):
-        """Column (i, j) of world w through its faces and along its height (reads height, temp_in, lag_in and
-        the emitters; writes temp_out and lag_out (which may be their inputs: no other column reads them in this
-        stage) and each layer's latent heat [J]); returns its heats [J] (jets, room, tank) over the update.
+        """Column (i, j) of world w through its faces and along its height (reads height, temp_in, mark_in,
+        the world's clock and the emitters; writes temp_out and mark_out (which may be their inputs: no other
+        column reads them in this stage) and each layer's latent heat [J]); returns its heats [J] (jets, room,
+        tank) over the update.
 
         A column that no jet reaches is updated in the updates that run the lateral stage (its world's
         lateral_dt > 0), over the time since its last update (its lag [s]); one that a jet reaches, every update,
         first over its lag without the jet if it has one. Its own slow processes (the room, the tank, conduction
-        in the column) are then as multirate as the lateral stage; what the jets heat is always current."""
+        in the column) are then as multirate as the lateral stage; what the jets heat is always current. The lag
+        is the world's clock (the time since its last lateral stage, before this update: clock[w, 0]) less the
+        column's mark (that clock when it was last updated): a column left waiting needs no write at all, so
+        the update can leave out every column outside the jets' window (:func:`jet_windows`). An updated column's
+        mark becomes the clock after the update, clock[w, 1] (0 after a lateral stage)."""
         hc = height[w, i, j]
-        lag = lag_in[w, i, j]
+        lag = clock[w, 0] - mark_in[w, i, j]
         t_old = vz()
         quiet = int(1)
         for k in range(NZ):
@@ -516,7 +532,7 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
             hts += hh[1]
         if hs > 0.0:
             quiet = 0
-        new_lag = float(0.0)
+        new_mark = clock[w, 1]
         if hc > 0.0 and quiet == 0:
             if hs > 0.0 or lateral_dt[w] > 0.0:
                 duration = dt + lag
@@ -532,11 +548,11 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
                     x, lat, q = solve_column_w(w, i, j, nx, ny, dx, t_amb, h_amb, u_wall, k_ice, cap, duration, hc,
                                                t_old, hs, hts, height)
             else:
-                new_lag = lag + dt
+                new_mark = mark_in[w, i, j]
         for k in range(NZ):
             temp_out[w, i, j, k] = x[k]
             latent[w, i, j, k] = lat[k]
-        lag_out[w, i, j] = new_lag
+        mark_out[w, i, j] = new_mark
         return q
 
     column_w = wp.func(_typed(vertical_column), name=f"column_vertical_{tag}", module="unique")
@@ -544,51 +560,68 @@ def _make_vertical(NZ: int, NE: int, backward: bool):
     def per_column(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
                    profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float,
                    k_ice: float, cap: float, dt: float, quiet_k: float, lateral_dt: wp.array[float],
-                   emitter_position: wp.array[wp.vec3], emitter_direction: wp.array[wp.vec3],
-                   emitter_power: wp.array[float], height: wp.array3d[float], temp_in: wp.array4d[float],
-                   lag_in: wp.array3d[float], temp_out: wp.array4d[float], lag_out: wp.array3d[float],
-                   latent: wp.array4d[float], heat: wp.array3d[float]):
-        """One thread per column (CUDA; the tape): :func:`vertical_column`, its heats into heat[w, i ny + j]."""
+                   clock: wp.array2d[float], window: wp.array2d[int], emitter_position: wp.array[wp.vec3],
+                   emitter_direction: wp.array[wp.vec3], emitter_power: wp.array[float], height: wp.array3d[float],
+                   temp_in: wp.array4d[float], mark_in: wp.array3d[float], temp_out: wp.array4d[float],
+                   mark_out: wp.array3d[float], latent: wp.array4d[float], heat: wp.array3d[float]):
+        """One thread per column (CUDA; the tape): :func:`vertical_column` for the columns of the world's window
+        (rows window[w, 0]..window[w, 1] - 1, columns window[w, 2]..window[w, 3] - 1), its heats into
+        heat[w, i ny + j]; a column outside it gets no heat and, in the window's rows, no latent heat (the melting
+        stage runs on those rows)."""
         w, i, j = wp.tid()
-        q = column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice, cap,
-                     dt, quiet_k, lateral_dt, emitter_position, emitter_direction, emitter_power, height, temp_in,
-                     lag_in, temp_out, lag_out, latent)
+        q = wp.vec3()
+        if i >= window[w, 0] and i < window[w, 1] and j >= window[w, 2] and j < window[w, 3]:
+            q = column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice,
+                         cap, dt, quiet_k, lateral_dt, clock, emitter_position, emitter_direction, emitter_power,
+                         height, temp_in, mark_in, temp_out, mark_out, latent)
+        else:
+            for k in range(NZ):
+                latent[w, i, j, k] = 0.0
         for s in range(3):
             heat[w, i * ny + j, s] = q[s]
 
     def per_row(nx: int, ny: int, dx: float, origin: wp.vec3, reach: float, r_max: float,
                 profile: wp.array[wp.vec2], dt_max: float, t_amb: float, h_amb: float, u_wall: float, k_ice: float,
-                cap: float, dt: float, quiet_k: float, lateral_dt: wp.array[float],
-                emitter_position: wp.array[wp.vec3], emitter_direction: wp.array[wp.vec3],
+                cap: float, dt: float, quiet_k: float, lateral_dt: wp.array[float], clock: wp.array2d[float],
+                window: wp.array2d[int], emitter_position: wp.array[wp.vec3], emitter_direction: wp.array[wp.vec3],
                 emitter_power: wp.array[float], height: wp.array3d[float], temp_in: wp.array4d[float],
-                lag_in: wp.array3d[float], temp_out: wp.array4d[float], lag_out: wp.array3d[float],
+                mark_in: wp.array3d[float], temp_out: wp.array4d[float], mark_out: wp.array3d[float],
                 latent: wp.array4d[float], heat: wp.array3d[float]):
         """One thread per row of columns (CPU, where a thread's own cost is that of a few columns' arithmetic):
-        :func:`vertical_column` along it, the row's heats into heat[w, i]."""
+        :func:`vertical_column` along the row's part in the world's window (as ``per_column``), the row's heats
+        into heat[w, i]."""
         w, i = wp.tid()
         acc = wp.vec3()
-        for j in range(ny):
-            acc += column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall, k_ice,
-                            cap, dt, quiet_k, lateral_dt, emitter_position, emitter_direction, emitter_power, height,
-                            temp_in, lag_in, temp_out, lag_out, latent)
+        if i >= window[w, 0] and i < window[w, 1]:
+            for j in range(ny):
+                if j >= window[w, 2] and j < window[w, 3]:
+                    acc += column_w(w, i, j, nx, ny, dx, origin, reach, r_max, profile, dt_max, t_amb, h_amb, u_wall,
+                                    k_ice, cap, dt, quiet_k, lateral_dt, clock, emitter_position, emitter_direction,
+                                    emitter_power, height, temp_in, mark_in, temp_out, mark_out, latent)
+                else:
+                    for k in range(NZ):
+                        latent[w, i, j, k] = 0.0
         for s in range(3):
             heat[w, i, s] = acc[s]
 
-    opts = _options(backward)
-    return (wp.kernel(per_column, name=f"column_vertical_cells_{tag}", module="unique", module_options=opts),
-            wp.kernel(per_row, name=f"column_vertical_rows_{tag}", module="unique", module_options=opts))
+    return (wp.kernel(per_column, name=f"column_vertical_cells_{tag}", module="unique",
+                      module_options=_options(backward)),
+            wp.kernel(per_row, name=f"column_vertical_rows_{tag}", module="unique",
+                      module_options=_options(backward, cpu=True)))
 
 
-def lateral_kernel(n_line: int, nz: int, backward: bool = False):
+def lateral_kernel(n_line: int, nz: int, backward: bool = False, cpu: bool = False):
     """The update's lateral stage along lines of ``n_line`` columns, LAYER_CHUNK (or ``nz``, if fewer) layers per
-    thread (unrolled; each variant its own module)."""
+    thread (each variant its own module; ``cpu``: the CPU's forward variant, :func:`_options`)."""
     ch = min(int(nz), LAYER_CHUNK)
-    return _cached(("lateral", int(n_line), ch, bool(backward)), lambda: _make_lateral(int(n_line), ch, bool(backward)))
+    cpu = bool(cpu) and not backward
+    return _cached(("lateral", int(n_line), ch, bool(backward), cpu),
+                   lambda: _make_lateral(int(n_line), ch, bool(backward), cpu))
 
 
-def _make_lateral(NL: int, NZ: int, backward: bool):
+def _make_lateral(NL: int, NZ: int, backward: bool, cpu: bool):
     ml = wp.types.matrix(shape=(NL, NZ), dtype=float)  # a line's cells in a chunk of NZ layers
-    tag = f"n{NL}_ch{NZ}{'_grad' if backward else ''}"
+    tag = f"n{NL}_ch{NZ}{'_grad' if backward else ''}{'_cpu' if cpu else ''}"
 
     def lateral_line(
         axis: int,
@@ -693,7 +726,7 @@ def _make_lateral(NL: int, NZ: int, backward: bool):
                         temp_out[w, i, j, k0 + k] = t[p, k]
 
     return wp.kernel(_typed(lateral_line), name=f"column_lateral_{tag}", module="unique",
-                     module_options=_options(backward))
+                     module_options=_options(backward, cpu))
 
 
 def melt_kernels(nz: int, backward: bool = False):
@@ -780,29 +813,39 @@ def _make_melt(NZ: int, backward: bool):
 
     melt_w = wp.func(_typed(melt_column), name=f"column_melt_{tag}", module="unique")
 
-    def per_column(ny: int, cap: float, latent_cell: float, height_in: wp.array3d[float],
+    def per_column(ny: int, cap: float, latent_cell: float, window: wp.array2d[int], height_in: wp.array3d[float],
                    temp_in: wp.array4d[float], latent: wp.array4d[float], height_out: wp.array3d[float],
                    temp_out: wp.array4d[float], readout: wp.array2d[float], heat: wp.array3d[float]):
-        """One thread per column: :func:`melt_column`, its heats into heat[w, i ny + j]."""
+        """One thread per column: :func:`melt_column` in the rows of the world's window (the vertical stage's),
+        its heats into heat[w, i ny + j]; outside them nothing changed since the column's last update: no drained
+        heat, and its enthalpy as then."""
         w, i, j = wp.tid()
+        if i < window[w, 0] or i >= window[w, 1]:
+            heat[w, i * ny + j, S_DRAINED] = 0.0
+            return
         q = melt_w(w, i, j, ny, cap, latent_cell, height_in, temp_in, latent, height_out, temp_out, readout)
         heat[w, i * ny + j, S_DRAINED] = q[0]
         heat[w, i * ny + j, S_ENTHALPY] = q[1]
 
-    def per_row(ny: int, cap: float, latent_cell: float, height_in: wp.array3d[float], temp_in: wp.array4d[float],
-                latent: wp.array4d[float], height_out: wp.array3d[float], temp_out: wp.array4d[float],
-                readout: wp.array2d[float], heat: wp.array3d[float]):
-        """One thread per row of columns: :func:`melt_column` along it, the row's heats into heat[w, i]."""
+    def per_row(ny: int, cap: float, latent_cell: float, window: wp.array2d[int], height_in: wp.array3d[float],
+                temp_in: wp.array4d[float], latent: wp.array4d[float], height_out: wp.array3d[float],
+                temp_out: wp.array4d[float], readout: wp.array2d[float], heat: wp.array3d[float]):
+        """One thread per row of columns: :func:`melt_column` along it if it is a row of the world's window (as
+        ``per_column``), the row's heats into heat[w, i]."""
         w, i = wp.tid()
+        if i < window[w, 0] or i >= window[w, 1]:
+            heat[w, i, S_DRAINED] = 0.0
+            return
         acc = wp.vec2()
         for j in range(ny):
             acc += melt_w(w, i, j, ny, cap, latent_cell, height_in, temp_in, latent, height_out, temp_out, readout)
         heat[w, i, S_DRAINED] = acc[0]
         heat[w, i, S_ENTHALPY] = acc[1]
 
-    opts = _options(backward)
-    return (wp.kernel(per_column, name=f"column_melt_cells_{tag}", module="unique", module_options=opts),
-            wp.kernel(per_row, name=f"column_melt_rows_{tag}", module="unique", module_options=opts))
+    return (wp.kernel(per_column, name=f"column_melt_cells_{tag}", module="unique",
+                      module_options=_options(backward)),
+            wp.kernel(per_row, name=f"column_melt_rows_{tag}", module="unique",
+                      module_options=_options(backward, cpu=True)))
 
 
 @wp.kernel
@@ -817,6 +860,31 @@ def world_sums(n_cols: int, heat: wp.array3d[float],
         for m in range(heat.shape[1]):
             acc += wp.float64(heat[w, m, s])
         readout[w, n_cols + s] = float(acc)
+
+
+def jet_windows(position: np.ndarray, direction: np.ndarray, origin, dx: float, cols: tuple[int, int],
+                r_max: float, reach: float) -> np.ndarray:
+    """Each world's window [i0, i1, j0, j1) of the block's rows (along x) and columns (along y) that its jets can
+    reach, (n_worlds, 4) int32, from emitter positions and directions (n_worlds, n_emitters, 3) [m]: the bounding
+    box of the discs of radius R about each emitter, R = r_max for a jet pointing straight down (its radial
+    distance on any horizontal face is the horizontal distance from its axis) and sqrt(reach^2 + r_max^2)
+    otherwise (jet_on_top: a face it heats is within reach along the axis and r_max across it), one column
+    wider on each side against rounding. Outside it every column's jet heat is exactly 0, so the vertical stage
+    can leave those columns waiting. Worlds without emitters get an empty window."""
+    position = np.asarray(position, dtype=np.float64)
+    W, ne = position.shape[:2]
+    if ne == 0:
+        return np.zeros((W, 4), dtype=np.int32)
+    down = np.asarray(direction)[..., 2] <= -1.0 + 1e-6
+    radius = r_max / dx if down.all() else (np.where(down, r_max, np.hypot(reach, r_max)) / dx)[..., None]
+    u = (position[..., :2] - np.asarray(origin, dtype=np.float64)[:2]) / dx - 0.5  # cell centres: (i + 1/2) dx
+    lo, hi = (u[:, 0] - radius, u[:, 0] + radius) if ne == 1 and np.isscalar(radius) else \
+        ((u - radius).min(axis=1), (u + radius).max(axis=1))
+    n = np.array(cols)
+    out = np.empty((W, 4), dtype=np.int32)
+    out[:, 0::2] = np.minimum(np.maximum(np.floor(lo) - 1, 0), n)
+    out[:, 1::2] = np.minimum(np.maximum(np.ceil(hi) + 2, 0), n)
+    return out
 
 
 def lateral_schedule(updates: np.ndarray, since: np.ndarray, dt: float, every: int):
@@ -879,8 +947,10 @@ class ColumnModel:
         cols = (self.n_worlds, nx, ny)
         self.height = wp.full(cols, float(nz), dtype=float, device=device)
         self.temp = wp.full(cols + (nz,), float(temperature), dtype=float, device=device)
-        #: time since each column's last vertical update [s] (columns no jet reaches wait for the lateral stage)
-        self.lag = wp.zeros(cols, dtype=float, device=device)
+        #: each column's mark [s]: its world's clock (the time since the world's last lateral stage) when the
+        #: column was last updated in the vertical stage; its lag is the clock less its mark (columns no jet
+        #: reaches wait for the lateral stage)
+        self.mark = wp.zeros(cols, dtype=float, device=device)
         #: one row per world: the columns' heights [cells], then the update's sums (S_JET..S_ENTHALPY)
         self.readout = wp.zeros((self.n_worlds, nx * ny + N_SUM), dtype=float, device=device)
         #: the columns' (CUDA) or rows' (CPU) heats of the last update, summed per world by world_sums
@@ -898,7 +968,7 @@ class ColumnModel:
                   outputs=[self.profile], device=device)
         pick = 1 if self._per_row else 0
         self._vertical = vertical_kernels(nz, self.n_emitters)[pick]
-        self._lateral = (lateral_kernel(nx, nz), lateral_kernel(ny, nz))
+        self._lateral = (lateral_kernel(nx, nz, cpu=self._per_row), lateral_kernel(ny, nz, cpu=self._per_row))
         self._melt = melt_kernels(nz)[pick]
         ne = max(1, self.n_emitters * self.n_worlds)
         self.emitter_position = wp.zeros(ne, dtype=wp.vec3, device=device)
@@ -909,11 +979,24 @@ class ColumnModel:
         self.lateral_every = LATERAL_EVERY
         self._updates = np.zeros(self.n_worlds, dtype=np.int64)
         self._since_lateral = np.zeros(self.n_worlds)
+        # Per world and update, written on the host (on the CPU the device arrays are the host arrays): the
+        # lateral stage's duration [s], the clock before and after the update [s] (vertical_column), the window
+        # of rows and columns the jets can reach [i0, i1, j0, j1) (jet_windows; the whole block when the lateral
+        # stage runs, and after a reset or restore, whose columns the readout's sums do not yet hold)
         self._lateral_host = np.zeros(self.n_worlds, dtype=np.float32)
-        self._lateral_view = wp.array(self._lateral_host, dtype=float, device="cpu", copy=False)
-        # each world's lateral-stage duration this update (on the CPU the host array itself)
-        self._lateral_dt = self._lateral_view if wp.get_device(device).is_cpu else \
-            wp.zeros(self.n_worlds, dtype=float, device=device)
+        self._clock_host = np.zeros((self.n_worlds, 2), dtype=np.float32)
+        self._window_host = np.tile(np.array([0, nx, 0, ny], dtype=np.int32), (self.n_worlds, 1))
+        self._per_update = [(h, wp.array(h, dtype=float if h.dtype == np.float32 else int, device="cpu", copy=False))
+                            for h in (self._lateral_host, self._clock_host, self._window_host)]
+        if wp.get_device(device).is_cpu:
+            self._lateral_dt, self._clock, self._window = (view for _, view in self._per_update)
+        else:
+            self._lateral_dt, self._clock, self._window = (wp.empty_like(view, device=device)
+                                                           for _, view in self._per_update)
+        self._full = np.ones(self.n_worlds, dtype=bool)  # worlds whose next update covers the whole block
+        #: host views of the emitters' positions and directions (n_worlds, n_emitters, 3) [m] from which each
+        #: update's windows are taken (ColumnSimulation sets them); None: every update covers the whole block
+        self.emitter_host = None
         # On the CPU, worlds are split into contiguous ranges updated in parallel threads (one per core the
         # process may use, at most one per world): Warp's CPU backend runs each launch on one thread.
         n_threads = 1
@@ -933,36 +1016,39 @@ class ColumnModel:
                 cfg.emitter.max_temperature_rise, cfg.ambient_temperature, cfg.ambient_heat_transfer,
                 cfg.wall_heat_transfer, self.k_ice, self.cap, float(dt), float(quiet_k)]
 
-    def _stage_launches(self, kernels, dim, dt: float, quiet_k: float, inplace: int, lateral_dt, position,
-                        direction, power, h_in, t_in, lag_in, t_v, lag_out, latent, heat, t_x, t_y, h_out, t_out,
-                        readout, record: bool) -> list:
-        """The update's stages (vertical, lateral along x and along y over each world's ``lateral_dt`` [s], a
-        device array, melting) for the worlds of the arrays given, from (h_in, t_in, lag_in) to (h_out, t_out,
-        lag_out) through the temperatures t_v, t_x, t_y: launched, or recorded when ``record``. The forward passes
-        the state's arrays for all of them (in place, :meth:`_record_range`); the tape one array each."""
+    def _stage_launches(self, kernels, dim, dt: float, quiet_k: float, inplace: int, lateral_dt, clock, window,
+                        position, direction, power, h_in, t_in, mark_in, t_v, mark_out, latent, heat, t_x, t_y,
+                        h_out, t_out, readout, record: bool) -> list:
+        """The update's stages (vertical and melting in each world's ``window``, lateral along x and along y over
+        each world's ``lateral_dt`` [s]; ``clock`` the worlds' clocks before and after; device arrays) for the
+        worlds of the arrays given, from (h_in, t_in, mark_in) to (h_out, t_out, mark_out) through the
+        temperatures t_v, t_x, t_y: launched, or recorded when ``record``. The forward passes the state's arrays
+        for all of them (in place, :meth:`_record_range`); the tape one array each."""
         vertical, lat_x, lat_y, melt = kernels
         (nx, ny, nz), W, dev = self.size, h_in.shape[0], self.device
         chunks = -(-nz // min(nz, LAYER_CHUNK))
         lat = [inplace, nz, quiet_k, self.cfg.spacing, self.k_ice, self.cap, lateral_dt, h_in]
         return [
-            wp.launch(vertical, dim, inputs=[*self._inputs(dt, quiet_k), lateral_dt, position, direction, power, h_in,
-                                             t_in, lag_in], outputs=[t_v, lag_out, latent, heat], device=dev,
-                      record_cmd=record),
+            wp.launch(vertical, dim, inputs=[*self._inputs(dt, quiet_k), lateral_dt, clock, window, position,
+                                             direction, power, h_in, t_in, mark_in],
+                      outputs=[t_v, mark_out, latent, heat], device=dev, record_cmd=record),
             wp.launch(lat_x, (W, ny, chunks), inputs=[0, *lat, t_v], outputs=[t_x], device=dev, record_cmd=record),
             wp.launch(lat_y, (W, nx, chunks), inputs=[1, *lat, t_x], outputs=[t_y], device=dev, record_cmd=record),
-            wp.launch(melt, dim, inputs=[ny, self.cap, self.latent, h_in, t_y, latent],
+            wp.launch(melt, dim, inputs=[ny, self.cap, self.latent, window, h_in, t_y, latent],
                       outputs=[h_out, t_out, readout, heat], device=dev, record_cmd=record),
         ]
 
-    def _tape_update(self, dt: float, lateral_dt, position, power, h_in, t_in, lag_in, t_v, t_x, t_y, lag_out,
-                     latent, h_out, t_out, readout, heat, kernels) -> None:
-        """One update on the tape, every stage's output its own array; the tape's stages skip no quiet column or
-        line (the skip's threshold would be a step in the gradient)."""
+    def _tape_update(self, dt: float, lateral_dt, clock, position, power, h_in, t_in, mark_in, t_v, t_x, t_y,
+                     mark_out, latent, h_out, t_out, readout, heat, kernels) -> None:
+        """One update on the tape, every stage's output its own array; the tape's stages cover the whole block
+        and skip no quiet column or line (the skip's threshold would be a step in the gradient)."""
         nx, ny, _ = self.size
         W, ne = h_in.shape[0], self.n_emitters
         direction = self.emitter_direction[:W * ne] if ne else self.emitter_direction
-        self._stage_launches(kernels, (W, nx, ny), dt, -1.0, 0, lateral_dt, position, direction, power, h_in, t_in,
-                             lag_in, t_v, lag_out, latent, heat, t_x, t_y, h_out, t_out, readout, record=False)
+        window = wp.array(np.tile(np.array([0, nx, 0, ny], dtype=np.int32), (W, 1)), dtype=int, device=self.device)
+        self._stage_launches(kernels, (W, nx, ny), dt, -1.0, 0, lateral_dt, clock, window, position, direction,
+                             power, h_in, t_in, mark_in, t_v, mark_out, latent, heat, t_x, t_y, h_out, t_out,
+                             readout, record=False)
 
     def _record_range(self, a: int, b: int) -> list:
         """The in-place update of worlds a..b-1 (views of the state), their sums included, as recorded launches
@@ -971,12 +1057,13 @@ class ColumnModel:
         pos = self.emitter_position[a * ne:b * ne] if ne else self.emitter_position
         power = self.emitter_power[a * ne:b * ne] if ne else self.emitter_power
         direction = self.emitter_direction[a * ne:b * ne] if ne else self.emitter_direction
-        h, t, lag, out, heat = self.height[a:b], self.temp[a:b], self.lag[a:b], self.readout[a:b], self._heat[a:b]
+        h, t, mark, out, heat = self.height[a:b], self.temp[a:b], self.mark[a:b], self.readout[a:b], self._heat[a:b]
         W = b - a
         dim = (W, nx) if self._per_row else (W, nx, ny)
         kernels = (self._vertical, *self._lateral, self._melt)
-        launches = self._stage_launches(kernels, dim, 1.0, QUIET_K, 1, self._lateral_dt[a:b], pos, direction, power,
-                                        h, t, lag, t, lag, self._latent[a:b], heat, t, t, h, t, out, record=True)
+        launches = self._stage_launches(kernels, dim, 1.0, QUIET_K, 1, self._lateral_dt[a:b], self._clock[a:b],
+                                        self._window[a:b], pos, direction, power, h, t, mark, t, mark,
+                                        self._latent[a:b], heat, t, t, h, t, out, record=True)
         return launches + [wp.launch(world_sums, W, inputs=[nx * ny, heat], outputs=[out], device=dev,
                                      record_cmd=True)]
 
@@ -1001,10 +1088,22 @@ class ColumnModel:
         nx, ny, _ = self.size
         # Every stage reads and writes only its own column's or line's cells, and heights change only in the
         # last stage (in place: a column's melting reads its own height alone): the state is updated in place.
+        self._clock_host[:, 0] = self._since_lateral
         lateral_dt = self._lateral_schedule(dt)
         self._lateral_host[:] = lateral_dt
-        if self._lateral_view is not self._lateral_dt:
-            wp.copy(self._lateral_dt, self._lateral_view)
+        self._clock_host[:, 1] = self._since_lateral
+        full = self._full | (lateral_dt > 0.0)
+        if self.emitter_host is None:
+            full[:] = True
+        else:
+            self._window_host[:] = jet_windows(*self.emitter_host, self.origin, self.cfg.spacing, self.size[:2],
+                                               self.r_max, self.cfg.emitter.reach)
+        self._window_host[full] = (0, nx, 0, ny)
+        self._full[:] = False
+        if not wp.get_device(self.device).is_cpu:
+            for dev_array, (_, view) in zip((self._lateral_dt, self._clock, self._window), self._per_update,
+                                            strict=True):
+                wp.copy(dev_array, view)
         if self._recorded is None:  # recording loads the kernels' modules, in one thread
             self._recorded = [self._record_range(a, b) for a, b in self._ranges]
         due = [bool((lateral_dt[a:b] > 0.0).any()) for a, b in self._ranges]
@@ -1041,14 +1140,15 @@ class ColumnModel:
 
     def reset(self, sel: np.ndarray) -> None:
         """The block as built in the worlds where ``sel`` (boolean, (n_worlds,)) is set."""
-        h, t, lag = self.height.numpy(), self.temp.numpy(), self.lag.numpy()
-        h[sel], t[sel], lag[sel] = float(self.size[2]), self.temperature0, 0.0
+        h, t, mark = self.height.numpy(), self.temp.numpy(), self.mark.numpy()
+        h[sel], t[sel], mark[sel] = float(self.size[2]), self.temperature0, 0.0
         self.height.assign(h)
         self.temp.assign(t)
-        self.lag.assign(lag)
+        self.mark.assign(mark)
         self.heat_log[sel] = 0.0
         self._updates[sel] = 0
         self._since_lateral[sel] = 0.0
+        self._full[sel] = True
         self.last = None
 
     # Gradients ---------------------------------------------------------------------------------------
@@ -1088,7 +1188,7 @@ class ColumnRollout:
         self.powers = [wp.array(p, dtype=float, device=dev, requires_grad=True) for p in powers]
         self._h = [wp.clone(model.height, requires_grad=True)]
         self._t = [wp.clone(model.temp, requires_grad=True)]
-        lag = wp.clone(model.lag)
+        mark = wp.clone(model.mark)
         self._heat = []
         (nx, ny, nz), W = model.size, model.n_worlds
         kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, nz, backward=True),
@@ -1101,12 +1201,15 @@ class ColumnRollout:
                 t_v, t_x, t_y, t, latent = (wp.zeros_like(model.temp, requires_grad=True) for _ in range(5))
                 h = wp.zeros_like(model.height, requires_grad=True)
                 heat = wp.zeros((W, nx * ny, N_SUM), dtype=float, device=dev, requires_grad=True)
+                before = since
                 due, updates, since = lateral_schedule(updates, since, dt, model.lateral_every)
                 lateral_dt = wp.array(due.astype(np.float32), dtype=float, device=dev)
-                lag_out = wp.zeros_like(lag)
-                model._tape_update(dt, lateral_dt, self.positions[s], self.powers[s], self._h[-1], self._t[-1], lag,
-                                   t_v, t_x, t_y, lag_out, latent, h, t, readout, heat, kernels=kernels)
-                lag = lag_out
+                clock = wp.array(np.stack([before, since], axis=1).astype(np.float32), dtype=float, device=dev)
+                mark_out = wp.zeros_like(mark)
+                model._tape_update(dt, lateral_dt, clock, self.positions[s], self.powers[s], self._h[-1],
+                                   self._t[-1], mark, t_v, t_x, t_y, mark_out, latent, h, t, readout, heat,
+                                   kernels=kernels)
+                mark = mark_out
                 self._h.append(h)
                 self._t.append(t)
                 self._heat.append(heat)
@@ -1173,6 +1276,7 @@ class ColumnSimulation(EmitterAccess):
         self.model.emitter_position = c.emitter_position
         self.model.emitter_direction = c.emitter_direction
         self.model.emitter_power = c.emitter_power
+        self.model.emitter_host = (self.emitters.position, self.emitters.direction)
         self.resolution = tuple(box.depth_map) if box.depth_map is not None else size[:2]
         if size[0] % self.resolution[0] or size[1] % self.resolution[1]:
             raise ValueError(f"depth_map {self.resolution} must divide the block's {size[:2]} columns at the column "
@@ -1327,7 +1431,7 @@ class ColumnSimulation(EmitterAccess):
         """The whole state as host arrays (columns, ledger, clocks, emitters); :meth:`restore` puts it back."""
         m = self.model
         return dict(height=m.height.numpy().copy(), temp=m.temp.numpy().copy(), heat_log=m.heat_log.copy(),
-                    lag=m.lag.numpy().copy(), updates=m._updates.copy(), since_lateral=m._since_lateral.copy(),
+                    mark=m.mark.numpy().copy(), updates=m._updates.copy(), since_lateral=m._since_lateral.copy(),
                     time=np.float64(self.time), world_time=self.world_time.copy(), power_w=self._power_w.copy(),
                     n_worlds=np.int64(self.n_worlds), size=np.array(self._size), **self.emitters.snapshot())
 
@@ -1337,7 +1441,7 @@ class ColumnSimulation(EmitterAccess):
         m = self.model
         m.height.assign(np.asarray(snap["height"], dtype=np.float32))
         m.temp.assign(np.asarray(snap["temp"], dtype=np.float32))
-        m.lag.assign(np.asarray(snap["lag"], dtype=np.float32))
+        m.mark.assign(np.asarray(snap["mark"], dtype=np.float32))
         m.heat_log[:] = snap["heat_log"]
         m._updates[:] = snap["updates"]
         m._since_lateral[:] = snap["since_lateral"]
@@ -1345,4 +1449,5 @@ class ColumnSimulation(EmitterAccess):
         self.world_time[:] = snap["world_time"]
         self._power_w[:] = snap["power_w"]
         self.emitters.restore(snap)
+        m._full[:] = True
         self._derive()

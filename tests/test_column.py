@@ -397,3 +397,53 @@ def test_two_emitters_get_their_own_gradients(device):
           - env.differentiable_rollout(a - 1e-3 * d, 0.5)["objective"]) / 2e-3
     print(f"\ntwo emitters: directional derivative {an:+.6f}, central difference {fd:+.6f}")
     assert abs(an - fd) <= 2e-4 * np.linalg.norm(r["gradient"])
+
+
+def test_jet_windows_change_no_result(device):
+    """Between lateral stages the vertical and melting stages visit only the columns the jets can reach
+    (sim.column.jet_windows): two emitters per world, one of them off the block in one world and (from the
+    21st update) one tilted in another, 40 updates with a reset of one world midway, give heights, temperatures
+    and the ledger bit for bit those of visiting every column, while world 0's windows leave most columns out
+    between lateral stages."""
+    from icecarve_env.config import EnvConfig
+    from sim.column import jet_windows
+
+    cfg = EnvConfig(preset="column").sim_config()  # the task's jet (the env's nozzle)
+    size, W, ne = (32, 32, 4), 3, 2  # the default block: no kernel variant of its own
+    models = [ColumnModel(cfg, size, (0.0, 0.0, 0.0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=ne, n_worlds=W,
+                          device=device) for _ in range(2)]
+    rng = np.random.default_rng(4)
+    pos = np.zeros((W, ne, 3))
+    pos[..., :2] = rng.uniform(0.02, 0.1, (W, ne, 2))
+    pos[0, 1, :2] = pos[0, 0, :2] + 0.01  # world 0: two emitters side by side
+    pos[..., 2] = 0.025
+    direction = np.tile([0.0, 0.0, -1.0], (W, ne, 1))
+    models[0].emitter_host = (pos, direction)  # windows; models[1] keeps None: every column, every update
+    left_out = []
+    for s in range(40):
+        pos[..., :2] += rng.uniform(-0.004, 0.004, (W, ne, 2))
+        pos[2, 1, :2] = (-0.05, -0.05)  # off the block
+        power = rng.uniform(0.0, 1.0, (W * ne,)).astype(np.float32)
+        if s == 20:
+            direction[1, 0] = [0.6, 0.0, -0.8]  # from here on one jet is tilted
+            for m in models:
+                m.reset(np.array([False, True, False]))
+        for m in models:
+            m.emitter_position.assign(pos.reshape(-1, 3).astype(np.float32))
+            m.emitter_direction.assign(direction.reshape(-1, 3).astype(np.float32))
+            m.emitter_power.assign(power)
+            m.step(0.5)
+        win = models[0]._window_host
+        if (models[0]._lateral_host == 0).all():
+            left_out.append(1.0 - (win[0, 1] - win[0, 0]) * (win[0, 3] - win[0, 2]) / (32 * 32))
+    for name in ("height", "temp", "mark"):
+        np.testing.assert_array_equal(getattr(models[0], name).numpy(), getattr(models[1], name).numpy(), name)
+    np.testing.assert_array_equal(models[0].heat_log, models[1].heat_log)
+    assert models[0].heat_log[:, 0].min() > 0.0
+    assert np.mean(left_out) > 0.5, left_out
+    # the tilted jet's window is the conservative one (reach and r_max), the off-block emitter's is empty
+    w = jet_windows(pos[:, :1], direction[:, :1], (0.0, 0.0, 0.0), cfg.spacing, size[:2], models[0].r_max,
+                    cfg.emitter.reach)
+    assert (w[1, 1] - w[1, 0]) > (w[0, 1] - w[0, 0])
+    assert (jet_windows(pos[2:, 1:], direction[2:, 1:], (0.0, 0.0, 0.0), cfg.spacing, size[:2], models[0].r_max,
+                        cfg.emitter.reach)[0, ::2] == 0).all()

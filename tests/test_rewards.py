@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from icecarve_env.rewards import TargetMaps, carved_iou, match_score, off_target_volume
+from icecarve_env.rewards import TargetMaps, carved_iou, match_score
 
 DEPTH = 0.003
 
@@ -30,7 +30,6 @@ def test_target_maps_equal_the_scalar_definitions():
         target = masks[i].astype(np.float64) * DEPTH
         assert m["score"][i] == pytest.approx(match_score(carved[i], target), rel=1e-12, abs=1e-15)
         assert m["iou"][i] == carved_iou(carved[i], masks[i], 0.5 * DEPTH)  # integer counts: exact
-        assert m["off_target"][i] == pytest.approx(off_target_volume(carved[i], masks[i]), rel=1e-12, abs=1e-18)
         assert m["depth_error"][i] == pytest.approx(np.abs(carved[i] - target).mean(), rel=1e-12, abs=1e-18)
     # a subset of worlds gives the same numbers as the full batch
     idx = np.array([3, 1])
