@@ -913,10 +913,12 @@ class ColumnModel:
         materials: the media table (sim.DEFAULT_MATERIALS or a scene's), ice's entry used.
         n_emitters, n_worlds: emitters per world (at most :data:`MAX_EMITTERS`) and worlds.
         threads: CPU threads that update ranges of worlds in parallel (None: one per core the process may use).
+        per_row: the kernels' layout, one thread per row of columns (True) or per column (False); None: rows on the
+            CPU, columns elsewhere (tests run CUDA's layout on the CPU with False).
     """
 
     def __init__(self, cfg, size: tuple[int, int, int], origin, temperature: float, materials, n_emitters: int,
-                 n_worlds: int = 1, device=None, threads: int | None = None):
+                 n_worlds: int = 1, device=None, threads: int | None = None, per_row: bool | None = None):
         from .emitters import jet_kernel_constants
         from .materials import Material
 
@@ -954,7 +956,7 @@ class ColumnModel:
         #: one row per world: the columns' heights [cells], then the update's sums (S_JET..S_ENTHALPY)
         self.readout = wp.zeros((self.n_worlds, nx * ny + N_SUM), dtype=float, device=device)
         #: the columns' (CUDA) or rows' (CPU) heats of the last update, summed per world by world_sums
-        self._per_row = wp.get_device(device).is_cpu
+        self._per_row = wp.get_device(device).is_cpu if per_row is None else bool(per_row)
         self._heat = wp.zeros((self.n_worlds, nx if self._per_row else nx * ny, N_SUM), dtype=float, device=device)
         #: each layer's latent heat [J] from the vertical stage, paid out by the melting stage
         self._latent = wp.zeros_like(self.temp)

@@ -403,22 +403,23 @@ def test_jet_windows_change_no_result(device):
     """Between lateral stages the vertical and melting stages visit only the columns the jets can reach
     (sim.column.jet_windows): two emitters per world, one of them off the block in one world and (from the
     21st update) one tilted in another, 40 updates with a reset of one world midway, give heights, temperatures
-    and the ledger bit for bit those of visiting every column, while world 0's windows leave most columns out
-    between lateral stages."""
+    and the ledger bit for bit those of visiting every column, in the CPU's kernel layout and in CUDA's, while
+    world 0's windows leave most columns out between lateral stages."""
     from icecarve_env.config import EnvConfig
     from sim.column import jet_windows
 
     cfg = EnvConfig(preset="column").sim_config()  # the task's jet (the env's nozzle)
     size, W, ne = (32, 32, 4), 3, 2  # the default block: no kernel variant of its own
+    # windowed and whole-block models in the CPU's layout (a thread per row) and CUDA's (a thread per column)
     models = [ColumnModel(cfg, size, (0.0, 0.0, 0.0), -2.0, sim.DEFAULT_MATERIALS, n_emitters=ne, n_worlds=W,
-                          device=device) for _ in range(2)]
+                          device=device, per_row=rows) for rows in (True, True, False, False)]
     rng = np.random.default_rng(4)
     pos = np.zeros((W, ne, 3))
     pos[..., :2] = rng.uniform(0.02, 0.1, (W, ne, 2))
     pos[0, 1, :2] = pos[0, 0, :2] + 0.01  # world 0: two emitters side by side
     pos[..., 2] = 0.025
     direction = np.tile([0.0, 0.0, -1.0], (W, ne, 1))
-    models[0].emitter_host = (pos, direction)  # windows; models[1] keeps None: every column, every update
+    models[0].emitter_host = models[2].emitter_host = (pos, direction)  # windows; None: every column, every update
     left_out = []
     for s in range(40):
         pos[..., :2] += rng.uniform(-0.004, 0.004, (W, ne, 2))
@@ -436,9 +437,10 @@ def test_jet_windows_change_no_result(device):
         win = models[0]._window_host
         if (models[0]._lateral_host == 0).all():
             left_out.append(1.0 - (win[0, 1] - win[0, 0]) * (win[0, 3] - win[0, 2]) / (32 * 32))
-    for name in ("height", "temp", "mark"):
-        np.testing.assert_array_equal(getattr(models[0], name).numpy(), getattr(models[1], name).numpy(), name)
-    np.testing.assert_array_equal(models[0].heat_log, models[1].heat_log)
+    for a, b in ((0, 1), (2, 3)):
+        for name in ("height", "temp", "mark"):
+            np.testing.assert_array_equal(getattr(models[a], name).numpy(), getattr(models[b], name).numpy(), name)
+        np.testing.assert_array_equal(models[a].heat_log, models[b].heat_log)
     assert models[0].heat_log[:, 0].min() > 0.0
     assert np.mean(left_out) > 0.5, left_out
     # the tilted jet's window is the conservative one (reach and r_max), the off-block emitter's is empty
