@@ -38,12 +38,15 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "POLICY_NAMES", "RandomPolicy", "TaskGeometry", "TracePolicy", "as_dict_obs", "emitter_cells", "greedy_policy",
-    "idle_policy", "make_policy", "plan_stops",
+    "PLANNER_NAMES", "POLICY_NAMES", "RandomPolicy", "TaskGeometry", "TracePolicy", "as_dict_obs", "emitter_cells",
+    "greedy_policy", "idle_policy", "make_policy", "plan_stops",
 ]
 
-#: Names accepted by :func:`make_policy`.
+#: The scripted policies' names (:func:`make_policy`; agents.evaluate runs these by default).
 POLICY_NAMES: tuple[str, ...] = ("trace", "greedy", "random", "idle")
+#: Policies that plan each episode before acting (:func:`make_policy` too; minutes per episode on a CPU, so
+#: agents.evaluate runs them only when named): the gradient planner of agents/planner.py.
+PLANNER_NAMES: tuple[str, ...] = ("planner",)
 
 Policy = Callable[[Any], np.ndarray]
 
@@ -490,7 +493,7 @@ def make_policy(name: str, env: Any, seed: int | None = 0, **kwargs: Any) -> Pol
     """Builds a scripted policy for ``env`` from public information only.
 
     Args:
-        name: one of :data:`POLICY_NAMES`.
+        name: one of :data:`POLICY_NAMES` or :data:`PLANNER_NAMES`.
         env: an IceCarve-v2 environment (wrapped or not); only its ``unwrapped.cfg`` (the public
             ``EnvConfig``) is read, to size the policy.
         seed: seed of the random policy's generator.
@@ -505,6 +508,11 @@ def make_policy(name: str, env: Any, seed: int | None = 0, **kwargs: Any) -> Pol
         ValueError: on an unknown name.
     """
     geom = TaskGeometry.from_env(env)
+    if name == "planner":  # plans on a column twin of the task, then plays the plan (velocity actions)
+        from .planner import PlannerPolicy
+
+        policy = PlannerPolicy(env.unwrapped.cfg, **kwargs)
+        return _in_goto(policy, geom) if geom.goto else policy
     if name == "random":  # uniform over the action space, whatever the action mode
         return RandomPolicy(geom.n_emitters, seed=seed)
     policy = _velocity_policy(name, geom, **kwargs)
@@ -525,4 +533,4 @@ def _velocity_policy(name: str, geom: TaskGeometry, **kwargs: Any) -> Policy:
         return greedy
     if name == "idle":
         return lambda obs: idle_policy(obs, geom.n_emitters)
-    raise ValueError(f"unknown policy {name!r}; valid: {list(POLICY_NAMES)}")
+    raise ValueError(f"unknown policy {name!r}; valid: {list(POLICY_NAMES + PLANNER_NAMES)}")

@@ -44,7 +44,7 @@ import numpy as np
 
 import icecarve_env  # noqa: F401  (registers IceCarve-v2)
 
-from .baselines import POLICY_NAMES, RandomPolicy, make_policy
+from .baselines import PLANNER_NAMES, POLICY_NAMES, RandomPolicy, make_policy
 
 __all__ = ["EPISODE_COLUMNS", "SUMMARY_COLUMNS", "evaluate", "load_sb3_policy", "main", "print_table", "summarise",
            "write_results"]
@@ -193,11 +193,13 @@ def _run_episode(env: gym.Env, policy: Callable[[Any], np.ndarray], seed: int, t
 def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int = 3, seed: int = 0,
              preset: str = "surface_flux", device: str | None = None, max_steps: int | str | None = None,
              n_emitters: int = 1, video_dir: str | os.PathLike | None = None, model: str | os.PathLike | None = None,
-             algo: str = "ppo", env_kwargs: dict[str, Any] | None = None, verbose: bool = False) -> list[dict]:
+             algo: str = "ppo", env_kwargs: dict[str, Any] | None = None, verbose: bool = False,
+             planner_options: dict[str, Any] | None = None) -> list[dict]:
     """Runs ``episodes`` seeded episodes per policy and target.
 
     Args:
-        policy_names: scripted policies (:data:`agents.baselines.POLICY_NAMES`).
+        policy_names: scripted policies (:data:`agents.baselines.POLICY_NAMES`) and planners (``"planner"``,
+            rows labelled ``"planner:<init>"``).
         targets: target specs (``"A"``, ``"digit:7"``, ``"ring"``, ...), set with ``reset(options={"target": ...})``;
             ``"held_out"`` stands for the committed held-out masks (``icecarve_env.splits``).
         episodes: episodes per policy and target; episode ``i`` is reset with seed ``seed + i``.
@@ -212,6 +214,7 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
         algo: the model's algorithm (:data:`SB3_ALGOS`).
         env_kwargs: more task keywords for ``gym.make`` (``EnvConfig`` fields), for every env.
         verbose: print one line per episode.
+        planner_options: options of agents.planner.plan for "planner" (``init``, ``iterations``, ...).
 
     Returns:
         Per-episode rows (dicts with :data:`EPISODE_COLUMNS`), in the order policy, target, episode.
@@ -219,9 +222,10 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
     Raises:
         ValueError: unknown policy names, no policy, no target, or a model whose spaces do not match its env.
     """
-    unknown = [p for p in policy_names if p not in POLICY_NAMES]
+    unknown = [p for p in policy_names if p not in POLICY_NAMES + PLANNER_NAMES]
     if unknown:
-        raise ValueError(f"unknown policies {unknown}; valid: {list(POLICY_NAMES)} (or pass a model)")
+        raise ValueError(f"unknown policies {unknown}; valid: {list(POLICY_NAMES + PLANNER_NAMES)} (or pass a "
+                         f"model)")
     if not policy_names and model is None:
         raise ValueError("nothing to evaluate: give policy names and/or a model")
     if not targets:
@@ -248,7 +252,12 @@ def evaluate(policy_names: Sequence[str], targets: Sequence[str], episodes: int 
         jobs: list[tuple[str, gym.Env, Callable[[Any], np.ndarray]]] = []
         for name in policy_names:
             env = env_for(n_emitters=n_emitters)
-            jobs.append((name, env, make_policy(name, env, seed=seed)))
+            if name in PLANNER_NAMES:
+                opts = dict(planner_options or {})
+                jobs.append((f"{name}:{opts.get('init', 'trace')}", env,
+                             make_policy(name, env, seed=seed, progress=False, **opts)))
+            else:
+                jobs.append((name, env, make_policy(name, env, seed=seed)))
         if model is not None:
             policy, sb3_model = load_sb3_policy(model, algo)
             env = env_for(**_model_env_kwargs(sb3_model))
@@ -392,10 +401,28 @@ def horizon_arg(text: str) -> int | str:
     return n
 
 
+def task_arg(text: str) -> tuple[str, Any]:
+    """argparse type of one task keyword, KEY=VALUE (VALUE a Python literal, else a string)."""
+    import ast
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"a task keyword is KEY=VALUE (an EnvConfig field), got {text!r}")
+    try:
+        return key, ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        return key, value
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.splitlines()[0])
-    ap.add_argument("--policies", nargs="*", default=None, choices=POLICY_NAMES,
-                    help="scripted policies (default: all of them, or none when --model is given)")
+    ap.add_argument("--policies", nargs="*", default=None, choices=POLICY_NAMES + PLANNER_NAMES,
+                    help="scripted policies and the gradient planner (default: the scripted ones, or none when "
+                         "--model is given)")
+    ap.add_argument("--planner-init", default="trace", choices=("trace", "raster"),
+                    help="the planner's initial path (default trace)")
+    ap.add_argument("--planner-iterations", type=int, default=30,
+                    help="the planner's Adam iterations per episode (default 30)")
     ap.add_argument("--targets", nargs="+", default=None,
                     help="target specs; 'held_out' = the committed held-out masks (default: held_out with a model, "
                          "else A B C)")
@@ -413,6 +440,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--model", default=None, help="a saved Stable-Baselines3 model (.zip) to evaluate")
     ap.add_argument("--algo", default=None, choices=SB3_ALGOS,
                     help="the model's algorithm (default: its sidecar's, else ppo)")
+    ap.add_argument("--task", nargs="+", default=[], metavar="KEY=VALUE", type=task_arg,
+                    help="task keywords of every env (EnvConfig fields), e.g. score_threshold=1.0 (over a sidecar's)")
     ap.add_argument("--machine", default=None, help="machine label for the results (default: DEVICE-NCORE)")
     ap.add_argument("--quiet", action="store_true", help="no per-episode lines")
     return ap
@@ -432,7 +461,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     # A model's sidecar json (agents/models/<name>.json) gives its algorithm and the task it was trained on: every
     # policy of this run is evaluated on that task, so the comparison is like for like.
     side = read_sidecar(args.model) if args.model else None
-    env_kwargs = dict((side or {}).get("env_kwargs", {}))
+    env_kwargs = dict((side or {}).get("env_kwargs", {}), **dict(args.task))
     args.algo = args.algo or (side or {}).get("algo", "ppo")
     preset, horizon = env_kwargs.pop("preset", "surface_flux"), env_kwargs.pop("horizon", None)
     args.preset = args.preset or preset
@@ -442,7 +471,8 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     rows = evaluate(policies, args.targets, episodes=args.episodes, seed=args.seed, preset=args.preset,
                     device=args.device, max_steps=args.max_steps, n_emitters=args.n_emitters,
                     video_dir=args.video_dir, model=args.model, algo=args.algo, env_kwargs=env_kwargs,
-                    verbose=not args.quiet)
+                    verbose=not args.quiet,
+                    planner_options=dict(init=args.planner_init, iterations=args.planner_iterations))
     summary = summarise(rows)
     device = args.device or "default"
     meta = {

@@ -153,6 +153,8 @@ class IceCarveEnv(gym.Env):
     The block at ``ice_temperature``, nothing carved, emitters at power 0 at uniformly random positions in
     the work area (``self.np_random``). ``reset(options={"target": spec})`` sets the target (see
     ``icecarve_env.targets.make_target``); random targets are drawn from ``self.np_random``.
+    ``options={"emitters": xy}`` starts the emitters at ``xy`` ((n_emitters, 2) [m], in the work area: the block's
+    footprint) instead of the random draw.
 
     ## Episode End
     ``terminated`` when the score reaches ``score_threshold`` or the ice is gone; ``truncated`` after ``horizon``
@@ -218,8 +220,11 @@ class IceCarveEnv(gym.Env):
         super().reset(seed=seed)
         options = dict(options or {})
         spec = options.pop("target", self._target_spec)
+        start = options.pop("emitters", None)
         if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['target']")
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['emitters', 'target']")
+        if start is not None:
+            start = self._check_start(start)
         mask, name = make_target(spec, (self._nx, self._ny), self.np_random, min_stroke=self._min_stroke_cells)
         self._maps.set([0], mask[None])
         self._target_mask = self._maps.mask[0]
@@ -232,6 +237,8 @@ class IceCarveEnv(gym.Env):
 
         self.sim.reset()
         self._emitter_xy = self.np_random.uniform(self._lo, self._hi, size=(self.cfg.n_emitters, 2))
+        if start is not None:  # drawn all the same: the generator's stream does not depend on the option
+            self._emitter_xy = start
         self._power = np.zeros(self.cfg.n_emitters)
         for k in range(self.cfg.n_emitters):
             self.sim.set_emitter(k, position=(*self._emitter_xy[k], self._nozzle_z), power=0.0)
@@ -302,8 +309,10 @@ class IceCarveEnv(gym.Env):
         Returns a dict: ``objective`` = score_smooth - heat_weight * heat / heat_ref (heat_ref as the reward's
         energy term), ``gradient`` (steps, 3 n_emitters) its derivative with respect to each action, the final
         ``carved`` map [m] and ``score`` (the env's), ``score_smooth`` (the smooth surrogate that is
-        differentiated), the jets' ``heat`` [J], and the emitter ``positions`` [m] and ``powers`` of the path.
-        Needs ``preset="column"``."""
+        differentiated), the jets' ``heat`` [J], the emitter ``positions`` [m] and ``powers`` of the path, and the
+        objective's derivatives with respect to them as inputs of the column level, each step's own:
+        ``position_gradient`` (steps, n_emitters, 2) [1/m] and ``power_gradient`` (steps, n_emitters) (for
+        planners that parameterise the path by positions, agents/planner.py). Needs ``preset="column"``."""
         from .gradients import differentiable_rollout
 
         return differentiable_rollout(self, actions, heat_weight)
@@ -321,6 +330,22 @@ class IceCarveEnv(gym.Env):
                                      self._emitter_xy.copy(), self._power.copy(), self.cfg.target_depth, text=text)
 
     # Helpers -------------------------------------------------------------------------------------------
+    def _check_start(self, start) -> np.ndarray:
+        """The ``emitters`` reset option as (n_emitters, 2) float64 [m]; ValueError unless finite and in the work
+        area."""
+        ne = self.cfg.n_emitters
+        try:
+            xy = np.array(start, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"reset option 'emitters' must be ({ne}, 2) numbers (x, y [m] per emitter)") from exc
+        if xy.shape != (ne, 2) or not np.isfinite(xy).all():
+            raise ValueError(f"reset option 'emitters' must be ({ne}, 2) finite x, y [m] per emitter, got shape "
+                             f"{xy.shape}")
+        if (xy < self._lo - 1e-9).any() or (xy > self._hi + 1e-9).any():
+            raise ValueError(f"reset option 'emitters' must lie in the work area x in [{self._lo[0]:g}, "
+                             f"{self._hi[0]:g}], y in [{self._lo[1]:g}, {self._hi[1]:g}] m, got {xy.tolist()}")
+        return np.clip(xy, self._lo, self._hi)
+
     def _check_action(self, action) -> np.ndarray:
         return check_action(action, self.action_space.shape)
 

@@ -113,4 +113,5 @@ def differentiable_rollout(env, actions, heat_weight: float = 0.0) -> dict:
         d_a[t, :, :2] = g * reach
     d_a[..., 2] = dpow / 2.0
     return dict(objective=float(objective), score=float(exact["score"][0]), score_smooth=float(score_smooth),
-                heat=heat, carved=carved, gradient=d_a.reshape(S, 3 * ne), positions=positions, powers=powers)
+                heat=heat, carved=carved, gradient=d_a.reshape(S, 3 * ne), positions=positions, powers=powers,
+                position_gradient=dpos, power_gradient=dpow)

@@ -239,6 +239,24 @@ def test_rgb_render_and_record_video(device, tmp_path):
     assert videos and videos[0].stat().st_size > 1000
 
 
+def test_reset_option_emitters_sets_the_start(device):
+    """reset(options={"emitters": xy}) starts the emitters there (the observation shows it) and draws the rest of
+    the episode as without it; a misshapen, non-finite or out-of-area start is refused by name."""
+    env = _make(device, n_emitters=2)
+    u = env.unwrapped
+    obs0, _ = env.reset(seed=5)
+    drawn = u._emitter_xy.copy()
+    xy = np.array([[u._block_lo[0], u._block_hi[1]], [0.5 * (u._block_lo[0] + u._block_hi[0]), u._block_lo[1]]])
+    obs, _ = env.reset(seed=5, options={"emitters": xy})
+    np.testing.assert_array_equal(u._emitter_xy, xy)
+    np.testing.assert_allclose(obs["emitters"], [-1, 1, -1, 0, -1, -1], atol=1e-6)
+    np.testing.assert_array_equal(obs["target"], obs0["target"])
+    assert not np.allclose(drawn, xy)
+    for bad in (xy[:1], np.full((2, 2), np.nan), xy + 1.0, "corner"):
+        with pytest.raises(ValueError, match="emitters"):
+            env.reset(seed=5, options={"emitters": bad})
+
+
 def test_emitters_cannot_leave_the_work_area(device):
     """Full-speed actions toward a corner stop every emitter at the block's edge."""
     env = _make(device, n_emitters=2)

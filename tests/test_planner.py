@@ -1,0 +1,94 @@
+"""The gradient planner (agents/planner.py) on a small block at the column level: it improves on its initial path,
+its actions lie in the action space and the env executes them to the score it planned."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.planner import execute, initial_actions, plan, squash, unsquash
+
+
+def _env(device, preset="column", **kw):
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+
+    # The block of tests/test_column.py's rollout test: the tape's kernel variants are shared.
+    task = dict(target="square", block_size=(0.025, 0.025, 0.01), target_min_stroke=0.006, horizon=16,
+                score_threshold=1.0)
+    return gym.make("IceCarve-v2", preset=preset, device=device, **{**task, **kw}).unwrapped
+
+
+def test_squash_is_c1_inside_the_bounds_and_inverts():
+    x = np.linspace(-6.0, 6.0, 2001)
+    y, dy = squash(x)
+    assert np.abs(y).max() <= 1.0 and np.abs(y[np.abs(x) < 2.0]).max() < 1.0
+    assert (np.diff(y[np.abs(x) < 2.0]) > 0).all()
+    np.testing.assert_allclose(np.gradient(y, x), dy, atol=2e-3)
+    inner = np.abs(x) <= 0.9
+    np.testing.assert_array_equal(y[inner], x[inner])
+    np.testing.assert_allclose(unsquash(y[np.abs(x) < 2.0]), x[np.abs(x) < 2.0], atol=1e-6)
+
+
+@pytest.mark.parametrize("init", ["trace", "raster"])
+def test_a_short_plan_improves_on_its_initial_path_within_the_action_space(device, init):
+    """Eight iterations on a 16-step episode raise the score over the initial path's within the tracer's heat,
+    in seconds; the plan's actions lie in the action space, and the env executes them to the planned score."""
+    env = _env(device)
+    env.reset(seed=0)
+    p = plan(env, init=init, iterations=8, progress=False)
+    print(f"\n{init}: score {p.init_score:.4f} -> {p.score:.4f}, heat {p.init_heat:.3f} -> {p.heat:.3f} J "
+          f"(budget {p.heat_budget:.3f}), {p.wall_s:.1f} s")
+    assert p.score > p.init_score + 0.01
+    assert p.heat <= p.heat_budget
+    assert p.wall_s < 60.0
+    assert p.actions.shape == (16, 3) and p.actions.dtype == np.float32
+    assert all(env.action_space.contains(a) for a in p.actions)
+    info = execute(env, p.actions)
+    assert info["steps"] == 16
+    assert info["score"] == pytest.approx(p.score, abs=1e-5)
+    assert info["heat_injected"] == pytest.approx(p.heat, rel=1e-4)
+
+
+def test_initial_paths_and_bad_input(device):
+    env = _env(device)
+    env.reset(seed=0)
+    raster = initial_actions(env, "raster")
+    assert raster.shape == (16, 3) and np.abs(raster).max() <= 1.0
+    trace = initial_actions(env, "trace", steps=5)
+    assert trace.shape == (5, 3)
+    assert env._steps == 0  # the tracer ran on a snapshot
+    for kw, match in ((dict(init="spiral"), "init"), (dict(iterations=-1), "iterations"),
+                      (dict(learning_rate=0.0), "learning_rate"), (dict(heat_budget=-1.0), "heat_budget"),
+                      (dict(init=np.full((4, 3), 2.0)), "init actions")):
+        with pytest.raises(ValueError, match=match):
+            plan(env, progress=False, **kw)
+    env.step(np.zeros(3, dtype=np.float32))
+    with pytest.raises(ValueError, match="freshly reset"):
+        plan(env, iterations=1, progress=False)
+
+
+@pytest.mark.parametrize("action_mode", ["velocity", "goto"])
+def test_planner_policy_plans_on_a_column_twin_and_plays_the_plan(device, action_mode):
+    """make_policy("planner", env) on a surface-flux env: at the first step it plans on a column twin reset to the
+    observation's target and emitter start, then plays the plan (goto mode: the goals of the same path); every
+    action lies in the action space and the episode carves."""
+    from agents.baselines import make_policy
+
+    env = _env(device, preset="surface_flux", action_mode=action_mode, horizon=8)
+    policy = make_policy("planner", env, iterations=2, progress=False)
+    obs, _ = env.reset(seed=3)
+    start = env._emitter_xy.copy()
+    planner = getattr(policy, "velocity_policy", policy)
+    done = False
+    while not done:
+        a = policy(obs)
+        assert env.action_space.contains(a)
+        obs, _, term, trunc, info = env.step(a)
+        done = term or trunc
+    twin = planner._twin
+    np.testing.assert_allclose(twin._emitter_xy, start, atol=1e-8)  # the start read back from the observation
+    assert twin.cfg.preset == "column" and twin._target_mask.sum() == env._target_mask.sum()
+    assert planner.last.actions.shape == (8, 3)
+    assert info["score"] > 0.0 and np.isfinite(info["score"])
