@@ -28,7 +28,6 @@ target when there are several, with :data:`SUMMARY_COLUMNS`: means and populatio
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime as _dt
 import json
 import os
@@ -45,6 +44,7 @@ import numpy as np
 import icecarve_env  # noqa: F401  (registers IceCarve-v2)
 
 from .baselines import PLANNER_NAMES, POLICY_NAMES, RandomPolicy, make_policy
+from .files import write_csv, write_text
 
 __all__ = ["EPISODE_COLUMNS", "SUMMARY_COLUMNS", "evaluate", "load_sb3_policy", "main", "print_table", "summarise",
            "write_results"]
@@ -374,12 +374,9 @@ def write_results(summary: Sequence[dict], rows: Sequence[dict], out: str | os.P
     out.parent.mkdir(parents=True, exist_ok=True)
     csv_path, json_path = out.with_name(out.name + ".csv"), out.with_name(out.name + ".json")
     columns = list(SUMMARY_COLUMNS) + list(META_COLUMNS)
-    with csv_path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns)
-        w.writeheader()
-        for r in summary:
-            w.writerow({**{c: _fmt(r[c]) for c in SUMMARY_COLUMNS}, **{c: meta.get(c, "") for c in META_COLUMNS}})
-    json_path.write_text(json.dumps({"meta": meta, "summary": list(summary), "episodes": list(rows)}, indent=1) + "\n")
+    write_csv(csv_path, columns, ({**{c: _fmt(r[c]) for c in SUMMARY_COLUMNS},
+                                   **{c: meta.get(c, "") for c in META_COLUMNS}} for r in summary))
+    write_text(json_path, json.dumps({"meta": meta, "summary": list(summary), "episodes": list(rows)}, indent=1) + "\n")
     return csv_path, json_path
 
 

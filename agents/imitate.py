@@ -30,6 +30,7 @@ from icecarve_env.splits import held_out_masks
 from icecarve_env.vector import IceCarveVectorEnv
 
 from .baselines import make_policy
+from .files import save_model
 from .policies import imitation_loss
 
 __all__ = ["Dataset", "collect", "dagger", "fit", "held_out_score"]
@@ -224,10 +225,10 @@ def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: st
         score, iou = held_out_score(student, env_kwargs, sim_device, seed)
         val = validation_score(student, env_kwargs, sim_device, seed)
         if log_dir is not None:
-            model.save(Path(log_dir) / "imitation" / f"iteration_{it}")
+            save_model(model, Path(log_dir) / "imitation" / f"iteration_{it}")
             if val >= best:  # the model kept is chosen on training targets, not on the held-out ones
                 best = val
-                model.save(Path(log_dir) / "imitation_model")
+                save_model(model, Path(log_dir) / "imitation_model")
         row = {"iteration": it, "beta": round(beta, 4), "episodes": episodes, "samples": len(data),
                "env_steps": env_steps, "wall_s": round(time.perf_counter() - t0, 1),
                "loss_goal": round(losses["goal"], 4), "loss_power": round(losses["power"], 4),

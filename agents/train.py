@@ -39,20 +39,17 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
-import yaml
-from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 
 from agents.evaluate import horizon_arg
-from agents.vecenv import SB3VecEnv
+from agents.files import replacing, save_model, write_csv, write_json, write_text
+
+# torch, Stable-Baselines3 and yaml (the agents extra) are imported where they are used: --help and the flags'
+# checks need none of them.
 
 ENV_ID = "icecarve_env:IceCarve-v2"  # "module:id" imports icecarve_env (and registers the env) in every process
 HP_KEY = "IceCarve-v2"  # the entry read from the hyperparameter files
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
-ALGOS = {"ppo": PPO, "sac": SAC}
+ALGO_NAMES = ("ppo", "sac")
 INFO_KEYWORDS = ("score", "iou", "target")  # episode-end info written by Monitor next to return and length
 #: Keys of the zoo format that configure the run rather than the algorithm (handled here, not passed to it).
 RUN_KEYS = ("n_envs", "n_timesteps", "policy", "env_kwargs", "monitor_kwargs")
@@ -66,7 +63,7 @@ CSV_FIELDS = ["policy", "target", "episodes", "score_mean", "score_std", "iou_me
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line flags; those left at None take their value from the hyperparameter file."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--algo", choices=sorted(ALGOS), default="ppo", help="default: %(default)s")
+    p.add_argument("--algo", choices=ALGO_NAMES, default="ppo", help="default: %(default)s")
     p.add_argument("--hyperparams", type=Path, default=None,
                    help="zoo-format yaml; default agents/hyperparams/{algo}.yml (its IceCarve-v2 entry)")
     p.add_argument("--params", nargs="*", default=[], metavar="KEY=VALUE",
@@ -80,8 +77,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="episode length in env steps, or 'auto' (sized to each target; default: the yaml's, else 100)")
     p.add_argument("--obs-mode", choices=["dict", "flat"], default=None,
                    help="dict -> MultiInputPolicy, flat -> MlpPolicy (default: the yaml's, else dict)")
-    p.add_argument("--timesteps", type=int, default=None, help="total budget (default: the yaml's n_timesteps)")
-    p.add_argument("--n-envs", type=int, default=None,
+    p.add_argument("--timesteps", type=count_int, default=None,
+                   help="total budget; 0: none beyond the warm start (default: the yaml's n_timesteps)")
+    p.add_argument("--n-envs", type=positive_int, default=None,
                    help="parallel envs; > 1 runs them in spawned subprocesses (default: the yaml's n_envs)")
     p.add_argument("--batched", action="store_true",
                    help="simulate the training envs as worlds of one batched simulation (gym.make_vec) instead of "
@@ -90,11 +88,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--device", default="cpu", help="torch device of the policy (SB3; default: %(default)s)")
     p.add_argument("--sim-device", default=None, help="Warp device of the simulator (default: Warp's)")
     p.add_argument("--log-dir", type=Path, default=None, help="default: out/runs/{algo} (out/ is git-ignored)")
-    p.add_argument("--checkpoint-freq", type=int, default=5000,
+    p.add_argument("--checkpoint-freq", type=count_int, default=5000,
                    help="timesteps between checkpoints (0: none; default: %(default)s)")
-    p.add_argument("--eval-freq", type=int, default=2000,
+    p.add_argument("--eval-freq", type=count_int, default=2000,
                    help="timesteps between evaluations (0: none; default: %(default)s)")
-    p.add_argument("--eval-episodes", type=int, default=3,
+    p.add_argument("--eval-episodes", type=positive_int, default=3,
                    help="episodes per evaluation and in the final one (default: %(default)s)")
     p.add_argument("--deterministic-eval", action=argparse.BooleanOptionalAction, default=True,
                    help="periodic evaluations act with the policy's mean action (else they sample from it)")
@@ -104,14 +102,52 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--imitate", choices=["trace"], default=None,
                    help="warm start: DAgger from this scripted teacher before RL (agents/imitate.py; the recipe is "
                         "agents/hyperparams/ppo_carve.yml: agents.policies.CarvePolicy with goto actions)")
-    p.add_argument("--imitate-iterations", type=int, default=2, help="DAgger iterations (default: %(default)s)")
-    p.add_argument("--imitate-episodes", type=int, default=32, help="episodes per iteration (default: %(default)s)")
-    p.add_argument("--imitate-epochs", type=int, default=6,
+    p.add_argument("--imitate-iterations", type=positive_int, default=2,
+                   help="DAgger iterations (default: %(default)s)")
+    p.add_argument("--imitate-episodes", type=positive_int, default=32,
+                   help="episodes per iteration (default: %(default)s)")
+    p.add_argument("--imitate-epochs", type=positive_int, default=6,
                    help="cloning epochs over all data after each iteration (default: %(default)s)")
-    p.add_argument("--imitate-n-envs", type=int, default=16,
+    p.add_argument("--imitate-n-envs", type=positive_int, default=16,
                    help="batched worlds of the DAgger rollouts (default: %(default)s)")
     p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True, help="SB3's (tqdm + rich)")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    # Files named by flags must exist before anything is built (a typo fails in a second, not after the envs).
+    if args.hyperparams is not None and not args.hyperparams.is_file():
+        p.error(f"argument --hyperparams: no such file {str(args.hyperparams)!r}")
+    if args.resume is not None:
+        found = [q for q in (args.resume, args.resume.with_name(args.resume.name + ".zip")) if q.is_file()]
+        if not found:
+            p.error(f"argument --resume: no such model file {str(args.resume)!r}")
+        args.resume = found[0]
+    return args
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def count_int(text: str) -> int:
+    """argparse type: an integer >= 0 (0 means none: never "use the default")."""
+    return _int_at_least(text, 0)
+
+
+def _int_at_least(text: str, least: int) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"an integer >= {least}, got {text!r}") from None
+    if n < least:
+        raise argparse.ArgumentTypeError(f"an integer >= {least}, got {text!r}")
+    return n
+
+
+def algo_class(name: str) -> type:
+    """The Stable-Baselines3 class of ``name`` (:data:`ALGO_NAMES`)."""
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[name]
 
 
 # 2. Hyperparameters -----------------------------------------------------------------------------------------------
@@ -122,6 +158,8 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
         ``(run, algo_kwargs)``: ``run`` holds n_envs, n_timesteps, policy and env_kwargs (with ``targets``, the list
         of target specs, in place of ``target``); ``algo_kwargs`` go to the SB3 algorithm's constructor.
     """
+    import yaml
+
     path = args.hyperparams or HYPERPARAMS_DIR / f"{args.algo}.yml"
     with open(path) as f:
         entry = dict(yaml.safe_load(f)[HP_KEY])
@@ -136,13 +174,13 @@ def load_hyperparams(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str
 
     env_kwargs = dict(entry.get("env_kwargs") or {})
     env_kwargs["preset"] = args.preset or env_kwargs.get("preset", "surface_flux")
-    env_kwargs["horizon"] = args.horizon or env_kwargs.get("horizon", 100)
+    env_kwargs["horizon"] = args.horizon if args.horizon is not None else env_kwargs.get("horizon", 100)
     env_kwargs["obs_mode"] = args.obs_mode or env_kwargs.get("obs_mode", "dict")
     target = env_kwargs.pop("target", "square")
     targets = [t for item in args.targets for t in item.split()] if args.targets else [target]
     run = {
-        "n_envs": args.n_envs or int(entry.get("n_envs", 1)),
-        "n_timesteps": args.timesteps or int(float(entry["n_timesteps"])),
+        "n_envs": args.n_envs if args.n_envs is not None else int(entry.get("n_envs", 1)),
+        "n_timesteps": args.timesteps if args.timesteps is not None else int(float(entry["n_timesteps"])),
         # A policy class named by its import path (agents.policies.CarvePolicy), else the observation mode decides
         # it: a Dict space needs MultiInputPolicy.
         "policy": _import_path(entry["policy"], "policy") if "." in str(entry.get("policy", ""))
@@ -219,6 +257,8 @@ def make_env(env_kwargs: dict[str, Any], targets: list[Any], sim_device: str | N
     """A picklable thunk that builds one monitored IceCarve-v2 env (for DummyVecEnv and spawned subprocesses)."""
 
     def thunk() -> gym.Env:
+        from stable_baselines3.common.monitor import Monitor
+
         env = gym.make(ENV_ID, target=targets[0], device=sim_device, **env_kwargs)
         if len(targets) > 1:
             env = TargetSet(env, targets)
@@ -228,8 +268,10 @@ def make_env(env_kwargs: dict[str, Any], targets: list[Any], sim_device: str | N
 
 
 def make_vec_env(n_envs: int, env_kwargs: dict, targets: list, sim_device: str | None, monitor_dir: Path,
-                 prefix: str, seed: int) -> VecEnv:
-    """``n_envs`` envs: in this process for 1, else each in a subprocess started with ``spawn``."""
+                 prefix: str, seed: int):
+    """``n_envs`` envs (an SB3 VecEnv): in this process for 1, else each in a subprocess started with ``spawn``."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
     fns = [make_env(env_kwargs, targets, sim_device, str(monitor_dir / f"{prefix}_{i}")) for i in range(n_envs)]
     venv = DummyVecEnv(fns) if n_envs == 1 else SubprocVecEnv(fns, start_method="spawn")
     venv.seed(seed)  # env i is reset with seed + i at the first reset
@@ -237,8 +279,12 @@ def make_vec_env(n_envs: int, env_kwargs: dict, targets: list, sim_device: str |
 
 
 def make_batched_env(n_envs: int, env_kwargs: dict, targets: list, sim_device: str | None, monitor_dir: Path,
-                     seed: int) -> VecEnv:
+                     seed: int):
     """``n_envs`` envs as worlds of one simulation (``gym.make_vec``), each episode drawing one of ``targets``."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from agents.vecenv import SB3VecEnv
+
     venv = gym.make_vec(ENV_ID, num_envs=n_envs, vectorization_mode="vector_entry_point", target=list(targets),
                         device=sim_device, **env_kwargs)
     sb3 = SB3VecEnv(venv)
@@ -246,73 +292,27 @@ def make_batched_env(n_envs: int, env_kwargs: dict, targets: list, sim_device: s
     return VecMonitor(sb3, str(monitor_dir / "train_batched"), info_keywords=INFO_KEYWORDS)
 
 
-# 4. Callbacks -----------------------------------------------------------------------------------------------------
-class EpisodeInfoCallback(BaseCallback):
-    """Logs each finished episode's final score and IoU to TensorBoard and appends it to ``episodes.csv``."""
-
-    FIELDS = ("timesteps", "return", "length", "score", "iou", "target")
-
-    def __init__(self, csv_path: Path):
-        super().__init__()
-        self.csv_path = csv_path
-
-    def _on_step(self) -> bool:
-        rows = []
-        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
-            ep = info.get("episode")  # Monitor's record of the episode that just ended
-            if done and ep is not None:
-                self.logger.record_mean("rollout/ep_score_mean", ep["score"])
-                self.logger.record_mean("rollout/ep_iou_mean", ep["iou"])
-                rows.append([self.num_timesteps, ep["r"], ep["l"], ep["score"], ep["iou"], ep["target"]])
-        if rows:
-            _append_csv(self.csv_path, self.FIELDS, rows)
-        return True
-
-
-class ScoreEvalCallback(EvalCallback):
-    """SB3's EvalCallback that also records the evaluation episodes' final score and IoU (TensorBoard, eval.csv)."""
-
-    FIELDS = ("timesteps", "return_mean", "return_std", "score_mean", "score_std", "iou_mean")
-
-    def __init__(self, *args, csv_path: Path, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.csv_path = csv_path
-        self._finals: list[tuple[float, float]] = []
-
-    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
-        super()._log_success_callback(locals_, globals_)
-        if locals_["done"]:
-            self._finals.append((locals_["info"]["score"], locals_["info"]["iou"]))
-
-    def _on_step(self) -> bool:
-        self._finals = []
-        keep_going = super()._on_step()
-        if self._finals:  # an evaluation ran in this step
-            score, iou = np.array(self._finals).T
-            self.logger.record("eval/score", float(score.mean()))
-            self.logger.record("eval/iou", float(iou.mean()))
-            returns = self.evaluations_results[-1]
-            _append_csv(self.csv_path, self.FIELDS, [[self.num_timesteps, np.mean(returns), np.std(returns),
-                                                      score.mean(), score.std(), iou.mean()]])
-        return keep_going
-
-
-def _append_csv(path: Path, fields, rows) -> None:
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.writer(f)
-        if new:
-            w.writerow(fields)
-        w.writerows(rows)
-
-
+# 4. Callbacks: agents/callbacks.py (score and IoU logging, atomic checkpoints and evaluations) -------------------
 def _truncate_csv(path: Path, max_timesteps: int) -> None:
-    """Drops the rows of a log csv past ``max_timesteps`` (a new or resumed run in the same log dir rewrites them)."""
+    """Drops the rows of a log csv past ``max_timesteps`` (a new or resumed run in the same log dir rewrites them)
+    and rows an interrupted write cut off, atomically."""
     if path.exists():
         with open(path, newline="") as f:
             rows = list(csv.reader(f))
-        with open(path, "w", newline="") as f:
-            csv.writer(f).writerows(rows[:1] + [r for r in rows[1:] if float(r[0]) <= max_timesteps])
+        keep = rows[:1] + [r for r in rows[1:] if _whole_row(r, len(rows[0])) and float(r[0]) <= max_timesteps]
+        with replacing(path) as tmp, open(tmp, "w", newline="") as f:
+            csv.writer(f).writerows(keep)
+
+
+def _whole_row(row: list[str], width: int) -> bool:
+    """A log row as written: all its fields, the first (timesteps) a number."""
+    if len(row) != width:
+        return False
+    try:
+        float(row[0])
+    except ValueError:
+        return False
+    return True
 
 
 # 5. Final evaluation ----------------------------------------------------------------------------------------------
@@ -341,6 +341,8 @@ def evaluate(policy, env: gym.Env, seeds: list[int]) -> dict[str, float]:
 def machine_name(device: str, sim_device: str | None) -> str:
     """A short name of where this ran, e.g. ``cpu-2core`` or the GPU's name."""
     if "cuda" in device or (sim_device or "").startswith("cuda"):
+        import torch
+
         return torch.cuda.get_device_name(0).replace(" ", "-") if torch.cuda.is_available() else "cuda"
     return f"cpu-{os.cpu_count()}core"
 
@@ -348,10 +350,7 @@ def machine_name(device: str, sim_device: str | None) -> str:
 def write_sidecar(path: Path, algo: str, env_kwargs: dict[str, Any]) -> Path:
     """The model's sidecar json (algorithm, env id, env kwargs): what ``agents.evaluate --model`` needs to rebuild
     its env without other flags."""
-    import json
-
-    path.write_text(json.dumps({"algo": algo, "env_id": HP_KEY, "env_kwargs": env_kwargs}, indent=2) + "\n")
-    return path
+    return write_json(path, {"algo": algo, "env_id": HP_KEY, "env_kwargs": env_kwargs})
 
 
 # 6. Learning curve ------------------------------------------------------------------------------------------------
@@ -371,7 +370,8 @@ def plot_imitation_curve(csv_path: Path, out: Path) -> Path:
     axes[0].set_ylabel("final score, 9 held-out targets")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out, dpi=90)
+    with replacing(out, ".png") as tmp:
+        fig.savefig(tmp, dpi=90)
     plt.close(fig)
     return out
 
@@ -404,8 +404,8 @@ def plot_learning_curve(log_dir: Path, out: Path, title: str, eval_label: str = 
     axes[1].legend(fontsize=8, loc="best")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
+    with replacing(out, ".png") as tmp:
+        fig.savefig(tmp, dpi=90)
     plt.close(fig)
     return out
 
@@ -416,6 +416,8 @@ def _read_csv(path: Path) -> dict[str, Any]:
         return {}
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
+    # an interrupted append can cut the last row off: keep the rows whose every field is there
+    rows = [r for r in rows if None not in r.values() and None not in r]
     if not rows:
         return {}
     cols: dict[str, Any] = {"_rows": rows}
@@ -434,13 +436,27 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Trains, saves and evaluates one agent; returns the final evaluation rows (see ``final_eval.csv``)."""
     args = parse_args(argv)
     run, algo_kwargs = load_hyperparams(args)
+    import torch
+    import yaml
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from agents.callbacks import AtomicCheckpointCallback, EpisodeInfoCallback, ScoreEvalCallback
+
+    algo = algo_class(args.algo)
+    if args.resume is not None:  # refuse a model of another algorithm before building anything
+        try:
+            algo.load(args.resume, device="cpu")
+        except Exception as exc:  # noqa: BLE001 - SB3 raises whatever the mismatch trips (AssertionError, KeyError)
+            raise SystemExit(f"agents.train: error: argument --resume: {args.resume} does not load as a "
+                             f"{args.algo.upper()} model ({type(exc).__name__}: {exc})") from None
     log_dir: Path = args.log_dir or Path("out") / "runs" / args.algo
     log_dir.mkdir(parents=True, exist_ok=True)
     (log_dir / "monitor").mkdir(exist_ok=True)
-    with open(log_dir / "config.yml", "a") as f:  # one document per (re)start
-        yaml.safe_dump({"args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
-                        "run": _plain(run), "algo_kwargs": _plain(algo_kwargs)},
-                       f, explicit_start=True, sort_keys=False)
+    config = log_dir / "config.yml"  # one document per (re)start
+    doc = yaml.safe_dump({"args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+                          "run": _plain(run), "algo_kwargs": _plain(algo_kwargs)}, explicit_start=True,
+                         sort_keys=False)
+    write_text(config, (config.read_text() if config.exists() else "") + doc)
     env_kwargs, targets, n_envs = run["env_kwargs"], run["targets"], run["n_envs"]
     print(f"{args.algo.upper()} on IceCarve-v2 {env_kwargs}, targets {targets}, {n_envs} env(s), "
           f"{run['n_timesteps']} timesteps -> {log_dir}")
@@ -454,7 +470,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     eval_env = make_vec_env(1, env_kwargs, targets, args.sim_device, log_dir / "monitor", "eval", args.seed + 1000)
 
     # Model: new, or continued from a checkpoint (keeps its hyperparameters and timestep count).
-    algo = ALGOS[args.algo]
     if args.resume is not None:
         model = algo.load(args.resume, env=train_env, device=args.device, tensorboard_log=str(log_dir / "tb"))
         print(f"resumed {args.resume} at {model.num_timesteps} timesteps")
@@ -465,41 +480,24 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         _truncate_csv(log_dir / name, model.num_timesteps)
     write_sidecar(log_dir / "final_model.json", args.algo, env_kwargs)
 
-    # Warm start: DAgger from the scripted teacher into the policy (its env steps are not SB3 timesteps).
-    imitation_wall = 0.0
-    if args.imitate and args.resume is None:
-        from agents.imitate import dagger
-
-        t0 = time.perf_counter()
-        dagger(model, env_kwargs, targets, args.sim_device, args.imitate_n_envs, args.imitate_iterations,
-               args.imitate_episodes, args.imitate_epochs, seed=args.seed, log_dir=log_dir,
-               progress=args.progress_bar)
-        imitation_wall = time.perf_counter() - t0
-        model = algo.load(log_dir / "imitation_model", env=train_env, device=args.device,
-                          tensorboard_log=str(log_dir / "tb"))  # the best iteration by validation score
-        print(f"imitation: {imitation_wall:.0f} s; model at {log_dir / 'imitation_model.zip'}")
-        plot_imitation_curve(log_dir / "imitation.csv", log_dir / "imitation_curve.png")
-
-    # Callbacks: score/IoU logging, checkpoints, evaluation. Their frequencies count vec-env steps.
-    callbacks: list[BaseCallback] = [EpisodeInfoCallback(log_dir / "episodes.csv")]
-    if args.checkpoint_freq > 0:
-        callbacks.append(CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(log_dir / "checkpoints"),
-                                            name_prefix=args.algo))
-    if args.eval_freq > 0:
-        warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-        callbacks.append(ScoreEvalCallback(eval_env, csv_path=log_dir / "eval.csv", n_eval_episodes=args.eval_episodes,
-                                           eval_freq=max(args.eval_freq // n_envs, 1),
-                                           deterministic=args.deterministic_eval, log_path=str(log_dir / "eval"),
-                                           best_model_save_path=str(log_dir / "eval")))
-
-    # Learn: --timesteps is the total budget, so a resumed run trains what is left of it.
-    remaining = max(run["n_timesteps"] - model.num_timesteps, 0)
-    t0 = time.perf_counter()
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), tb_log_name=args.algo,
-                    reset_num_timesteps=args.resume is None, progress_bar=args.progress_bar)
-    wall = time.perf_counter() - t0 + imitation_wall
-    model.save(log_dir / "final_model")
+    current = {"model": model}  # the model being trained (the warm start replaces it)
+    try:
+        wall, remaining = _learn(args, run, current, algo, train_env, eval_env, log_dir,
+                                 (AtomicCheckpointCallback, EpisodeInfoCallback, ScoreEvalCallback, CallbackList))
+    except KeyboardInterrupt:  # Ctrl-C: keep what was learned, say how to go on, no traceback
+        model = current["model"]
+        final = save_model(model, log_dir / "final_model")
+        ckpt = save_model(model, log_dir / "checkpoints" / f"{args.algo}_{model.num_timesteps}_steps.zip")
+        for venv in (train_env, eval_env):
+            try:
+                venv.close()
+            except Exception:  # noqa: BLE001 - subprocess envs may have been interrupted too
+                pass
+        print(f"interrupted at {model.num_timesteps} timesteps: saved {final} and {ckpt}; continue with "
+              f"--resume {ckpt}", flush=True)
+        raise SystemExit(130) from None
+    model = current["model"]
+    save_model(model, log_dir / "final_model")
     train_env.close()
     eval_env.close()
     print(f"trained {remaining} timesteps in {wall:.0f} s; model at {log_dir / 'final_model.zip'}")
@@ -518,10 +516,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
              "timesteps": 0 if name == "random" else model.num_timesteps,
              "wall_s": 0.0 if name == "random" else round(wall, 1)} for name, policy in policies.items()]
     env.close()
-    with open(log_dir / "final_eval.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, CSV_FIELDS)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(log_dir / "final_eval.csv", CSV_FIELDS, rows)
     for r in rows:
         print(f"final {r['policy']:>17}: score {r['score_mean']:.3f} +- {r['score_std']:.3f}, IoU {r['iou_mean']:.3f}, "
               f"return {r['return_mean']:.3f} over {r['episodes']} episodes")
@@ -531,6 +526,49 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     eval_label = f"evaluation ({'mean action' if args.deterministic_eval else 'sampled actions'})"
     print(f"learning curve: {plot_learning_curve(log_dir, log_dir / 'learning_curve.png', title, eval_label)}")
     return {"rows": rows, "wall_s": wall}
+
+
+def _learn(args, run, current: dict, algo, train_env, eval_env, log_dir: Path, classes) -> tuple[float, int]:
+    """The warm start (if any) and the RL stage of ``current["model"]`` (replaced by the warm start's best
+    iteration); returns (wall time [s], timesteps trained)."""
+    AtomicCheckpointCallback, EpisodeInfoCallback, ScoreEvalCallback, CallbackList = classes
+    model = current["model"]
+    env_kwargs, targets, n_envs = run["env_kwargs"], run["targets"], run["n_envs"]
+    # Warm start: DAgger from the scripted teacher into the policy (its env steps are not SB3 timesteps).
+    imitation_wall = 0.0
+    if args.imitate and args.resume is None:
+        from agents.imitate import dagger
+
+        t0 = time.perf_counter()
+        dagger(model, env_kwargs, targets, args.sim_device, args.imitate_n_envs, args.imitate_iterations,
+               args.imitate_episodes, args.imitate_epochs, seed=args.seed, log_dir=log_dir,
+               progress=args.progress_bar)
+        imitation_wall = time.perf_counter() - t0
+        model = current["model"] = algo.load(log_dir / "imitation_model", env=train_env, device=args.device,
+                                             tensorboard_log=str(log_dir / "tb"))  # the best by validation score
+        print(f"imitation: {imitation_wall:.0f} s; model at {log_dir / 'imitation_model.zip'}")
+        plot_imitation_curve(log_dir / "imitation.csv", log_dir / "imitation_curve.png")
+
+    # Callbacks: score/IoU logging, checkpoints, evaluation. Their frequencies count vec-env steps.
+    callbacks: list = [EpisodeInfoCallback(log_dir / "episodes.csv")]
+    if args.checkpoint_freq > 0:
+        callbacks.append(AtomicCheckpointCallback(max(args.checkpoint_freq // n_envs, 1), log_dir / "checkpoints",
+                                                  name_prefix=args.algo))
+    if args.eval_freq > 0:
+        warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+        callbacks.append(ScoreEvalCallback(eval_env, csv_path=log_dir / "eval.csv", n_eval_episodes=args.eval_episodes,
+                                           eval_freq=max(args.eval_freq // n_envs, 1),
+                                           deterministic=args.deterministic_eval, log_path=str(log_dir / "eval"),
+                                           best_model_save_path=str(log_dir / "eval")))
+
+    # Learn: --timesteps is the total budget, so a resumed run trains what is left of it.
+    remaining = max(run["n_timesteps"] - model.num_timesteps, 0)
+    t0 = time.perf_counter()
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), tb_log_name=args.algo,
+                    reset_num_timesteps=args.resume is None, progress_bar=args.progress_bar)
+    wall = time.perf_counter() - t0 + imitation_wall
+    return wall, remaining
 
 
 if __name__ == "__main__":

@@ -92,7 +92,7 @@ def test_batched_training_envs(tmp_path, device):
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_hyperparams_are_zoo_format_and_cli_overrides_them(algo):
     """Each yml has a zoo-style IceCarve-v2 entry; CLI flags and --params override it."""
-    from agents.train import ALGOS, load_hyperparams, parse_args
+    from agents.train import algo_class, load_hyperparams, parse_args
 
     entry = yaml.safe_load((REPO / "agents" / "hyperparams" / f"{algo}.yml").read_text())["IceCarve-v2"]
     assert {"n_envs", "n_timesteps", "policy", "env_kwargs"} <= set(entry)
@@ -101,7 +101,7 @@ def test_hyperparams_are_zoo_format_and_cli_overrides_them(algo):
                                                "--timesteps", "123", "--params", "gamma=0.9"]))
     assert run["targets"] == ["circle", "ring"] and run["n_timesteps"] == 123 and run["policy"] == "MlpPolicy"
     assert run["env_kwargs"]["obs_mode"] == "flat" and kwargs["gamma"] == 0.9
-    assert set(kwargs) <= set(ALGOS[algo].__init__.__code__.co_varnames)
+    assert set(kwargs) <= set(algo_class(algo).__init__.__code__.co_varnames)
 
 
 def test_target_set_draws_from_the_list_reproducibly():
@@ -128,3 +128,39 @@ def test_rl_zoo3_trains_with_the_ppo_config(tmp_path):
     out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     assert (tmp_path / "ppo" / "IceCarve-v2_1" / "IceCarve-v2.zip").is_file()
+
+
+def test_ctrl_c_saves_a_checkpoint_that_resumes_past_a_cut_off_log_row(tmp_path, device):
+    """SIGINT during training: a one-line message, exit status 130, final_model.zip and a checkpoint that load; a
+    resumed run from that checkpoint goes on although episodes.csv ends in a cut-off row (an interrupted append)."""
+    import signal
+    import time
+
+    from stable_baselines3 import PPO
+
+    cmd = [sys.executable, "-m", "agents.train", "--log-dir", str(tmp_path), "--sim-device", device, *TINY,
+           "--timesteps", "100000", "--n-envs", "1", "--no-progress-bar"]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 240
+        while not (tmp_path / "checkpoints" / "ppo_64_steps.zip").exists():
+            assert proc.poll() is None and time.time() < deadline, proc.communicate()[1][-3000:]
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    line = [x for x in out.splitlines() if x.startswith("interrupted at")]
+    assert len(line) == 1 and "--resume" in line[0], out[-2000:]
+    ckpt = Path(line[0].rsplit("--resume ", 1)[1])
+    steps = PPO.load(ckpt, device="cpu").num_timesteps
+    assert steps >= 64 and PPO.load(tmp_path / "final_model.zip", device="cpu").num_timesteps == steps
+    with open(tmp_path / "episodes.csv", "a") as f:
+        f.write(f"{steps - 1},0.5,16,0.")  # an append cut off mid-row
+    stdout = _train(tmp_path, device, "--timesteps", str(steps + 32), "--n-envs", "1", "--no-progress-bar",
+                    "--resume", str(ckpt))
+    assert "trained 32 timesteps" in stdout and (tmp_path / "learning_curve.png").is_file()
+    rows = _rows(tmp_path / "episodes.csv")
+    assert all(r["target"] for r in rows)  # the cut-off row is gone

@@ -1,0 +1,107 @@
+"""Bad input on purpose (issue "Install, restore and training files that lose nothing"): each probe gets a clear
+error naming what is wrong, before anything is built or written, or the documented behaviour."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# agents.train's command line --------------------------------------------------------------------------------
+def test_train_help_needs_no_torch_sb3_or_yaml():
+    """--help with only the env extra installed: torch, Stable-Baselines3 and yaml made unimportable."""
+    code = ("import sys, runpy\n"
+            "for m in ('torch', 'stable_baselines3', 'yaml'): sys.modules[m] = None\n"
+            "sys.argv = ['agents.train', '--help']\n"
+            "runpy.run_module('agents.train', run_name='__main__')\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "--timesteps" in out.stdout and "--resume" in out.stdout
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--n-envs", "0"], "--n-envs"), (["--n-envs", "-1"], "--n-envs"), (["--timesteps", "-5"], "--timesteps"),
+    (["--timesteps", "1e3"], "--timesteps"), (["--eval-episodes", "0"], "--eval-episodes"),
+    (["--checkpoint-freq", "-1"], "--checkpoint-freq"), (["--imitate-epochs", "0"], "--imitate-epochs"),
+    (["--horizon", "0"], "--horizon"), (["--resume", "missing.zip"], "--resume"),
+    (["--hyperparams", "nowhere.yml"], "--hyperparams"),
+])
+def test_train_flags_are_checked_before_anything_is_built(argv, flag, capsys):
+    from agents.train import parse_args
+
+    with pytest.raises(SystemExit) as exc:
+        parse_args(argv)
+    assert exc.value.code == 2
+    assert f"argument {flag}" in capsys.readouterr().err
+
+
+def test_zero_is_zero_not_the_yaml_value():
+    """--timesteps 0 means no timesteps beyond the warm start, not "the yaml's"; --resume finds NAME.zip."""
+    from agents.train import load_hyperparams, parse_args
+
+    run, _ = load_hyperparams(parse_args(["--timesteps", "0", "--n-envs", "3"]))
+    assert run["n_timesteps"] == 0 and run["n_envs"] == 3
+
+
+def test_resume_with_another_algorithm_is_refused_before_the_envs(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from agents.train import main
+
+    PPO("MlpPolicy", gym.make("CartPole-v1"), n_steps=16, batch_size=16).save(tmp_path / "ppo_model")
+    with pytest.raises(SystemExit, match=r"--resume: .*ppo_model.zip does not load as a SAC model"):
+        main(["--algo", "sac", "--resume", str(tmp_path / "ppo_model"), "--log-dir", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+
+
+# Files written whole or not at all ---------------------------------------------------------------------------
+def test_an_interrupted_model_save_leaves_the_previous_file_loadable(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from agents.files import save_model
+
+    model = PPO("MlpPolicy", gym.make("CartPole-v1"), n_steps=16, batch_size=16)
+    path = save_model(model, tmp_path / "final_model")
+    before = path.read_bytes()
+
+    class Dies:  # writes half a file, then the process "dies"
+        def save(self, p):
+            Path(p).write_bytes(before[: len(before) // 2])
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        save_model(Dies(), path)
+    assert path.read_bytes() == before and PPO.load(path, device="cpu").n_steps == 16
+    assert [p.name for p in tmp_path.iterdir()] == ["final_model.zip"]  # no temporary file left
+
+
+def test_an_interrupted_csv_write_leaves_the_previous_file(tmp_path):
+    from agents.files import write_csv
+
+    path = write_csv(tmp_path / "t.csv", ["a"], [{"a": 1}])
+
+    def rows():
+        yield {"a": 2}
+        raise OSError("disk full")
+
+    with pytest.raises(OSError):
+        write_csv(path, ["a"], rows())
+    assert path.read_text().split() == ["a", "1"]
+
+
+def test_evaluate_task_flag_parses_literals():
+    from agents.evaluate import task_arg
+
+    assert task_arg("score_threshold=1.0") == ("score_threshold", 1.0)
+    assert task_arg("target=ring") == ("target", "ring")
+    with pytest.raises(Exception, match="KEY=VALUE"):
+        task_arg("score_threshold")
+    assert np.isfinite(task_arg("horizon=400")[1])
