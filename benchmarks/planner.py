@@ -1,11 +1,11 @@
 """The gradient planner against the tracer on the held-out targets (agents/planner.py; not a timed test).
 
 For every held-out target (icecarve_env.splits) and seed: the tracer's episode and the planner's from the trace
-start and from the raster start, planned at the ``column`` level and executed open loop there and at
-``surface_flux`` (the same target and emitter start, so the same episode as far as the levels agree); and, from the
-trace start, two emitters over half the horizon. Episodes run their whole horizon (``score_threshold`` 1: the
-default task ends an episode once its score reaches 0.9, which would cap the comparison), sized to the target
-(``horizon="auto"``).
+start and (first seeds) from the raster start, planned at the ``column`` level and executed open loop there and at
+``surface_flux`` (the same target and emitter start, so the same episode as far as the levels agree); and, from
+the trace start (first seeds), two emitters over half the horizon. Episodes run their whole horizon
+(``score_threshold`` 1: the default task ends an episode once its score reaches 0.9, which would cap the
+comparison), sized to the target (``horizon="auto"``).
 
 Writes ``benchmarks/results/planner.csv`` (one row per target, seed, policy, level: score, heat, planning time)
 and ``planner.md`` (means over targets and seeds). Jobs (a target and a seed each) run in worker processes.
@@ -46,8 +46,10 @@ def _run(env, seed: int, actions) -> dict:
     return dict(steps=info["steps"], score=info["score"], heat_j=info["heat_injected"])
 
 
-def job(name: str, mask: np.ndarray, seed: int, iterations: int, raster_iterations: int, two: bool) -> list[dict]:
-    """Rows of one target and seed (see the module docstring)."""
+def job(name: str, mask: np.ndarray, seed: int, iterations: int, raster_iterations: int, two_iterations: int,
+        raster: bool, two: bool) -> list[dict]:
+    """Rows of one target and seed (see the module docstring); ``raster`` and ``two`` add the raster start and
+    the two-emitter case."""
     from agents.planner import initial_actions, plan
 
     col, sf = _env("column", mask), _env("surface_flux", mask)
@@ -56,7 +58,7 @@ def job(name: str, mask: np.ndarray, seed: int, iterations: int, raster_iteratio
     trace = initial_actions(col, "trace")
     for level, env in (("column", col), ("surface_flux", sf)):
         rows.append(dict(policy="trace", level=level, n_emitters=1, **_run(env, seed, trace)))
-    for init, its in (("trace", iterations), ("raster", raster_iterations)):
+    for init, its in (("trace", iterations),) + ((("raster", raster_iterations),) if raster else ()):
         col.reset(seed=seed)
         p = plan(col, init=init, iterations=its, progress=False)
         extra = dict(policy=f"planner:{init}", n_emitters=1, init_score=p.init_score, plan_s=p.wall_s,
@@ -67,9 +69,9 @@ def job(name: str, mask: np.ndarray, seed: int, iterations: int, raster_iteratio
         half = -(-col.cfg.episode_horizon(float(col._target_mask.sum())) // 2)
         env2 = _env("column", mask, n_emitters=2, horizon=half)
         env2.reset(seed=seed)
-        p = plan(env2, init="trace", iterations=iterations, progress=False)
+        p = plan(env2, init="trace", iterations=two_iterations, progress=False)
         rows.append(dict(policy="planner:trace", level="column", n_emitters=2, init_score=p.init_score,
-                         plan_s=p.wall_s, iterations=iterations, **_run(env2, seed, p.actions)))
+                         plan_s=p.wall_s, iterations=two_iterations, **_run(env2, seed, p.actions)))
     for r in rows:
         r.update(target=name.split(":", 1)[1], seed=seed)
     return rows
@@ -107,6 +109,10 @@ def main(argv=None) -> None:
     ap.add_argument("--targets", nargs="+", default=None, help="held-out target names (default: all of them)")
     ap.add_argument("--iterations", type=int, default=30, help="Adam iterations from the trace start")
     ap.add_argument("--raster-iterations", type=int, default=60, help="Adam iterations from the raster start")
+    ap.add_argument("--two-emitter-iterations", type=int, default=60,
+                    help="Adam iterations of the two-emitter case (default: as many simulated steps as the one "
+                         "emitter's: its episodes are half as long)")
+    ap.add_argument("--raster-seeds", type=int, default=1, help="run the raster start for the first this many seeds")
     ap.add_argument("--two-emitter-seeds", type=int, default=1,
                     help="run the two-emitter case for the first this many seeds")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
@@ -115,8 +121,8 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     masks = held_out_masks()
     names = [n for n in masks if args.targets is None or n.split(":", 1)[1] in args.targets]
-    work = [(n, masks[n], s, args.iterations, args.raster_iterations, k < args.two_emitter_seeds)
-            for k, s in enumerate(args.seeds) for n in names]
+    work = [(n, masks[n], s, args.iterations, args.raster_iterations, args.two_emitter_iterations,
+             k < args.raster_seeds, k < args.two_emitter_seeds) for k, s in enumerate(args.seeds) for n in names]
     t0 = time.perf_counter()
     rows: list[dict] = []
     date = dt.date.today().isoformat()
@@ -136,9 +142,11 @@ def main(argv=None) -> None:
     wall = time.perf_counter() - t0
     lines = [f"# The gradient planner on the held-out targets ({args.machine}, {_cpu()}, {date})", "",
              f"`python -m benchmarks.planner --seeds {' '.join(map(str, args.seeds))} --iterations {args.iterations} "
-             f"--raster-iterations {args.raster_iterations} --jobs {args.jobs}`: {len(names)} targets x "
-             f"{len(args.seeds)} seeds, {wall / 60:.0f} min in all. Means over targets and seeds; per episode in "
-             f"[planner.csv](planner.csv).", "",
+             f"--raster-iterations {args.raster_iterations} --two-emitter-iterations {args.two_emitter_iterations} "
+             f"--raster-seeds {args.raster_seeds} --two-emitter-seeds {args.two_emitter_seeds} --jobs {args.jobs}`: "
+             f"{len(names)} targets x {len(args.seeds)} seeds (the raster start and two emitters for the first "
+             f"{args.raster_seeds} and {args.two_emitter_seeds}), {wall / 60:.0f} min in all. Means over targets "
+             f"and seeds; per episode in [planner.csv](planner.csv).", "",
              "| policy | emitters | level | episodes | score | heat [J] | planning [s] |",
              "|---|---|---|---|---|---|---|"]
     for s in summary(rows):

@@ -105,3 +105,31 @@ def test_evaluate_task_flag_parses_literals():
     with pytest.raises(Exception, match="KEY=VALUE"):
         task_arg("score_threshold")
     assert np.isfinite(task_arg("horizon=400")[1])
+
+
+# Output -------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("verbose", ["", "1"])
+def test_warp_output_stays_off_stdout_unless_asked_for(verbose):
+    code = ("import gymnasium as gym, icecarve_env\n"
+            "env = gym.make('IceCarve-v2', preset='column', device='cpu')\n"
+            "env.reset(seed=0)\n"
+            "env.step(env.action_space.sample())\n")
+    env = dict(__import__("os").environ, ICECARVE_VERBOSE=verbose)
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300,
+                         env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    if verbose:
+        assert "Warp" in out.stdout and "Module" in out.stdout
+    else:
+        assert out.stdout == ""
+
+
+def test_an_obj_with_a_non_utf8_comment_loads(tmp_path):
+    """trimesh reads such a file through charset-normalizer, which the mesh extra now installs."""
+    from sim.shapes import load_mesh
+
+    obj = tmp_path / "tet.obj"
+    obj.write_bytes(b"# caf\xe9 cr\xe9\xe9\n"  # latin-1, not UTF-8
+                    b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    vertices, faces = load_mesh(obj)
+    assert vertices.shape == (4, 3) and faces.shape == (4, 3)
