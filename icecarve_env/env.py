@@ -96,15 +96,26 @@ def snapshot_env(env, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
 
 
 def restore_env(env, snap, fields: tuple[str, ...]) -> None:
-    """Load a :func:`snapshot_env` into an env made with the same arguments and reset with the same seed."""
+    """Load a :func:`snapshot_env` into an env made with the same arguments and reset with the same seed. The
+    episode fields are checked (present, shape, finite) and then the simulation's snapshot (Simulation.restore
+    checks all of it before it writes), so that on a ValueError the env is as it was."""
     if getattr(env, "_last_obs", None) is None:
         raise RuntimeError("call reset() before restore()")
-    env.sim.restore({k[4:]: snap[k] for k in snap if k.startswith("sim.")})
+    if not hasattr(snap, "keys"):
+        raise ValueError(f"snapshot must be a dict of arrays (snapshot()) or its np.load, got {type(snap).__name__}")
+    values = {}
     for k in fields:
+        if f"env.{k}" not in snap:
+            raise ValueError(f"snapshot has no episode field {k!r}")
         v, cur = np.asarray(snap[f"env.{k}"]), np.asarray(getattr(env, k))
         if v.shape != cur.shape:
             raise ValueError(f"snapshot field {k} has shape {v.shape}, this env {cur.shape}")
-        setattr(env, k, v.astype(cur.dtype) if cur.ndim else v.astype(cur.dtype).item())
+        if v.dtype.kind not in "fiub" or not np.isfinite(v.astype(np.float64)).all():
+            raise ValueError(f"snapshot field {k} must be finite numbers")
+        values[k] = v.astype(cur.dtype) if cur.ndim else v.astype(cur.dtype).item()
+    env.sim.restore({k[4:]: snap[k] for k in snap.keys() if k.startswith("sim.")})
+    for k, v in values.items():
+        setattr(env, k, v)
     env._last_obs = env._observation()
 
 

@@ -1285,6 +1285,12 @@ class ColumnSimulation(EmitterAccess):
                              f"level")
         self._ice = builder.materials[Material.ICE]
         self._origin, self._size = np.array(origin), size
+        from .snapshots import scene_signature
+
+        #: what a snapshot must have been taken from to restore here (sim/snapshots.py)
+        self.scene_signature = scene_signature("column", cfg, builder.materials, size, tuple(origin),
+                                               box.temperature, self.n_worlds, len(builder.emitters),
+                                               self.resolution)
         self._e0 = self.model.enthalpy()
         self.time = 0.0
         self.world_time = np.zeros(self.n_worlds)
@@ -1435,21 +1441,40 @@ class ColumnSimulation(EmitterAccess):
         return dict(height=m.height.numpy().copy(), temp=m.temp.numpy().copy(), heat_log=m.heat_log.copy(),
                     mark=m.mark.numpy().copy(), updates=m._updates.copy(), since_lateral=m._since_lateral.copy(),
                     time=np.float64(self.time), world_time=self.world_time.copy(), power_w=self._power_w.copy(),
-                    n_worlds=np.int64(self.n_worlds), size=np.array(self._size), **self.emitters.snapshot())
+                    n_worlds=np.int64(self.n_worlds), size=np.array(self._size), **self.emitters.snapshot(),
+                    scene_signature=np.array(self.scene_signature))
 
     def restore(self, snap: dict) -> None:
+        """Load a :meth:`snapshot`; everything is checked first (sim/snapshots.py: the scene signature, every
+        array's shape and kind, finite values, heights within the block, temperatures <= 0 C, powers in [0, 1]),
+        so that on a ValueError the simulation is as it was."""
+        from .snapshots import check_snapshot
+
+        if not hasattr(snap, "get"):
+            raise ValueError(f"snapshot must be a dict of arrays (snapshot()) or its np.load, got "
+                             f"{type(snap).__name__}")
         if int(snap.get("n_worlds", -1)) != self.n_worlds or tuple(np.asarray(snap.get("size", ()))) != self._size:
             raise ValueError("snapshot of another block or world count does not fit this column simulation")
+        a = check_snapshot(snap, self.snapshot(), self.scene_signature)
+        nz = self._size[2]
+        if not ((a["height"] >= 0.0) & (a["height"] <= nz)).all():
+            raise ValueError(f"snapshot heights must lie in [0, {nz}] cells")
+        if not (a["temp"] <= 0.0 + 1e-4).all():
+            raise ValueError("snapshot temperatures must be <= 0 C (ice)")
+        if not (a["time"] >= 0.0 and (a["world_time"] >= 0.0).all()):
+            raise ValueError("snapshot clocks (time, world_time) must be >= 0")
+        if not ((a["emit_pow"] >= 0.0) & (a["emit_pow"] <= 1.0)).all():
+            raise ValueError("snapshot emitter powers (emit_pow) must lie in [0, 1]")
         m = self.model
-        m.height.assign(np.asarray(snap["height"], dtype=np.float32))
-        m.temp.assign(np.asarray(snap["temp"], dtype=np.float32))
-        m.mark.assign(np.asarray(snap["mark"], dtype=np.float32))
-        m.heat_log[:] = snap["heat_log"]
-        m._updates[:] = snap["updates"]
-        m._since_lateral[:] = snap["since_lateral"]
-        self.time = float(snap["time"])
-        self.world_time[:] = snap["world_time"]
-        self._power_w[:] = snap["power_w"]
-        self.emitters.restore(snap)
+        m.height.assign(a["height"])
+        m.temp.assign(a["temp"])
+        m.mark.assign(a["mark"])
+        m.heat_log[:] = a["heat_log"]
+        m._updates[:] = a["updates"]
+        m._since_lateral[:] = a["since_lateral"]
+        self.time = float(a["time"])
+        self.world_time[:] = a["world_time"]
+        self._power_w[:] = a["power_w"]
+        self.emitters.restore(a)
         m._full[:] = True
         self._derive()

@@ -22,6 +22,7 @@ from .control import EmitterAccess
 from .finalize import finalize
 from .materials import Material
 from .metrics import DepthBlock
+from .snapshots import SIGNATURE_KEY, check_snapshot, scene_signature
 from .solver import Solver
 from .stability import UnstableSimulationError
 from .types import (
@@ -67,6 +68,11 @@ class Simulation(EmitterAccess):
             raise ValueError(f"use_graph=True needs a CUDA device, got {self.device!r}")
         built = finalize(builder, self.device, n_worlds)
         self.model, self.state, self.grid, self.rigid = built.model, built.state, built.grid, built.rigid
+        #: what a snapshot must have been taken from to restore here: the config, media table, world count and
+        #: the particles as built (their per-particle model arrays and positions, before any reordering)
+        self.scene_signature = scene_signature(cfg, builder.materials, self.model.n_worlds,
+                                               *(getattr(self.model, k).numpy() for k in PARTICLE_MODEL_FIELDS),
+                                               *(getattr(self.state, k).numpy() for k in RESTORED_FIELDS))
         #: stability limits of the scene; ``limits.dt`` is the largest stable substep [s]
         self.limits = built.limits
         #: the emitters' host buffer and checks; :attr:`control` is the device Control it uploads
@@ -196,12 +202,18 @@ class Simulation(EmitterAccess):
                    n_particles=np.int64(self.n_particles), n_worlds=np.int64(self.n_worlds))
         if self.rigid is not None:
             out.update({f"rigid.{k}": v for k, v in self.rigid.snapshot().items()})
+        out[SIGNATURE_KEY] = np.array(self.scene_signature)
         return out
 
     def restore(self, snap: dict) -> None:
         """Load a :meth:`snapshot` (a dict, or the ``np.load`` of its ``np.savez`` file) into this simulation.
 
-        Raises ValueError if it was taken from a scene of another size or is missing arrays."""
+        Everything is checked before anything is written (sim/snapshots.py): the scene signature (a snapshot of
+        another scene, config or world count is refused), every array's shape and kind, finite floats, powers in
+        [0, 1]. Raises ValueError naming what is wrong, and the simulation is then as it was."""
+        if not hasattr(snap, "get"):
+            raise ValueError(f"snapshot must be a dict of arrays (Simulation.snapshot) or its np.load, got "
+                             f"{type(snap).__name__}")
         n, w = int(snap.get("n_particles", -1)), int(snap.get("n_worlds", -1))
         if (n, w) != (self.n_particles, self.n_worlds):
             raise ValueError(f"snapshot of {n} particles in {w} worlds does not fit this simulation "
@@ -210,24 +222,30 @@ class Simulation(EmitterAccess):
             raise ValueError("snapshot of a reordered scene: set sort_interval on this simulation first")
         if (self.rigid is not None) != ("rigid.rigid" in snap):
             raise ValueError("snapshot and simulation differ in having free rigid ice")
+        if ("perm" in snap) != (self._perm is not None):
+            raise ValueError("snapshot and simulation differ in having reordered particles")
+        a = check_snapshot(snap, self.snapshot(), self.scene_signature)
+        if not (a["time"] >= 0.0 and (a["world_time"] >= 0.0).all() and a["n_substeps"] >= 0):
+            raise ValueError("snapshot clocks must be >= 0 (time, world_time, n_substeps)")
+        if not ((a["emit_pow"] >= 0.0) & (a["emit_pow"] <= 1.0)).all():
+            raise ValueError("snapshot emitter powers (emit_pow) must lie in [0, 1]")
+        # Checked: from here on nothing raises on the snapshot's account.
         for f in dataclasses.fields(self.state):
             arr = getattr(self.state, f.name)
             if isinstance(arr, wp.array):
-                if f"state.{f.name}" not in snap:
-                    raise ValueError(f"snapshot has no array {f.name!r}")
-                arr.assign(np.asarray(snap[f"state.{f.name}"]))
+                arr.assign(a[f"state.{f.name}"])
         if "perm" in snap:
             for k in PARTICLE_MODEL_FIELDS:
-                getattr(self.model, k).assign(np.asarray(snap[f"model.{k}"]))
-            self._perm.assign(np.asarray(snap["perm"]))
-        self.time = float(snap["time"])
-        self.world_time[:] = snap["world_time"]
-        self.n_substeps = int(snap["n_substeps"])
-        self._last_emitter_heat[:] = snap["last_emitter_heat"]
-        self._emitter_power[:] = snap["emitter_power"]
-        self.emitters.restore(snap)
+                getattr(self.model, k).assign(a[f"model.{k}"])
+            self._perm.assign(a["perm"])
+        self.time = float(a["time"])
+        self.world_time[:] = a["world_time"]
+        self.n_substeps = int(a["n_substeps"])
+        self._last_emitter_heat[:] = a["last_emitter_heat"]
+        self._emitter_power[:] = a["emitter_power"]
+        self.emitters.restore(a)
         if self.rigid is not None:
-            self.rigid.restore({k[6:]: snap[k] for k in snap if k.startswith("rigid.")})
+            self.rigid.restore({k[6:]: a[k] for k in a if k.startswith("rigid.")})
         if self.config.fluid_dynamics:  # the list (and its skin reference positions) of the restored positions
             self.grid.build(self.model.particle_world, self.state.particle_x, self.state.particle_active,
                             self.state.error_flags, FLAG_NEIGHBOR_OVERFLOW)

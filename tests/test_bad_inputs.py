@@ -133,3 +133,73 @@ def test_an_obj_with_a_non_utf8_comment_loads(tmp_path):
                     b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
     vertices, faces = load_mesh(obj)
     assert vertices.shape == (4, 3) and faces.shape == (4, 3)
+
+
+# Snapshots: checked whole before anything is written ----------------------------------------------------------
+def _small_env(device, preset, **kw):
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+
+    return gym.make("IceCarve-v2", preset=preset, device=device, block_size=(0.03, 0.03, 0.01), target="square",
+                    target_min_stroke=0.006, **kw).unwrapped
+
+
+def _corrupt(snap: dict, key: str, how: str) -> dict:
+    bad = dict(snap)
+    a = np.array(bad[key])
+    if how == "nan":
+        a = a.astype(np.float64)
+        a.reshape(-1)[0] = np.nan
+    elif how == "short":
+        a = a[: len(a) // 2]
+    elif how == "drop":
+        del bad[key]
+        return bad
+    elif how == "str":
+        a = np.array("A")
+    bad[key] = a
+    return bad
+
+
+@pytest.mark.parametrize("preset", ["surface_flux", "column"])
+def test_restore_refuses_bad_snapshots_and_leaves_the_state_as_it_was(device, preset):
+    """A snapshot of another scene (same particle count), NaN arrays, short arrays, a missing array, a NaN carved
+    map, NaN time: each a ValueError naming it, the env's and simulation's state unchanged."""
+    env = _small_env(device, preset)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    snap = env.snapshot()
+    for _ in range(2):
+        env.step(env.action_space.sample())
+    before = env.snapshot()
+    other = _small_env(device, preset, ice_temperature=-5.0)  # the same cells, another scene
+    other.reset(seed=0)
+    x_key = "sim.state.particle_x" if preset != "column" else "sim.temp"
+    cases = [(other.snapshot(), "another scene"), (_corrupt(snap, x_key, "nan"), "NaN"),
+             (_corrupt(snap, x_key, "short"), "shape"), (_corrupt(snap, x_key, "drop"), "no array"),
+             (_corrupt(snap, "env._carved", "nan"), "_carved"), (_corrupt(snap, "sim.time", "nan"), "time"),
+             (_corrupt(snap, "env._score", "str"), "_score"), ("not a snapshot", "dict")]
+    for bad, match in cases:
+        with pytest.raises(ValueError, match=match):
+            env.restore(bad)
+        now = env.snapshot()
+        for k in before:
+            np.testing.assert_array_equal(now[k], before[k], err_msg=f"{match}: {k} changed")
+    env.restore(snap)  # the good one still restores
+    np.testing.assert_array_equal(env.snapshot()["env._carved"], snap["env._carved"])
+
+
+def test_vector_env_restore_refuses_a_snapshot_of_another_batch(device):
+    from icecarve_env.vector import IceCarveVectorEnv
+
+    kw = dict(preset="column", device=device, block_size=(0.03, 0.03, 0.01), target="square",
+              target_min_stroke=0.006)
+    a, b = IceCarveVectorEnv(2, **kw), IceCarveVectorEnv(2, ice_temperature=-5.0, **kw)
+    a.reset(seed=0)
+    b.reset(seed=0)
+    before = a.snapshot()
+    with pytest.raises(ValueError, match="another scene"):
+        a.restore(b.snapshot())
+    np.testing.assert_array_equal(a.snapshot()["sim.temp"], before["sim.temp"])
