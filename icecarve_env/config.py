@@ -84,7 +84,7 @@ class EnvConfig:
             ``time_left`` counts it down); "auto" sizes it to the target: ceil(AUTO_STEPS_PER_CELL * target cells)
             + AUTO_EXTRA_STEPS (enough for the trace policy on every training target at the default task); None: no
             limit (``time_left`` stays 1).
-        reward: weights of the reward terms.
+        reward: weights of the reward terms (a RewardWeights, or a dict of its fields).
         jet_heat_scale: surface-flux level only: factor on the jet's heat-transfer coefficient, which comes from the
             impinging-jet correlations for this nozzle, speed and emitter height (sim/jet.py); None keeps 1.
         free_ice: the block is a free rigid body resting on the tank floor (Sec 5.3: it can slide, tip, and split
@@ -117,6 +117,14 @@ class EnvConfig:
     free_ice: bool = False
 
     def __post_init__(self) -> None:
+        if isinstance(self.reward, dict):  # gym.make(..., reward={"energy": 0.1}) and yaml env_kwargs give dicts
+            valid = [f.name for f in dataclasses.fields(RewardWeights)]
+            bad = sorted(set(self.reward) - set(valid))
+            if bad:
+                raise ValueError(f"unknown reward weight(s) {bad}; valid: {valid}")
+            object.__setattr__(self, "reward", RewardWeights(**self.reward))
+        if not isinstance(self.reward, RewardWeights):
+            raise ValueError(f"reward must be a RewardWeights or a dict of its fields, got {self.reward!r}")
         if self.preset not in sim.PRESETS:
             raise ValueError(f"unknown preset {self.preset!r}; valid: {sorted(sim.PRESETS)}")
         if len(self.block_size) != 3 or not all(_finite(v) and v > 0 for v in self.block_size):
@@ -136,7 +144,8 @@ class EnvConfig:
             if not isinstance(self.map_resolution, int) or not (4 <= self.map_resolution <= min(cols)):
                 raise ValueError(f"map_resolution must be an int in [4, {min(cols)}] (at most one cell per particle "
                                  f"column at this preset), got {self.map_resolution!r}")
-        if not isinstance(self.n_emitters, int) or not (1 <= self.n_emitters <= 8):
+        if isinstance(self.n_emitters, bool) or not isinstance(self.n_emitters, int) \
+                or not (1 <= self.n_emitters <= 8):
             raise ValueError(f"n_emitters must be an int in [1, 8], got {self.n_emitters!r}")
         check_range("emitter_height", self.emitter_height, 0.002, 0.2)
         check_range("max_emitter_speed", self.max_emitter_speed, 1e-4, 1.0)

@@ -229,6 +229,8 @@ class IceCarveEnv(gym.Env):
     # Gymnasium API -----------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict (e.g. {{'target': 'A'}}) or None, got {options!r}")
         options = dict(options or {})
         spec = options.pop("target", self._target_spec)
         start = options.pop("emitters", None)

@@ -35,6 +35,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont, UnidentifiedImageError
 
+from sim.memory import check_memory
+
 __all__ = [
     "FILL", "LETTERS", "DIGITS", "RANDOM_SPECS", "SHAPES", "SUPERSAMPLE", "TARGET_KINDS", "make_target",
     "stroke_width_cells", "valid_target_names",
@@ -349,6 +351,8 @@ def _as_mask_array(spec) -> np.ndarray:
         raise ValueError(f"target mask must be 2-D (ny, nx), got an array of shape {arr.shape}")
     if arr.size == 0:
         raise ValueError(f"target mask is empty (shape {arr.shape})")
+    # its float64 copy, the float32 image Pillow resizes and the result: checked before any of them is made
+    check_memory(16.0 * arr.size, f"a target mask of shape {arr.shape}")
     if arr.dtype == bool:
         arr = arr.astype(np.float64)
     elif not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
@@ -383,8 +387,13 @@ def _load_image(path: Path, nx: int, ny: int) -> tuple[np.ndarray, str]:
     if not path.is_file():
         why = "is not a file" if path.exists() else "not found"
         raise ValueError(f"target image file {str(path)!r} {why}")
+    bomb = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None  # the memory limit below decides, from the header, before anything is decoded
     try:
         with Image.open(path) as img:
+            w, h = img.size
+            # decoded (up to 4 bytes a pixel), as float64, then the float32 image that is resized
+            check_memory(24.0 * w * h, f"target image {str(path)!r} of {w} x {h} pixels")
             img.load()
             if img.mode == "P" and "transparency" in img.info:
                 img = img.convert("RGBA")
@@ -399,6 +408,8 @@ def _load_image(path: Path, nx: int, ny: int) -> tuple[np.ndarray, str]:
                 arr = np.asarray(img.convert("L"), dtype=np.float64) / 255.0
     except (UnidentifiedImageError, OSError) as exc:  # not an image, truncated, unreadable
         raise ValueError(f"target image file {str(path)!r} could not be read: {exc}") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = bomb
     if float(arr.max()) <= 0.0:
         raise ValueError(f"target image {str(path)!r} is empty (all black / transparent): nothing to carve")
     # Image rows run top-down; the mask's row 0 is the low-y edge.

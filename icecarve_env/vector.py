@@ -112,6 +112,8 @@ class IceCarveVectorEnv(VectorEnv):
         else:
             self._rngs = [seeding.np_random(s)[0] if s is not None else r for s, r in zip(seeds, self._rngs,
                                                                                           strict=True)]
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict (e.g. {{'target': 'A'}}) or None, got {options!r}")
         options = dict(options or {})
         spec = options.pop("target", self._target_spec)
         if options:

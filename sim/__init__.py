@@ -24,6 +24,7 @@ set_verbose(_os.environ.get("ICECARVE_VERBOSE", "") not in ("", "0"))
 from .builder import SceneBuilder  # noqa: E402  (after Warp's output level is set)
 from .config import CFL_MAX, PRESETS, EmitterConfig, SimConfig  # noqa: E402
 from .materials import DEFAULT_MATERIALS, Material, MaterialProps  # noqa: E402
+from .memory import memory_limit, set_memory_limit  # noqa: E402
 from .shapes import asset_path, voxelize_mesh  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 from .stability import UnstableSimulationError  # noqa: E402
@@ -32,5 +33,5 @@ from .surface import export_mesh, particle_surface  # noqa: E402
 __all__ = [
     "CFL_MAX", "DEFAULT_MATERIALS", "PRESETS", "EmitterConfig", "Material", "MaterialProps", "SceneBuilder",
     "SimConfig", "Simulation", "UnstableSimulationError", "asset_path", "export_mesh", "particle_surface",
-    "set_verbose", "voxelize_mesh",
+    "memory_limit", "set_memory_limit", "set_verbose", "voxelize_mesh",
 ]

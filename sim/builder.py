@@ -98,7 +98,6 @@ class SceneBuilder:
         self.materials: dict[Material, MaterialProps] = resolve_materials(materials)
         self.boxes: list[BoxSpec] = []
         self.emitters: list[EmitterSpec] = []
-        self._air_fill: float | None = None
 
     # Scene description -----------------------------------------------------------------------
     def add_box(self, medium, lo, hi, temperature: float, fixed_temperature: bool = False,
@@ -120,6 +119,8 @@ class SceneBuilder:
             angular_velocity: free ice only: initial spin about its centre of mass [rad/s].
         """
         mat = parse_material(medium)
+        if self._has_air_fill():
+            raise ValueError("add boxes before add_air(): the air fill already holds every free lattice site")
         lo, hi = _vec3("box lo", lo), _vec3("box hi", hi)
         for k in range(3):
             if not hi[k] > lo[k]:
@@ -133,6 +134,7 @@ class SceneBuilder:
         spin = _vec3("angular_velocity", angular_velocity)
         if anchored and any(spin):
             raise ValueError("angular_velocity is only valid for free ice (anchored=False)")
+        self._check_not_covered(self._lattice_indices(lo, hi), f"box {lo}..{hi}")
         body = len(self.boxes)
         self.boxes.append(BoxSpec(mat, lo, hi, t, bool(fixed_temperature), _vec3("velocity", velocity),
                                   tuple(int(d) for d in depth_map) if depth_map else None, body,
@@ -173,8 +175,7 @@ class SceneBuilder:
         t = self._check_body(mat, temperature, fixed_temperature, depth_map, "bodies", anchored)
         if (lo is None) == (center is None):
             raise ValueError("give exactly one of lo (lower corner of the mesh's bounding box) or center [m]")
-        if any(b.medium == Material.AIR and b.indices is None and (b.lo, b.hi) == (self.tank_lo, self.tank_hi)
-               for b in self.boxes):
+        if self._has_air_fill():
             raise ValueError("add meshes before add_air(): the air fill already holds every free lattice site")
         v, f = load_mesh(mesh)
         v = v * _scale3(scale)
@@ -195,6 +196,7 @@ class SceneBuilder:
         idx = np.rint((pts - np.asarray(self.tank_lo)) / dx - 0.5).astype(np.int64)
         inside = np.all((idx >= 0) & (idx < np.asarray(self.cells)), axis=1)  # sites past the tank's last cell
         idx = np.unique(idx[inside], axis=0)
+        self._check_not_covered(idx, "mesh")
         body = len(self.boxes)
         self.boxes.append(BoxSpec(mat, tuple(float(c) for c in bb_lo), tuple(float(c) for c in bb_hi), t,
                                   bool(fixed_temperature), _vec3("velocity", velocity),
@@ -247,7 +249,47 @@ class SceneBuilder:
         self.emitters.append(EmitterSpec(p, tuple(d / np.linalg.norm(d)), power))
         return len(self.emitters) - 1
 
+    def _check_size(self, device, n_worlds: int) -> None:
+        """Refuse before allocating a scene beyond the memory limit (sim/memory.py): the particles of every body
+        (overlaps counted twice) and the tank's walls, times the worlds, at BYTES_PER_PARTICLE each; the column
+        level's cells at 64 bytes."""
+        from .memory import BYTES_PER_PARTICLE, check_memory
+
+        if not (isinstance(n_worlds, int) and not isinstance(n_worlds, bool) and n_worlds >= 1):
+            raise ValueError(f"n_worlds must be an int >= 1, got {n_worlds!r}")
+        dx = self.config.spacing
+        n = 0.0
+        for b in self.boxes:
+            n += len(b.indices) if b.indices is not None else \
+                float(np.prod([box_layers(h - lo, dx) for lo, h in zip(b.lo, b.hi, strict=True)]))
+        if self.config.solver == "column":
+            check_memory(64.0 * n * n_worlds, f"the column level's {n * n_worlds:.3g} cells", device)
+            return
+        nx, ny, nz = self.cells
+        if self.config.fluid_dynamics:
+            n += 3.0 * 2.0 * (nx * ny + ny * nz + nx * nz)  # wall layers
+        check_memory(BYTES_PER_PARTICLE * n * n_worlds,
+                     f"a scene of about {n * n_worlds:.3g} particles ({n_worlds} world(s) at {dx} m spacing)", device)
+
     # Particles -------------------------------------------------------------------------------
+    def _has_air_fill(self) -> bool:
+        """Whether add_air() ran: an air box spanning the tank."""
+        return any(b.medium == Material.AIR and b.indices is None and (b.lo, b.hi) == (self.tank_lo, self.tank_hi)
+                   for b in self.boxes)
+
+    def _check_not_covered(self, idx: np.ndarray, what: str) -> None:
+        """ValueError if every lattice site of a new body (``idx`` (n, 3)) is held by earlier ones: a body keeps
+        the sites it was added with, so it would hold no particle."""
+        nx, ny, _ = self.cells
+        flat = (idx[:, 2] * ny + idx[:, 1]) * nx + idx[:, 0]
+        taken = np.zeros(int(np.prod(self.cells)), dtype=bool)
+        for box in self.boxes:
+            e = self._lattice_indices(box.lo, box.hi) if box.indices is None else box.indices
+            taken[(e[:, 2] * ny + e[:, 1]) * nx + e[:, 0]] = True
+        if len(flat) and taken[flat].all():
+            raise ValueError(f"{what} lies wholly inside earlier bodies: every lattice site it would hold is taken "
+                             f"(earlier bodies keep their sites; add the inner body first to set it into the outer)")
+
     def _lattice_indices(self, lo, hi) -> np.ndarray:
         """Lattice sites of a box: along each axis the round(L / dx) sites (round half up) nearest its centre.
 
@@ -341,6 +383,7 @@ class SceneBuilder:
         Raises:
             ValueError: if the configuration cannot be stable or the scene is invalid (names the parameter).
         """
+        self._check_size(device, n_worlds)
         if self.config.solver == "column":
             from .column import ColumnSimulation
 

@@ -1255,12 +1255,11 @@ class ColumnSimulation(EmitterAccess):
         cfg = builder.config
         boxes = builder.boxes
         if len(boxes) != 1 or boxes[0].medium != Material.ICE or boxes[0].indices is not None \
-                or not boxes[0].anchored or boxes[0].fixed_temperature or builder._air_fill is not None:
+                or not boxes[0].anchored or boxes[0].fixed_temperature:
             what = ", ".join(f"{b.medium.name.lower()} {'mesh' if b.indices is not None else 'box'}"
                              for b in boxes) or "nothing"
             raise ValueError(f"the column level (solver='column') models one anchored ice box under emitters; this "
-                             f"scene has {what}{' and air' if builder._air_fill is not None else ''}: use another "
-                             f"preset (surface_flux for heat only)")
+                             f"scene has {what}: use another preset (surface_flux for heat only)")
         box = boxes[0]
         dx = cfg.spacing
         size = tuple(int(n) for n in layers)

@@ -8,8 +8,11 @@ A step runs its substeps (sim/solver.py) with no host round trip and ends with o
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import signal
+import threading
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -52,6 +55,21 @@ def default_sort_interval(device: str, fluid_dynamics: bool, particles_per_world
     worlds have more than SORT_CUDA_MIN_PARTICLES particles each, else 0 (never reorder)."""
     big = str(device).startswith("cuda") and fluid_dynamics and particles_per_world > SORT_CUDA_MIN_PARTICLES
     return SORT_CUDA_INTERVAL if big else 0
+
+
+@contextlib.contextmanager
+def _deferred_interrupt():
+    """Within it SIGINT (Ctrl-C) only sets a flag, which the yielded function reports; the previous handler is
+    back on exit. Outside the main thread (where handlers cannot be set) it reports nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    hit = []
+    previous = signal.signal(signal.SIGINT, lambda *_: hit.append(True))
+    try:
+        yield lambda: bool(hit)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class Simulation(EmitterAccess):
@@ -262,6 +280,8 @@ class Simulation(EmitterAccess):
     #: substeps per captured block graph (a step of n substeps replays it n // GRAPH_BLOCK times, then one graph of
     #: the remaining n % GRAPH_BLOCK substeps)
     GRAPH_BLOCK = 64
+    #: Most substeps one step may take (a duration beyond it is refused: a typo such as 1e9 s would run for days)
+    MAX_SUBSTEPS = 1_000_000
 
     def step(self, duration: float) -> int:
         """Advance every world by ``duration`` seconds in equal substeps no longer than :attr:`dt`.
@@ -278,32 +298,55 @@ class Simulation(EmitterAccess):
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
         n_sub = max(1, int(math.ceil(duration / self.limits.dt - 1e-9)))
+        if n_sub > self.MAX_SUBSTEPS:
+            raise ValueError(f"duration {duration!r} s needs {n_sub:.3g} substeps of at most {self.limits.dt:.3g} s; "
+                             f"one step takes at most {self.MAX_SUBSTEPS:,} (Simulation.MAX_SUBSTEPS): step in pieces")
         dt = duration / n_sub
         self.emitters.upload()
         q, r = divmod(n_sub, self.GRAPH_BLOCK)
         graphs = self._graphs_for(dt, q > 0, r) if self.use_graph else None
-        if graphs is None:
-            for _ in range(n_sub):
-                self._substep(dt, reorder=self._wants_sort())
-            self._finish_step()
-        else:
-            block, rest, finish = graphs
-            for _ in range(q):
-                wp.capture_launch(block)
-            if rest is not None:
-                wp.capture_launch(rest)
-            wp.capture_launch(finish)
+        done = 0
+        with _deferred_interrupt() as interrupted:  # Ctrl-C takes effect between substeps, not inside one
+            if graphs is None:
+                for _ in range(n_sub):
+                    self._substep(dt, reorder=self._wants_sort())
+                    done += 1
+                    if interrupted():
+                        break
+                self._finish_step()
+            else:
+                block, rest, finish = graphs
+                for _ in range(q):
+                    wp.capture_launch(block)
+                    done += self.GRAPH_BLOCK
+                    if interrupted():
+                        break
+                else:
+                    if rest is not None:
+                        wp.capture_launch(rest)
+                        done += r
+                if done == n_sub:
+                    wp.capture_launch(finish)
+                else:
+                    self._finish_step()
+            if done < n_sub:  # interrupted: book the substeps that ran, so that clocks and ledger match the state
+                self._book(self._read(), done * dt, done)
+                raise KeyboardInterrupt
         out = self._read()
+        self._book(out, duration, n_sub)
+        self._check_flags(out)
+        if self.rigid is not None:
+            self._split_bodies()
+        return n_sub
+
+    def _book(self, out: np.ndarray, duration: float, n_sub: int) -> None:
+        """Clocks and emitter power after ``n_sub`` substeps covering ``duration`` [s] (read-back ``out``)."""
         self.time += duration
         self.world_time += duration
         self.n_substeps += n_sub
         heat_now = out[:, self._col_ledger]
         self._emitter_power = (heat_now - self._last_emitter_heat) / duration
         self._last_emitter_heat = heat_now.copy()
-        self._check_flags(out)
-        if self.rigid is not None:
-            self._split_bodies()
-        return n_sub
 
     def _graphs_for(self, dt: float, block: bool, rest: int):
         """The (GRAPH_BLOCK substeps if ``block``, ``rest`` substeps if rest > 0, end of step) graphs for substeps

@@ -203,3 +203,126 @@ def test_vector_env_restore_refuses_a_snapshot_of_another_batch(device):
     with pytest.raises(ValueError, match="another scene"):
         a.restore(b.snapshot())
     np.testing.assert_array_equal(a.snapshot()["sim.temp"], before["sim.temp"])
+
+
+# Simulation.step ---------------------------------------------------------------------------------------------
+def test_a_step_of_absurd_length_is_refused(device):
+    env = _small_env(device, "surface_flux")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="MAX_SUBSTEPS"):
+        env.sim.step(1e9)
+    assert env.sim.time == 0.0 and env.sim.n_substeps == 0
+
+
+def test_ctrl_c_inside_a_step_stops_between_substeps_with_clocks_and_ledger_matching(device):
+    """SIGINT during a long step: KeyboardInterrupt after the substep it fell in, the clocks count exactly the
+    substeps that ran and the heat ledger closes."""
+    import os
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers need the main thread")
+    env = _small_env(device, "surface_flux")
+    env.reset(seed=0)
+    s = env.sim
+    s.set_emitter(0, power=1.0)
+    s.step(0.5)  # compiled
+    t0, n0, dt = s.time, s.n_substeps, s.dt
+    duration = 20000 * dt
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        s.step(duration)
+    timer.join()
+    done = s.n_substeps - n0
+    assert 0 < done < 20000
+    assert s.time - t0 == pytest.approx(done * duration / 20000, rel=1e-9)
+    led = s.energy_ledger()
+    assert abs(led["balance_error"]) < 1e-4 * max(abs(led["heat_emitter"]), 1e-9)
+    s.step(0.5)  # and it goes on
+
+
+# Task and scene arguments -------------------------------------------------------------------------------------
+def test_task_arguments_are_refused_at_make_or_reset(device):
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+    from icecarve_env.config import RewardWeights
+    from icecarve_env.vector import IceCarveVectorEnv
+
+    env = gym.make("IceCarve-v2", preset="column", device=device, reward={"energy": 0.2})
+    assert env.unwrapped.cfg.reward == RewardWeights(energy=0.2)  # a dict of weights is taken as such
+    for kw, match in ((dict(reward=None), "reward must be"), (dict(reward={"energie": 1.0}), "unknown reward"),
+                      (dict(reward={"energy": float("nan")}), "energy"), (dict(n_emitters=True), "n_emitters")):
+        with pytest.raises(ValueError, match=match):
+            gym.make("IceCarve-v2", preset="column", device=device, **kw)
+    for e in (env, IceCarveVectorEnv(2, preset="column", device=device)):
+        with pytest.raises(ValueError, match="options must be a dict"):
+            e.reset(seed=0, options="A")
+
+
+def test_bodies_that_would_hold_no_particle_are_refused():
+    import sim
+
+    b = sim.SceneBuilder(sim.SimConfig.preset("sph_air"), tank=((0, 0, 0), (0.05, 0.05, 0.05)))
+    b.add_air()
+    with pytest.raises(ValueError, match="before add_air"):
+        b.add_box("ice", (0.01, 0.01, 0.0), (0.03, 0.03, 0.01), temperature=-5.0)
+    b = sim.SceneBuilder(sim.SimConfig.preset("surface_flux"), tank=((0, 0, 0), (0.05, 0.05, 0.05)))
+    b.add_box("ice", (0.0, 0.0, 0.0), (0.04, 0.04, 0.02), temperature=-5.0)
+    with pytest.raises(ValueError, match="wholly inside earlier bodies"):
+        b.add_box("water", (0.01, 0.01, 0.0), (0.02, 0.02, 0.01), temperature=5.0)
+    b.add_box("solid", (0.0, 0.0, 0.015), (0.05, 0.05, 0.03), temperature=5.0)  # a partial overlap is fine
+
+
+# Size limits ---------------------------------------------------------------------------------------------------
+def _png_header_only(path: Path, width: int, height: int) -> None:
+    """A PNG whose header declares width x height 8-bit gray pixels and whose data is a stub: opening it reads
+    the size alone, as a real one of that size would be read."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64))
+                     + chunk(b"IEND", b""))
+
+
+def test_oversized_targets_are_refused_with_the_memory_they_need(tmp_path):
+    from icecarve_env.targets import make_target
+
+    huge = np.broadcast_to(np.ones(1, dtype=bool), (30000, 30000))  # a view: no memory of its own
+    with pytest.raises(ValueError, match=r"target mask of shape \(30000, 30000\) would need about 13.4 GiB, more "
+                                         r"than the memory limit of 4.0 GiB"):
+        make_target(huge, (32, 32))
+    png = tmp_path / "huge.png"
+    _png_header_only(png, 20000, 20000)  # 400 megapixels: Pillow alone would raise its DecompressionBombError
+    with pytest.raises(ValueError, match=r"20000 x 20000 pixels would need about 8.9 GiB"):
+        make_target(png, (32, 32))
+    from PIL import Image
+
+    assert Image.MAX_IMAGE_PIXELS is not None  # Pillow's own guard is back afterwards
+
+
+def test_oversized_scenes_are_refused_before_allocating_and_the_limit_can_be_raised(device, monkeypatch):
+    import gymnasium as gym
+
+    import icecarve_env  # noqa: F401
+    import sim
+
+    with pytest.raises(ValueError, match=r"9.02e\+06 particles .* would need about 12.9 GiB, more than the memory "
+                                         r"limit of 4.0 GiB \(raise it with ICECARVE_MEMORY_LIMIT"):
+        gym.make("IceCarve-v2", preset="sph_air", block_size=(1.0, 1.0, 0.5), device=device)
+    monkeypatch.setenv("ICECARVE_MEMORY_LIMIT", "0.0001")
+    with pytest.raises(ValueError, match="limit of 0.0 GiB"):
+        _small_env(device, "surface_flux")
+    sim.set_memory_limit(1.0)  # wins over the environment variable
+    try:
+        _small_env(device, "surface_flux").reset(seed=0)
+    finally:
+        sim.set_memory_limit(None)
+    with pytest.raises(ValueError, match="memory limit must be"):
+        sim.set_memory_limit(-1.0)
