@@ -89,7 +89,7 @@ def planning_env(cfg, device: str | None = "cpu"):
 
 
 def _horizon(u) -> int:
-    h = u.cfg.episode_horizon(float(u._maps.mask[0].sum()))
+    h = u.episode_horizon
     if h is None:
         raise ValueError("plan needs an episode length: make the env with a horizon (an int or 'auto')")
     return int(h)
@@ -110,7 +110,7 @@ def initial_actions(env, init: str = "trace", steps: int | None = None) -> np.nd
     if init == "trace":
         snap = u.snapshot()
         policy = make_policy("trace", u)
-        obs = u._observation()
+        obs = u.observe()
         acts = []
         for _ in range(steps):
             a = policy(obs)
@@ -125,10 +125,10 @@ def initial_actions(env, init: str = "trace", steps: int | None = None) -> np.nd
         return out
     if init != "raster":
         raise ValueError(f"init must be 'trace' or 'raster', got {init!r}")
-    mask = u._maps.mask[0] >= 0.5
+    mask = u.target_mask >= 0.5
     rows, cols = np.nonzero(mask)
-    cell = np.array(u._cell)
-    lo, hi = u._lo, u._hi
+    lo, hi = u.work_area
+    cell = (hi - lo) / np.array(u.cfg.resolution)
     x0, x1 = lo[0] + (cols.min() + 0.5) * cell[0], lo[0] + (cols.max() + 0.5) * cell[0]
     ys = lo[1] + (np.arange(rows.min(), rows.max() + 1) + 0.5) * cell[1]
     reach = u.cfg.max_emitter_speed * u.cfg.step_duration
@@ -139,7 +139,7 @@ def initial_actions(env, init: str = "trace", steps: int | None = None) -> np.nd
         for k, y in enumerate(mine):
             a, b = (x0, x1) if k % 2 == 0 else (x1, x0)
             waypoints += [(a, y), (b, y)]
-        p = u._emitter_xy[e].copy()
+        p = u.emitter_positions[e]
         powered = False
         t, w = 0, 0
         while t < steps:
@@ -204,7 +204,7 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
     from tqdm.auto import tqdm
 
     u = env.unwrapped
-    if u._steps != 0:
+    if u.steps_taken != 0:
         raise ValueError("plan starts from a freshly reset env (it plans the whole episode)")
     if not (isinstance(iterations, int) and iterations >= 0):
         raise ValueError(f"iterations must be an int >= 0, got {iterations!r}")
@@ -226,8 +226,8 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
         raise ValueError(f"heat_budget must be 'trace', a number of joules > 0 or None, got {heat_budget!r}")
     w0 = float(u.cfg.reward.energy if heat_weight is None else heat_weight)
     reach = u.cfg.max_emitter_speed * u.cfg.step_duration
-    lo, hi = u._lo, u._hi
-    start = u._emitter_xy.copy()
+    lo, hi = u.work_area
+    start = u.emitter_positions
     a0 = a0.reshape(S, ne, 3)
     q = _goals_of(start, a0[..., :2], reach, lo, hi) / reach  # goals in reaches
     up = unsquash(np.clip(a0[..., 2], -1.0 + EDGE, 1.0 - EDGE))
@@ -250,7 +250,7 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
         if it == 0:
             init_score, init_heat = score, heat
         feasible = budget is None or heat <= budget
-        value = score - w0 * heat / u._heat_ref
+        value = score - w0 * heat / u.heat_ref
         if feasible and (best is None or value > best[0]):
             best = (value, actions.copy(), score, heat)
         bar.set_postfix(score=f"{score:.3f}", heat=f"{heat:.1f}")
@@ -312,7 +312,7 @@ class PlannerPolicy:
         if cfg.horizon is None:
             raise ValueError("the planner needs the env's horizon (horizon=int or 'auto')")
         self.cfg, self.device, self.options = cfg, device, dict(plan_options)
-        self._twin = None
+        self._env = None
         self.last: Plan | None = None
         self.reset()
 
@@ -335,13 +335,15 @@ class PlannerPolicy:
         return a
 
     def _start(self, d: dict) -> None:
-        if self._twin is None:
-            self._twin = planning_env(self.cfg, self.device)
-        u = self._twin
+        if self._env is None:
+            self._env = planning_env(self.cfg, self.device)
+        env = self._env
+        lo, hi = env.work_area
         e = np.asarray(d["emitters"], dtype=np.float64).reshape(-1, 3)
-        xy = u._lo + (e[:, :2] + 1.0) / 2.0 * (u._hi - u._lo)
-        u.reset(options={"target": np.asarray(d["target"], dtype=np.float32).reshape(u._ny, u._nx),
-                         "emitters": np.clip(xy, u._lo, u._hi)})
-        self.last = plan(u, **self.options)
+        xy = lo + (e[:, :2] + 1.0) / 2.0 * (hi - lo)
+        nx, ny = self.cfg.resolution
+        env.reset(options={"target": np.asarray(d["target"], dtype=np.float32).reshape(ny, nx),
+                           "emitters": np.clip(xy, lo, hi)})
+        self.last = plan(env, **self.options)
         self._actions = self.last.actions
         self._t = 0

@@ -66,7 +66,7 @@ def job(name: str, mask: np.ndarray, seed: int, iterations: int, raster_iteratio
         for level, env in (("column", col), ("surface_flux", sf)):
             rows.append(dict(level=level, **extra, **_run(env, seed, p.actions)))
     if two:  # two emitters over half the horizon, from the trace start
-        half = -(-col.cfg.episode_horizon(float(col._target_mask.sum())) // 2)
+        half = -(-col.episode_horizon // 2)
         env2 = _env("column", mask, n_emitters=2, horizon=half)
         env2.reset(seed=seed)
         p = plan(env2, init="trace", iterations=two_iterations, progress=False)

@@ -342,6 +342,43 @@ class IceCarveEnv(gym.Env):
         return self._renderer.render(s.positions(), s.media(), s.active(), s.liquid_fraction(), self._target_mask,
                                      self._emitter_xy.copy(), self._power.copy(), self.cfg.target_depth, text=text)
 
+    # Episode state, read-only (for planners and tools: what the observation shows, in physical units) ----------
+    def observe(self):
+        """The observation of the current state, as ``reset`` and ``step`` return it (a fresh copy)."""
+        if self._target_mask is None:
+            raise RuntimeError("call reset() before observe()")
+        return self._copy_obs(self._observation())
+
+    @property
+    def work_area(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the corners of the emitters' work area, the block's footprint (x, y) [m]."""
+        return self._lo.copy(), self._hi.copy()
+
+    @property
+    def emitter_positions(self) -> np.ndarray:
+        """The emitters' (x, y) [m], (n_emitters, 2), a copy."""
+        return self._emitter_xy.copy()
+
+    @property
+    def target_mask(self) -> np.ndarray:
+        """The episode's target mask (ny, nx) in [0, 1], row 0 at the low-y edge, a copy (None before reset)."""
+        return None if self._target_mask is None else self._target_mask.copy()
+
+    @property
+    def episode_horizon(self) -> int | None:
+        """The episode's length in steps (EnvConfig.horizon resolved for this target; None: none)."""
+        return self._horizon
+
+    @property
+    def steps_taken(self) -> int:
+        """Steps of the episode so far."""
+        return self._steps
+
+    @property
+    def heat_ref(self) -> float:
+        """The heat that melts the target's volume [J]: the unit of the energy term (``RewardWeights.energy``)."""
+        return float(self._heat_ref)
+
     # Helpers -------------------------------------------------------------------------------------------
     def _check_start(self, start) -> np.ndarray:
         """The ``emitters`` reset option as (n_emitters, 2) float64 [m]; ValueError unless finite and in the work

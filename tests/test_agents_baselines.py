@@ -136,6 +136,10 @@ def _private(name: str) -> bool:
 def _violations(path: Path) -> list[str]:
     """Imports of sim, `.sim` accesses and private attributes read off an env in one source file."""
     tree = ast.parse(path.read_text(), filename=str(path))
+    # names bound to an env (u = env.unwrapped, twin = planning_env(...)): their private attributes count too
+    envs = {t.id for node in ast.walk(tree) if isinstance(node, ast.Assign)
+            and any(k in ast.unparse(node.value) for k in ("env", "unwrapped"))
+            for t in node.targets if isinstance(t, ast.Name)}
     bad = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -146,7 +150,7 @@ def _violations(path: Path) -> list[str]:
             base = ast.unparse(node.value)
             if node.attr == "sim":
                 bad.append(f"{base}.sim")
-            elif _private(node.attr) and ("env" in base or "unwrapped" in base):
+            elif _private(node.attr) and ("env" in base or "unwrapped" in base or base in envs):
                 bad.append(f"{base}.{node.attr}")
         elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in _REFLECTION
               and len(node.args) > 1 and isinstance(node.args[1], ast.Constant)):

@@ -58,7 +58,7 @@ def test_initial_paths_and_bad_input(device):
     assert raster.shape == (16, 3) and np.abs(raster).max() <= 1.0
     trace = initial_actions(env, "trace", steps=5)
     assert trace.shape == (5, 3)
-    assert env._steps == 0  # the tracer ran on a snapshot
+    assert env.steps_taken == 0  # the tracer ran on a snapshot
     for kw, match in ((dict(init="spiral"), "init"), (dict(iterations=-1), "iterations"),
                       (dict(learning_rate=0.0), "learning_rate"), (dict(heat_budget=-1.0), "heat_budget"),
                       (dict(init=np.full((4, 3), 2.0)), "init actions")):
@@ -79,7 +79,7 @@ def test_planner_policy_plans_on_a_column_twin_and_plays_the_plan(device, action
     env = _env(device, preset="surface_flux", action_mode=action_mode, horizon=8)
     policy = make_policy("planner", env, iterations=2, progress=False)
     obs, _ = env.reset(seed=3)
-    start = env._emitter_xy.copy()
+    start = env.emitter_positions
     planner = getattr(policy, "velocity_policy", policy)
     done = False
     while not done:
@@ -87,8 +87,8 @@ def test_planner_policy_plans_on_a_column_twin_and_plays_the_plan(device, action
         assert env.action_space.contains(a)
         obs, _, term, trunc, info = env.step(a)
         done = term or trunc
-    twin = planner._twin
-    np.testing.assert_allclose(twin._emitter_xy, start, atol=1e-8)  # the start read back from the observation
-    assert twin.cfg.preset == "column" and twin._target_mask.sum() == env._target_mask.sum()
+    twin = planner._env
+    np.testing.assert_allclose(twin.emitter_positions, start, atol=1e-8)  # the start read back from the observation
+    assert twin.cfg.preset == "column" and twin.target_mask.sum() == env.target_mask.sum()
     assert planner.last.actions.shape == (8, 3)
     assert info["score"] > 0.0 and np.isfinite(info["score"])
