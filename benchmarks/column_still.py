@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import icecarve_env  # noqa: F401
+from agents.files import replacing, write_text
 
 RESULTS = Path(__file__).resolve().parent / "results"
 STEPS = 60
@@ -51,7 +52,7 @@ def main() -> None:
     date = dt.date.today().isoformat()
     runs = {r: still(*r, args.device) for r in RUNS}
     ref = runs[("column", 0.005)]
-    with open(out / "column_still.csv", "w", newline="") as f:
+    with replacing(out / "column_still.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["level", "spacing_mm", "step", "heat_j", "melted_g", "heat_vs_column_5mm", "machine", "date"])
         for (preset, dx), (heat, melted) in runs.items():
@@ -66,7 +67,7 @@ def main() -> None:
     for (preset, dx), (heat, _) in runs.items():
         cells = [f"{heat[s - 1]:.2f} ({heat[s - 1] / ref[0][s - 1]:.3f})" for s in REPORT]
         lines.append(f"| {preset} | {dx * 1e3:g} mm | " + " | ".join(cells) + " |")
-    (out / "column_still.md").write_text("\n".join(lines) + "\n")
+    write_text(out / "column_still.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 import icecarve_env  # noqa: F401
+from agents.files import replacing
 from icecarve_env.vector import IceCarveVectorEnv
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -195,7 +196,7 @@ def merge(path: Path, fields: list[str], row: dict) -> None:
     if path.exists():
         with path.open() as f:
             old = [r for r in csv.DictReader(f) if tuple(str(r[k]) for k in key) != tuple(str(row[k]) for k in key)]
-    with path.open("w", newline="") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         w.writerows(old + [row])

@@ -23,6 +23,7 @@ import numpy as np
 
 import icecarve_env  # noqa: F401
 import sim
+from agents.files import replacing, write_text
 from sim.scenes import warm_bath_block
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -330,14 +331,14 @@ def write_results(results: Path, rows: list[dict]) -> None:
         with path.open() as f:
             names = {r["case"] for r in rows}
             rows = [r for r in csv.DictReader(f) if r["case"] not in names] + rows
-    with path.open("w", newline="") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
     md = ["| case | outcome | detail | wall [s] | machine |", "|---|---|---|---|---|"]
     md += [f"| {r['case']} | {r['outcome']} | {r['detail']} | {r['wall_s']} | {r['machine']} |" for r in rows]
     machines = sorted({(r["machine"], r["date"]) for r in rows})
-    (results / "extremes.md").write_text("\n".join(md) + "\n\nMachines: " + ", ".join(f"{m} ({d})" for m, d in machines)
+    write_text(results / "extremes.md", "\n".join(md) + "\n\nMachines: " + ", ".join(f"{m} ({d})" for m, d in machines)
                                          + ".\n")
 
 

@@ -62,6 +62,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from agents.files import replacing, write_text
 from benchmarks.common import build_icecarve, default_machine, kernel_key
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -402,7 +403,7 @@ def _merge(path: Path, fields: list[str], new: list[dict]) -> list[dict]:
         with path.open() as f:
             old = [r for r in csv.DictReader(f) if key(r) not in keys]
     rows = sorted(old + new, key=lambda r: (r["machine"], r["implementation"], int(r["particles"])))
-    with path.open("w", newline="") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
@@ -487,7 +488,7 @@ def write_markdown(path: Path, rows: list[dict], pass_rows: list[dict], machine:
         md += [f"- {n}" for n in notes]
     else:  # imported runs: their own notes sections, as written on the device
         md += notes
-    path.write_text("\n".join(md) + "\n")
+    write_text(path, "\n".join(md) + "\n")
 
 
 def import_results(folders: list[str], out: Path) -> None:

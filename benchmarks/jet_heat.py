@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import sim
+from agents.files import replacing, write_text
 from icecarve_env.config import EnvConfig
 from icecarve_env.env import AIR_MARGIN, HEADROOM
 from sim import jet
@@ -125,7 +126,7 @@ def main() -> None:
     fields = ["level", "spacing", "particles", "ice_heat_w", "vs_correlation", "emitter_w", "melted_g", "sim_s",
               "wall_s"]
     today = dt.date.today().isoformat()
-    with (out / f"{args.name}.csv").open("w", newline="") as f:
+    with replacing(out / f"{args.name}.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields + ["machine", "date"])
         w.writeheader()
         for r in rows:
@@ -140,7 +141,7 @@ def main() -> None:
     md += [f"| {r['level']} | {1e3 * r['spacing']:.2f} | {r['particles']} | {r['ice_heat_w']:.3f} | "
            f"{r['vs_correlation']:.2f} | {r['emitter_w']:.3f} | {r['melted_g']:.3f} | {r['wall_s']:.1f} |"
            for r in rows]
-    (out / f"{args.name}.md").write_text("\n".join(md) + "\n")
+    write_text(out / f"{args.name}.md", "\n".join(md) + "\n")
     print("\n".join(md))
 
 

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.files import replacing, write_text
+
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["target", "seed", "policy", "n_emitters", "level", "steps", "score", "heat_j", "init_score", "plan_s",
           "iterations", "machine", "date"]
@@ -135,7 +137,8 @@ def main(argv=None) -> None:
             rows += got
             print(f"{got[0]['target']} seed {got[0]['seed']}: " + ", ".join(
                 f"{r['policy']}/{r['n_emitters']}/{r['level']} {r['score']:.3f}" for r in got), flush=True)
-            with open(out / "planner.csv", "w", newline="") as f:  # after every job: a cut-off run keeps its rows
+            # after every job, atomically: a run cut off keeps the rows of the jobs it finished
+            with replacing(out / "planner.csv") as tmp, open(tmp, "w", newline="") as f:
                 w = csv.DictWriter(f, FIELDS)
                 w.writeheader()
                 w.writerows({k: r.get(k, "") for k in FIELDS} for r in rows)
@@ -153,7 +156,7 @@ def main(argv=None) -> None:
         plan_s = "" if s["plan_s"] is None else f"{s['plan_s']:.0f}"
         lines.append(f"| {s['policy']} | {s['n_emitters']} | {s['level']} | {s['episodes']} | {s['score']:.3f} | "
                      f"{s['heat_j']:.1f} | {plan_s} |")
-    (out / "planner.md").write_text("\n".join(lines) + "\n")
+    write_text(out / "planner.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

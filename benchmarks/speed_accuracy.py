@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 import icecarve_env  # noqa: F401
+from agents.files import replacing, write_text
 
 RESULTS = Path(__file__).resolve().parent / "results"
 LADDER = ["column", "surface_flux", "sph_air", "sph_air_convection", "paper", "reference"]
@@ -121,10 +122,11 @@ def main() -> None:
         runs.append(r)
         # saved and printed as each level finishes, so a run cut short keeps what it measured
         safe = lv.replace(":", "+").replace("=", "-")  # file names portable to every OS
-        np.savez(runs_dir / f"{safe}__{args.machine}__{r['device'].replace(':', '')}.npz",
-                 **{k: np.asarray(v) for k, v in r.items()})
+        with replacing(runs_dir / f"{safe}__{args.machine}__{r['device'].replace(':', '')}.npz", ".npz") as tmp:
+            np.savez(tmp, **{k: np.asarray(v) for k, v in r.items()})
         if lv == "reference":
-            np.savez(ref_file, depth=r["depth"], steps=r["steps"], task=json.dumps({**TASK, "steps": r["steps"]}))
+            with replacing(ref_file, ".npz") as tmp:
+                np.savez(tmp, depth=r["depth"], steps=r["steps"], task=json.dumps({**TASK, "steps": r["steps"]}))
         print(f"{r['level']:20s} {r['particles']:8d} particles  {r['s_per_env_step']:.4f} s/step  "
               f"score {r['score']:.3f}  IoU {r['iou']:.3f}  melted {r['melted_g']:.3f} g  "
               f"emitter heat {r['heat_kj']:.3f} kJ", flush=True)
@@ -163,7 +165,7 @@ def main() -> None:
             keys = {(r["level"], r["machine"], str(r["device"])) for r in rows}
             old = [{k: r.get(k, "") for k in FIELDS} for r in csv.DictReader(f)
                    if (r["level"], r["machine"], r["device"]) not in keys]
-    with csv_path.open("w", newline="") as f:
+    with replacing(csv_path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(old + rows)
@@ -174,7 +176,7 @@ def main() -> None:
     md += [f"| {r['level']} | {r['particles']} | {r['device']} | {r['machine']} | {r['s_per_env_step']} | "
            f"{r['s_per_sim_second']} | {r['depth_error_vs_reference']} | {r['score']} | {r['iou']} | "
            f"{r.get('melted_g') or ''} | {r.get('heat_kj') or ''} |" for r in all_rows]
-    (out / "speed_accuracy.md").write_text("\n".join(md) + "\n")
+    write_text(out / "speed_accuracy.md", "\n".join(md) + "\n")
     try:
         import matplotlib
 
@@ -194,7 +196,8 @@ def main() -> None:
         ax.set_ylabel("carved-depth error vs reference\n(mean |d - d_ref| / target depth)")
         ax.legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(out / "speed_accuracy.png", dpi=120)
+        with replacing(out / "speed_accuracy.png", ".png") as tmp:
+            fig.savefig(tmp, dpi=120)
     except ImportError:
         print("matplotlib not installed: no plot")
     print(f"wrote {csv_path}")

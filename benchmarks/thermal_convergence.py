@@ -51,6 +51,7 @@ from scipy.optimize import brentq
 from scipy.special import erf
 
 import sim
+from agents.files import replacing, write_text
 
 RESULTS = Path(__file__).resolve().parent / "results"
 T_WALL = 20.0  #: |plate temperature| [C]: +20 C melts the ice, -20 C freezes the water
@@ -193,7 +194,7 @@ def write(rows: list[dict], machine: str) -> None:
     table.sort(key=lambda r: (r["case"] != "melting", r["heat_form"], float(r["plate_k"]) != PLATE_K,
                               float(r["plate_k"]), -float(r["spacing_m"]), r["machine"]))
     RESULTS.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(table)
@@ -205,7 +206,7 @@ def write(rows: list[dict], machine: str) -> None:
            f"{1000 * float(r['exact_m']):.3f} | {100 * float(r['rel_error']):+.2f}% | "
            f"{100 * float(r['max_rel_error']):.2f}% | {order(r['observed_order'])} | "
            f"{100 * float(r['rel_error_cell_density']):+.2f}% | {r['machine']} |" for r in table]
-    (RESULTS / "thermal_convergence.md").write_text("\n".join(md) + "\n")
+    write_text(RESULTS / "thermal_convergence.md", "\n".join(md) + "\n")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from agents.evaluate import evaluate
+from agents.files import replacing, write_text
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: The task: a 4 x 4 x 1 cm block, strokes 1 cm wide, observed on 8 x 8 maps at every level (one cell per 5 mm
@@ -60,7 +61,7 @@ def main() -> None:
         rows.append(r)
         print(r, flush=True)
         # written after every level, so a run cut short keeps what it measured
-        with (out / f"{args.name}.csv").open("w", newline="") as f:
+        with replacing(out / f"{args.name}.csv") as tmp, open(tmp, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=FIELDS + ["machine", "date"])
             w.writeheader()
             for x in rows:
@@ -73,7 +74,7 @@ def main() -> None:
     md += [f"| {r['level']} | {r['score']:.3f} | {r['iou']:.3f} | {r['depth_error_mm']:.2f} | "
            f"{r['off_target_mm']:.2f} | {r['energy_kj']:.3f} | {r['steps']} | {r['s_per_env_step']:.3f} |"
            for r in rows]
-    (out / f"{args.name}.md").write_text("\n".join(md) + "\n")
+    write_text(out / f"{args.name}.md", "\n".join(md) + "\n")
     print("\n".join(md))
 
 
