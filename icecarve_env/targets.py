@@ -392,20 +392,31 @@ def _load_image(path: Path, nx: int, ny: int) -> tuple[np.ndarray, str]:
     try:
         with Image.open(path) as img:
             w, h = img.size
-            # decoded (up to 4 bytes a pixel), as float64, then the float32 image that is resized
-            check_memory(24.0 * w * h, f"target image {str(path)!r} of {w} x {h} pixels")
+            # decoded (up to 4 bytes a pixel) and one 8-bit or 32-bit plane of it; the float copies come after
+            # the plane is reduced toward the map's size
+            check_memory(8.0 * w * h, f"target image {str(path)!r} of {w} x {h} pixels")
             img.load()
             if img.mode == "P" and "transparency" in img.info:
                 img = img.convert("RGBA")
             alpha = img.getchannel("A") if img.mode in ("RGBA", "LA", "PA") else None
+            user_range = False
             if alpha is not None and alpha.getextrema()[0] != alpha.getextrema()[1]:
-                arr = np.asarray(alpha, dtype=np.float64) / 255.0
+                plane, scale = alpha, 255.0
             elif img.mode.startswith("I;16"):  # 16-bit grayscale: converting to "L" would clip it
-                arr = np.asarray(img, dtype=np.float64) / 65535.0
+                plane, scale = img.convert("I"), 65535.0
             elif img.mode in ("I", "F"):  # 32-bit: rescaled like a user array
-                arr = _as_mask_array(np.asarray(img, dtype=np.float64))
+                plane, scale, user_range = img.convert("F"), 1.0, True
             else:
-                arr = np.asarray(img.convert("L"), dtype=np.float64) / 255.0
+                plane, scale = img.convert("L"), 255.0
+            del img
+            # A large image is box-resized while its plane is still 8 or 32 bits a pixel, to 8 x 8 pixels a map
+            # cell (the float box resize below then averages whole blocks): a 144-megapixel photo becomes a few
+            # megabytes before any float copy is made (8-bit planes round each block's mean to 1/255).
+            if w > 8 * nx or h > 8 * ny:
+                plane = plane.resize((8 * nx, 8 * ny), Image.Resampling.BOX)
+            arr = np.asarray(plane, dtype=np.float64) / scale
+            if user_range:
+                arr = _as_mask_array(arr)
     except (UnidentifiedImageError, OSError) as exc:  # not an image, truncated, unreadable
         raise ValueError(f"target image file {str(path)!r} could not be read: {exc}") from None
     finally:

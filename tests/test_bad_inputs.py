@@ -299,8 +299,8 @@ def test_oversized_targets_are_refused_with_the_memory_they_need(tmp_path):
                                          r"than the memory limit of 4.0 GiB"):
         make_target(huge, (32, 32))
     png = tmp_path / "huge.png"
-    _png_header_only(png, 20000, 20000)  # 400 megapixels: Pillow alone would raise its DecompressionBombError
-    with pytest.raises(ValueError, match=r"20000 x 20000 pixels would need about 8.9 GiB"):
+    _png_header_only(png, 40000, 40000)  # 1.6 gigapixels: Pillow alone would raise its DecompressionBombError
+    with pytest.raises(ValueError, match=r"40000 x 40000 pixels would need about 11.9 GiB"):
         make_target(png, (32, 32))
     from PIL import Image
 
@@ -326,3 +326,20 @@ def test_oversized_scenes_are_refused_before_allocating_and_the_limit_can_be_rai
         sim.set_memory_limit(None)
     with pytest.raises(ValueError, match="memory limit must be"):
         sim.set_memory_limit(-1.0)
+
+
+def test_a_large_image_is_reduced_before_any_float_copy(tmp_path):
+    """A 4000 x 3000 image for a 32 x 24 map is box-resized in its 8-bit form first (to 8 x 8 pixels a cell); the
+    mask is that of the direct float box resize of the whole image within the 8-bit rounding (2e-3)."""
+    from PIL import Image
+
+    from icecarve_env.targets import make_target
+
+    rng = np.random.default_rng(0)
+    img = (rng.random((30, 40)) > 0.5).astype(np.uint8) * 255
+    big = np.kron(img, np.ones((100, 100), dtype=np.uint8))  # 3000 x 4000 pixels
+    Image.fromarray(big).save(tmp_path / "big.png")
+    mask, _ = make_target(tmp_path / "big.png", (32, 24))
+    direct = np.asarray(Image.fromarray(np.flipud(big).astype(np.float32) / 255.0).resize(
+        (32, 24), Image.Resampling.BOX), dtype=np.float32)
+    np.testing.assert_allclose(mask, np.clip(direct, 0.0, 1.0), atol=2e-3)
