@@ -398,6 +398,26 @@ def horizon_arg(text: str) -> int | str:
     return n
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def count_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _int_at_least(text, 0)
+
+
+def _int_at_least(text: str, least: int) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"an integer >= {least}, got {text!r}") from None
+    if n < least:
+        raise argparse.ArgumentTypeError(f"an integer >= {least}, got {text!r}")
+    return n
+
+
 def task_arg(text: str) -> tuple[str, Any]:
     """argparse type of one task keyword, KEY=VALUE (VALUE a Python literal, else a string)."""
     import ast
@@ -418,17 +438,18 @@ def _parser() -> argparse.ArgumentParser:
                          "--model is given)")
     ap.add_argument("--planner-init", default="trace", choices=("trace", "raster"),
                     help="the planner's initial path (default trace)")
-    ap.add_argument("--planner-iterations", type=int, default=30,
+    ap.add_argument("--planner-iterations", type=count_int, default=30,
                     help="the planner's Adam iterations per episode (default 30)")
     ap.add_argument("--targets", nargs="+", default=None,
                     help="target specs; 'held_out' = the committed held-out masks (default: held_out with a model, "
                          "else A B C)")
-    ap.add_argument("--episodes", type=int, default=3, help="episodes per policy and target (default 3)")
+    ap.add_argument("--episodes", type=positive_int, default=3, help="episodes per policy and target (default 3)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (episode i: seed + i)")
     ap.add_argument("--preset", default=None,
                     help="simulator preset (default: the model's sidecar's, else surface_flux)")
     ap.add_argument("--device", default=None, help="Warp device: cpu, cuda:0 (default: Warp's default)")
-    ap.add_argument("--n-emitters", type=int, default=1, help="emitters for the scripted policies (default 1)")
+    ap.add_argument("--n-emitters", type=positive_int, default=1,
+                    help="emitters for the scripted policies (default 1)")
     ap.add_argument("--max-steps", type=horizon_arg, default=None,
                     help="episode length: a number of steps or 'auto' (sized to each target; default: the env's 400)")
     ap.add_argument("--out", default="benchmarks/results/baselines",
@@ -453,7 +474,10 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     Returns:
         The summary rows.
     """
-    args = _parser().parse_args(argv)
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.model is not None and not Path(args.model).is_file():
+        ap.error(f"argument --model: no such model file {args.model!r}")
     policies = args.policies if args.policies is not None else ([] if args.model else list(POLICY_NAMES))
     # A model's sidecar json (agents/models/<name>.json) gives its algorithm and the task it was trained on: every
     # policy of this run is evaluated on that task, so the comparison is like for like.

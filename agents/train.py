@@ -40,7 +40,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.evaluate import horizon_arg
+from agents.evaluate import count_int, horizon_arg, positive_int
 from agents.files import replacing, save_model, write_csv, write_json, write_text
 
 # torch, Stable-Baselines3 and yaml (the agents extra) are imported where they are used: --help and the flags'
@@ -121,26 +121,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error(f"argument --resume: no such model file {str(args.resume)!r}")
         args.resume = found[0]
     return args
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    return _int_at_least(text, 1)
-
-
-def count_int(text: str) -> int:
-    """argparse type: an integer >= 0 (0 means none: never "use the default")."""
-    return _int_at_least(text, 0)
-
-
-def _int_at_least(text: str, least: int) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"an integer >= {least}, got {text!r}") from None
-    if n < least:
-        raise argparse.ArgumentTypeError(f"an integer >= {least}, got {text!r}")
-    return n
 
 
 def algo_class(name: str) -> type:

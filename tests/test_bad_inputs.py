@@ -343,3 +343,15 @@ def test_a_large_image_is_reduced_before_any_float_copy(tmp_path):
     direct = np.asarray(Image.fromarray(np.flipud(big).astype(np.float32) / 255.0).resize(
         (32, 24), Image.Resampling.BOX), dtype=np.float32)
     np.testing.assert_allclose(mask, np.clip(direct, 0.0, 1.0), atol=2e-3)
+
+
+@pytest.mark.parametrize("argv, flag", [(["--episodes", "0"], "--episodes"), (["--n-emitters", "0"], "--n-emitters"),
+                                        (["--planner-iterations", "-1"], "--planner-iterations"),
+                                        (["--model", "missing.zip"], "--model"), (["--max-steps", "0"], "--max-steps"),
+                                        (["--task", "horizon"], "--task")])
+def test_evaluate_flags_are_checked_before_anything_is_built(argv, flag, capsys):
+    from agents.evaluate import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2 and f"argument {flag}" in capsys.readouterr().err
