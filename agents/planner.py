@@ -274,9 +274,9 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
         if budget is not None:
             dual = max(0.0, dual + DUAL_STEP * (heat - budget) / budget)
     bar.close()
-    if best is None:  # nothing within the budget: the initial path
-        a0f = a0.reshape(S, 3 * ne)
-        best = (None, a0f, init_score, init_heat)
+    if best is None:  # nothing within the budget: the initial path, as given
+        a0f = a0.reshape(S, 3 * ne).astype(np.float32)
+        best = (None, a0f, *_executed(u, a0f))
     return Plan(actions=best[1].astype(np.float32), score=best[2], heat=best[3], init_score=init_score,
                 init_heat=init_heat, heat_budget=budget, history=history, wall_s=time.perf_counter() - t0)
 
