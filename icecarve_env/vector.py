@@ -99,6 +99,12 @@ class IceCarveVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset every world. ``seed``: an int (world i gets seed + i), a list of per-world seeds, or None."""
         W = self.num_envs
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict (e.g. {{'target': 'A'}}) or None, got {options!r}")
+        options = dict(options or {})
+        spec = options.pop("target", self._target_spec)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['target']")
         if isinstance(seed, (list, tuple)):
             if len(seed) != W:
                 raise ValueError(f"seed list must have num_envs={W} entries, got {len(seed)}")
@@ -112,12 +118,6 @@ class IceCarveVectorEnv(VectorEnv):
         else:
             self._rngs = [seeding.np_random(s)[0] if s is not None else r for s, r in zip(seeds, self._rngs,
                                                                                           strict=True)]
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"reset options must be a dict (e.g. {{'target': 'A'}}) or None, got {options!r}")
-        options = dict(options or {})
-        spec = options.pop("target", self._target_spec)
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['target']")
         self._targets = [spec] * W
         self._reset_worlds(np.arange(W))
         self._ready = True
