@@ -123,6 +123,31 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def check_task(env_kwargs: dict[str, Any], targets: list[Any]) -> None:
+    """The task and every target checked before anything is built or written (EnvConfig's and make_target's
+    checks, no simulation): SystemExit naming what is wrong."""
+    import dataclasses
+
+    from icecarve_env.config import EnvConfig
+    from icecarve_env.targets import make_target
+
+    fields = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = sorted(set(env_kwargs) - fields)
+    if unknown:
+        raise SystemExit(f"agents.train: error: unknown env_kwargs {unknown} (EnvConfig fields: {sorted(fields)})")
+    try:
+        cfg = EnvConfig(**env_kwargs)
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"agents.train: error: the task (--preset, --horizon, --obs-mode, the yaml's env_kwargs): "
+                         f"{exc}") from None
+    rng = np.random.default_rng(0)
+    for t in targets:
+        try:
+            make_target(t, cfg.resolution, rng)
+        except ValueError as exc:
+            raise SystemExit(f"agents.train: error: argument --targets: {exc}") from None
+
+
 def algo_class(name: str) -> type:
     """The Stable-Baselines3 class of ``name`` (:data:`ALGO_NAMES`)."""
     from stable_baselines3 import PPO, SAC
@@ -416,6 +441,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Trains, saves and evaluates one agent; returns the final evaluation rows (see ``final_eval.csv``)."""
     args = parse_args(argv)
     run, algo_kwargs = load_hyperparams(args)
+    check_task(run["env_kwargs"], run["targets"])
     import torch
     import yaml
     from stable_baselines3.common.callbacks import CallbackList

@@ -355,3 +355,14 @@ def test_evaluate_flags_are_checked_before_anything_is_built(argv, flag, capsys)
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2 and f"argument {flag}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, match", [(["--preset", "ultra"], "unknown preset"),
+                                         (["--targets", "hexagram"], "argument --targets"),
+                                         (["--params", 'env_kwargs={"blok": 1}'], "unknown env_kwargs")])
+def test_train_task_is_checked_before_anything_is_written(argv, match, tmp_path):
+    from agents.train import main
+
+    with pytest.raises(SystemExit, match=match):
+        main([*argv, "--log-dir", str(tmp_path / "run")])
+    assert not (tmp_path / "run").exists()
