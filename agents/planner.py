@@ -216,8 +216,9 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
     S = len(a0)
     if a0.shape != (S, 3 * ne) or S < 1 or not np.isfinite(a0).all() or np.abs(a0).max() > 1.0:
         raise ValueError(f"init actions must be (steps >= 1, {3 * ne}) in [-1, 1], got shape {a0.shape}")
-    if heat_budget == "trace":
-        budget = _executed(u, initial_actions(u, "trace", S).astype(np.float32))[1]
+    if heat_budget == "trace":  # the tracer's own episode (the initial path itself when it starts from it)
+        trace = a0 if isinstance(init, str) and init == "trace" else initial_actions(u, "trace", S)
+        budget = _executed(u, trace.astype(np.float32))[1]
     elif heat_budget is None:
         budget = None
     elif isinstance(heat_budget, (int, float)) and np.isfinite(heat_budget) and heat_budget > 0:

@@ -228,7 +228,6 @@ class IceCarveEnv(gym.Env):
 
     # Gymnasium API -----------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"reset options must be a dict (e.g. {{'target': 'A'}}) or None, got {options!r}")
         options = dict(options or {})
@@ -238,6 +237,7 @@ class IceCarveEnv(gym.Env):
             raise ValueError(f"unknown reset option(s) {sorted(options)}; valid: ['emitters', 'target']")
         if start is not None:
             start = self._check_start(start)
+        super().reset(seed=seed)  # after the options' checks: a refused reset changes nothing
         mask, name = make_target(spec, (self._nx, self._ny), self.np_random, min_stroke=self._min_stroke_cells)
         self._maps.set([0], mask[None])
         self._target_mask = self._maps.mask[0]

@@ -282,11 +282,11 @@ class SceneBuilder:
         the sites it was added with, so it would hold no particle."""
         nx, ny, _ = self.cells
         flat = (idx[:, 2] * ny + idx[:, 1]) * nx + idx[:, 0]
-        taken = np.zeros(int(np.prod(self.cells)), dtype=bool)
-        for box in self.boxes:
+        free = flat
+        for box in self.boxes:  # memory of the bodies' sites, not of the whole tank's lattice
             e = self._lattice_indices(box.lo, box.hi) if box.indices is None else box.indices
-            taken[(e[:, 2] * ny + e[:, 1]) * nx + e[:, 0]] = True
-        if len(flat) and taken[flat].all():
+            free = free[~np.isin(free, (e[:, 2] * ny + e[:, 1]) * nx + e[:, 0])]
+        if len(flat) and not len(free):
             raise ValueError(f"{what} lies wholly inside earlier bodies: every lattice site it would hold is taken "
                              f"(earlier bodies keep their sites; add the inner body first to set it into the outer)")
 

@@ -1040,14 +1040,14 @@ class ColumnModel:
                       outputs=[h_out, t_out, readout, heat], device=dev, record_cmd=record),
         ]
 
-    def _tape_update(self, dt: float, lateral_dt, clock, position, power, h_in, t_in, mark_in, t_v, t_x, t_y,
+    def _tape_update(self, dt: float, lateral_dt, clock, window, position, power, h_in, t_in, mark_in, t_v, t_x, t_y,
                      mark_out, latent, h_out, t_out, readout, heat, kernels) -> None:
         """One update on the tape, every stage's output its own array; the tape's stages cover the whole block
-        and skip no quiet column or line (the skip's threshold would be a step in the gradient)."""
+        and skip no quiet column or line (the skip's threshold would be a step in the gradient); ``window`` is
+        the whole block's."""
         nx, ny, _ = self.size
         W, ne = h_in.shape[0], self.n_emitters
         direction = self.emitter_direction[:W * ne] if ne else self.emitter_direction
-        window = wp.array(np.tile(np.array([0, nx, 0, ny], dtype=np.int32), (W, 1)), dtype=int, device=self.device)
         self._stage_launches(kernels, (W, nx, ny), dt, -1.0, 0, lateral_dt, clock, window, position, direction,
                              power, h_in, t_in, mark_in, t_v, mark_out, latent, heat, t_x, t_y, h_out, t_out,
                              readout, record=False)
@@ -1196,6 +1196,8 @@ class ColumnRollout:
         kernels = (vertical_kernels(nz, model.n_emitters, backward=True)[0], lateral_kernel(nx, nz, backward=True),
                    lateral_kernel(ny, nz, backward=True), melt_kernels(nz, backward=True)[0])
         readout = wp.zeros_like(model.readout)  # heights only: the tape's heats are the columns' own
+        # the tape's updates cover the whole block: one window array for all of them
+        window = wp.array(np.tile(np.array([0, nx, 0, ny], dtype=np.int32), (W, 1)), dtype=int, device=dev)
         updates, since = model._updates.copy(), model._since_lateral.copy()  # the model's schedule, not advanced
         self.tape = wp.Tape()
         with self.tape:
@@ -1208,7 +1210,7 @@ class ColumnRollout:
                 lateral_dt = wp.array(due.astype(np.float32), dtype=float, device=dev)
                 clock = wp.array(np.stack([before, since], axis=1).astype(np.float32), dtype=float, device=dev)
                 mark_out = wp.zeros_like(mark)
-                model._tape_update(dt, lateral_dt, clock, self.positions[s], self.powers[s], self._h[-1],
+                model._tape_update(dt, lateral_dt, clock, window, self.positions[s], self.powers[s], self._h[-1],
                                    self._t[-1], mark, t_v, t_x, t_y, mark_out, latent, h, t, readout, heat,
                                    kernels=kernels)
                 mark = mark_out

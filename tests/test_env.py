@@ -394,7 +394,7 @@ def test_the_env_counts_its_horizon_and_time_left(device):
             gym.make("IceCarve-v2", preset="column", device=device, horizon=bad)
 
 
-def test_goto_actions_fly_at_the_speed_limit_and_trace_carves_the_same(device):
+def test_goto_actions_fly_at_the_speed_limit_and_trace_carves_the_same(device, play):
     """action_mode="goto": the emitter flies towards its goal at max_emitter_speed per axis and stops on it; the
     trace policy in goto mode (goals where its velocity steps end) carves the same map as in velocity mode."""
     from agents.baselines import make_policy
@@ -417,12 +417,7 @@ def test_goto_actions_fly_at_the_speed_limit_and_trace_carves_the_same(device):
         env = gym.make("IceCarve-v2", preset="column", device=device, target="A", action_mode=mode, horizon=60)
         policy = make_policy("trace", env)
         obs, _ = env.reset(seed=1)
-        done = False
-        while not done:
-            a = policy(obs)
-            assert env.action_space.contains(a)
-            obs, _, term, trunc, info = env.step(a)
-            done = term or trunc
+        play(env, policy, obs)
         carved[mode] = env.unwrapped._carved.copy()
     assert carved["velocity"].max() > 1e-3
     np.testing.assert_allclose(carved["goto"], carved["velocity"], atol=2e-5)

@@ -70,7 +70,7 @@ def test_initial_paths_and_bad_input(device):
 
 
 @pytest.mark.parametrize("action_mode", ["velocity", "goto"])
-def test_planner_policy_plans_on_a_column_twin_and_plays_the_plan(device, action_mode):
+def test_planner_policy_plans_on_a_column_twin_and_plays_the_plan(device, action_mode, play):
     """make_policy("planner", env) on a surface-flux env: at the first step it plans on a column twin reset to the
     observation's target and emitter start, then plays the plan (goto mode: the goals of the same path); every
     action lies in the action space and the episode carves."""
@@ -81,12 +81,7 @@ def test_planner_policy_plans_on_a_column_twin_and_plays_the_plan(device, action
     obs, _ = env.reset(seed=3)
     start = env.emitter_positions
     planner = getattr(policy, "velocity_policy", policy)
-    done = False
-    while not done:
-        a = policy(obs)
-        assert env.action_space.contains(a)
-        obs, _, term, trunc, info = env.step(a)
-        done = term or trunc
+    info = play(env, policy, obs)
     twin = planner._env
     np.testing.assert_allclose(twin.emitter_positions, start, atol=1e-8)  # the start read back from the observation
     assert twin.cfg.preset == "column" and twin.target_mask.sum() == env.target_mask.sum()
