@@ -38,12 +38,13 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "PLANNER_NAMES", "POLICY_NAMES", "RandomPolicy", "TaskGeometry", "TracePolicy", "as_dict_obs", "emitter_cells",
+    "PLANNER_NAMES", "POLICY_NAMES", "RandomPolicy", "StopsPolicy", "TaskGeometry", "TracePolicy", "as_dict_obs",
+    "emitter_cells",
     "greedy_policy", "idle_policy", "make_policy", "plan_stops",
 ]
 
 #: The scripted policies' names (:func:`make_policy`; agents.evaluate runs these by default).
-POLICY_NAMES: tuple[str, ...] = ("trace", "greedy", "random", "idle")
+POLICY_NAMES: tuple[str, ...] = ("trace", "stops", "greedy", "random", "idle")
 #: Policies that plan each episode before acting (:func:`make_policy` too; minutes per episode on a CPU, so
 #: agents.evaluate runs them only when named): the gradient planner of agents/planner.py.
 PLANNER_NAMES: tuple[str, ...] = ("planner",)
@@ -450,6 +451,68 @@ class TracePolicy:
         return np.clip(action, -1.0, 1.0).reshape(-1)
 
 
+class StopsPolicy:
+    """The tracer's stops without its memory: the action is a function of the observation alone.
+
+    The stops are :func:`plan_stops`' cover of the whole target (what :class:`TracePolicy` plans on fresh ice, a
+    function of the target map, cached per target). Each step, every emitter in turn takes the nearest stop not
+    yet finished (a stop is finished once each cell it is responsible for shows ``depth_goal``) and not taken by
+    an earlier emitter: an emitter sitting on an unfinished stop dwells there and heats; one that is not flies
+    there, power off, and heats from the step it arrives. Once every stop is finished the emitters idle.
+
+    Why it exists: it is the teacher that DAgger (``agents/imitate.py``) can ask about any state a student
+    reaches. :class:`TracePolicy`'s next stop depends on where it started and how far along its skeleton-ordered
+    plan it is, state that no observation shows, so after a student's detour it labels "go back to stop k",
+    which no policy of the observation can learn; here the label is "the nearest unfinished stop", which a
+    convolutional net reads off the maps and the emitter's distance plane. It scores within about 0.01 of
+    ``trace`` (docs/agents.md).
+
+    Args:
+        geom: task geometry (:meth:`TaskGeometry.from_env`).
+        depth_goal: a stop is finished once its cells show this observed depth (0.5 is the target depth; as
+            :class:`TracePolicy`'s).
+        off_weight: planning cost of heating an off-target cell (see :func:`plan_stops`).
+    """
+
+    def __init__(self, geom: TaskGeometry, depth_goal: float = 0.34, off_weight: float = 1.0):
+        self.geom = geom
+        self.depth_goal = depth_goal
+        self.off_weight = off_weight
+        self._stops: dict[bytes, list[Stop]] = {}
+
+    def stops(self, target: np.ndarray) -> list[Stop]:
+        """The stops covering boolean ``target`` (cached)."""
+        key = target.tobytes() + bytes(target.shape)
+        if key not in self._stops:
+            if len(self._stops) > 256:  # a target per episode: keep the cache bounded
+                self._stops.clear()
+            self._stops[key] = plan_stops(target, target, self.off_weight)
+        return self._stops[key]
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """Returns the action for this observation (dict or flat)."""
+        g = self.geom
+        o = as_dict_obs(obs, g)
+        depth = np.asarray(o["depth"][0], dtype=np.float64)
+        target = np.asarray(o["target"][0]) >= 0.5
+        pos = emitter_cells(o, g.nx, g.ny)
+        open_ = [s.xy for s in self.stops(target) if depth[s.cells].min() < self.depth_goal]
+        action = np.zeros((g.n_emitters, 3), dtype=np.float32)
+        action[:, 2] = -1.0
+        self.goals = pos.copy()  # where each emitter is headed [cells] (used by the goto wrapper)
+        for k in range(g.n_emitters):
+            if not open_:
+                break  # nothing left for this emitter: idle, power off
+            j = int(np.argmin([float(np.hypot(*(xy - pos[k]))) for xy in open_]))
+            goal = open_.pop(j)
+            self.goals[k] = goal
+            move, arrives = _move_towards(pos[k], goal, g.cells_per_action)
+            action[k, :2] = move
+            if arrives:
+                action[k, 2] = 1.0
+        return np.clip(action, -1.0, 1.0).reshape(-1)
+
+
 def velocity_to_goto(action: np.ndarray, obs: dict[str, np.ndarray], geom: TaskGeometry) -> np.ndarray:
     """The ``action_mode="goto"`` action that moves the emitters exactly as the velocity ``action`` does: per
     emitter the goal = where the velocity step ends (in the work area scaled to [-1, 1]), the power unchanged.
@@ -522,6 +585,8 @@ def make_policy(name: str, env: Any, seed: int | None = 0, **kwargs: Any) -> Pol
 def _velocity_policy(name: str, geom: TaskGeometry, **kwargs: Any) -> Policy:
     if name == "trace":
         return TracePolicy(geom, **kwargs)
+    if name == "stops":
+        return StopsPolicy(geom, **kwargs)
     if name == "greedy":
         reach = float(kwargs.pop("reach_cells", 3.0))
         if kwargs:

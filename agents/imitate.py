@@ -1,12 +1,14 @@
 """Imitation of a scripted teacher by DAgger (Ross, Gordon & Bagnell 2011), the warm start of ``agents/train.py``.
 
-Iteration 0 rolls the teacher out (``trace`` by default) in a batched ``IceCarveVectorEnv`` and records what it
-does; every later iteration lets the student act (with probability ``1 - beta_i`` per step, ``beta_i = beta0 *
-decay^i``) while the teacher, fed the same observations, says what it would have done. The student is fitted to
-the growing set of (observation, teacher action) pairs by behaviour cloning (``agents.policies.imitation_loss``),
-so it learns to recover from the states its own mistakes lead to, which plain cloning of the teacher's episodes
-never shows it. The teacher is the closed-loop tracer: it plans its stops once per episode and then moves on by
-the observed depth, so it gives a sensible action in any state the student reaches.
+Iteration 0 rolls the teacher out (``stops`` in the shipped recipe, ``trace`` by default) in a batched
+``IceCarveVectorEnv`` and records what it does; every later iteration lets the student act (with probability ``1 -
+beta_i`` per step, ``beta_i = beta0 * decay^i``) while the teacher, fed the same observations, says what it would
+have done. The student is fitted to the growing set of (observation, teacher action) pairs by behaviour cloning
+(``agents.policies.imitation_loss``), so it learns to recover from the states its own mistakes lead to, which plain
+cloning of the teacher's episodes never shows it. The teacher must label any state the student reaches: ``stops``
+(the memoryless tracer, ``agents.baselines.StopsPolicy``) does so as a function of the observation alone, so its
+labels are consistent; ``trace`` plans once per episode and labels by its own progress along the plan, which the
+observation does not show.
 
 After each iteration the student (its mean action) is scored on nine training targets (validation: the model of
 the best iteration by this score is kept as ``imitation_model.zip``; every iteration's is in ``imitation/``) and
@@ -70,7 +72,7 @@ def moves(labels: np.ndarray, obs: dict[str, np.ndarray], goto: bool) -> np.ndar
 
 def collect(venv: IceCarveVectorEnv, student: Callable[[dict], np.ndarray] | None, episodes: int, beta: float,
             rng: np.random.Generator, seed: int, progress: bool = True,
-            stay_fraction: float = 1.0) -> tuple[Dataset, int, list[float]]:
+            stay_fraction: float = 1.0, teacher: str = "trace") -> tuple[Dataset, int, list[float]]:
     """Runs ``episodes`` episodes over the worlds of ``venv``, each step acting with the teacher (probability
     ``beta``, or always when ``student`` is None) or the student, and records the teacher's action for the
     observation: every step where the teacher moves on, and a random ``stay_fraction`` of those where it dwells
@@ -79,7 +81,7 @@ def collect(venv: IceCarveVectorEnv, student: Callable[[dict], np.ndarray] | Non
     the finished episodes)."""
     W = venv.num_envs
     goto = venv.cfg.action_mode == "goto"
-    teachers = [make_policy("trace", venv) for _ in range(W)]
+    teachers = [make_policy(teacher, venv) for _ in range(W)]
     data = Dataset()
     obs, _ = venv.reset(seed=seed)
     done_eps, steps, scores = 0, 0, []
@@ -100,7 +102,8 @@ def collect(venv: IceCarveVectorEnv, student: Callable[[dict], np.ndarray] | Non
         obs, _, term, trunc, info = venv.step(act)
         steps += W
         for i in np.nonzero(term | trunc)[0]:
-            teachers[i].reset()
+            if hasattr(teachers[i], "reset"):
+                teachers[i].reset()
             scores.append(float(info["final_info"]["score"][i]))
             done_eps += 1
             if bar is not None:
@@ -185,7 +188,7 @@ def held_out_score(act: Callable[[Any], np.ndarray], env_kwargs: dict[str, Any],
 def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: str | None, n_envs: int,
            iterations: int, episodes: int, epochs: int, batch_size: int = 256, learning_rate: float = 1e-3,
            beta0: float = 1.0, decay: float = 0.5, stay_fraction: float = STAY_FRACTION, seed: int = 0,
-           log_dir: Path | None = None, progress: bool = True) -> list[dict[str, Any]]:
+           log_dir: Path | None = None, progress: bool = True, teacher: str = "trace") -> list[dict[str, Any]]:
     """DAgger into ``model.policy``, trained in place: a :class:`agents.policies.CarvePolicy` (goto actions) by
     :func:`agents.policies.imitation_loss`, any other SB3 actor-critic policy (velocity actions, e.g.
     MultiInputPolicy with ``agents.extractors.CarveCNN``) by :func:`mean_action_loss`. ``episodes`` per iteration
@@ -216,7 +219,7 @@ def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: st
     for it in range(iterations):
         beta = 1.0 if it == 0 else beta0 * decay ** it
         new, steps, train_scores = collect(venv, None if it == 0 else student, episodes, beta, rng,
-                                           seed + 7919 * it, progress, stay_fraction)
+                                           seed + 7919 * it, progress, stay_fraction, teacher)
         data.obs = {k: data.obs.get(k, []) + v for k, v in new.obs.items()}
         data.actions += new.actions
         env_steps += steps

@@ -99,14 +99,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--compare-random", action="store_true",
                    help="also evaluate the random policy on the final evaluation's seeded episodes")
     p.add_argument("--resume", type=Path, default=None, help="model .zip to continue training from")
-    p.add_argument("--imitate", choices=["trace"], default=None,
-                   help="warm start: DAgger from this scripted teacher before RL (agents/imitate.py; the recipe is "
+    p.add_argument("--imitate", choices=["stops", "trace"], default=None,
+                   help="warm start: DAgger from this scripted teacher before RL ('stops', the memoryless tracer, "
+                        "labels any state consistently; agents/imitate.py; the recipe is "
                         "agents/hyperparams/ppo_carve.yml: agents.policies.CarvePolicy with goto actions)")
-    p.add_argument("--imitate-iterations", type=positive_int, default=2,
+    p.add_argument("--imitate-iterations", type=positive_int, default=6,
                    help="DAgger iterations (default: %(default)s)")
     p.add_argument("--imitate-episodes", type=positive_int, default=32,
                    help="episodes per iteration (default: %(default)s)")
-    p.add_argument("--imitate-epochs", type=positive_int, default=6,
+    p.add_argument("--imitate-epochs", type=positive_int, default=15,
                    help="cloning epochs over all data after each iteration (default: %(default)s)")
     p.add_argument("--imitate-n-envs", type=positive_int, default=16,
                    help="batched worlds of the DAgger rollouts (default: %(default)s)")
@@ -548,7 +549,7 @@ def _learn(args, run, current: dict, algo, train_env, eval_env, log_dir: Path, c
         t0 = time.perf_counter()
         dagger(model, env_kwargs, targets, args.sim_device, args.imitate_n_envs, args.imitate_iterations,
                args.imitate_episodes, args.imitate_epochs, seed=args.seed, log_dir=log_dir,
-               progress=args.progress_bar)
+               progress=args.progress_bar, teacher=args.imitate)
         imitation_wall = time.perf_counter() - t0
         model = current["model"] = algo.load(log_dir / "imitation_model", env=train_env, device=args.device,
                                              tensorboard_log=str(log_dir / "tb"))  # the best by validation score

@@ -166,3 +166,39 @@ def test_agents_use_only_the_public_env_interface():
     assert {"baselines.py", "evaluate.py"} <= {f.name for f in files}
     bad = [v for f in files for v in _violations(f)]
     assert not bad, bad
+
+
+def test_stops_policy_is_memoryless_and_carves_like_trace(device):
+    """The memoryless tracer's action is a function of the observation alone (a fresh policy and one that has
+    played an episode give the same action for the same observation: DAgger's labels are consistent), emitters
+    take different stops, and on a letter at the column level it carves about as well as the tracer."""
+    env = gym.make("IceCarve-v2", target="A", preset="column", action_mode="goto", horizon="auto", device=device)
+    scores = {}
+    for name in ("trace", "stops"):
+        policy = make_policy(name, env)
+        obs, _ = env.reset(seed=0)
+        done, seen = False, []
+        while not done:
+            action = policy(obs)
+            seen.append((obs, action))
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        scores[name] = info["score"]
+        if name == "stops":
+            fresh = make_policy("stops", env)
+            for o, a in seen[::7]:
+                np.testing.assert_array_equal(fresh(o), a)
+    env.close()
+    assert scores["stops"] > 0.8 and scores["stops"] > scores["trace"] - 0.03, scores
+
+    from agents.baselines import StopsPolicy
+
+    geom = TaskGeometry(nx=32, ny=32, n_emitters=2, cells_per_action=2.0)
+    mask = np.zeros((32, 32), bool)
+    mask[10:12, 4:28] = True
+    obs = {"depth": np.zeros((1, 32, 32), np.float32), "target": mask[None].astype(np.float32),
+           "emitters": np.array([-0.5, -0.3, -1, 0.5, -0.3, -1], np.float32)}
+    policy = StopsPolicy(geom)
+    policy(obs)
+    assert not np.allclose(policy.goals[0], policy.goals[1])
+    assert policy.goals[0][0] < 16 < policy.goals[1][0]  # each emitter takes the stops near it

@@ -1,7 +1,7 @@
-# The learning recipe of IceCarve-v2 (docs/agents.md "Training"): DAgger from the trace policy into the goal-map
-# policy at the column level, then (n_timesteps > 0) PPO from there. Read by agents/train.py only: the policy is
+# The learning recipe of IceCarve-v2 (docs/agents.md "Training"): DAgger from the memoryless tracer (stops) into
+# the goal-map policy at the column level, then (n_timesteps > 0) PPO from there. Read by agents/train.py only: the policy is
 # named by its import path, which rl-zoo3 does not resolve (agents/hyperparams/ppo.yml is the zoo's entry).
-#   python -m agents.train --hyperparams agents/hyperparams/ppo_carve.yml --imitate trace --batched ...
+#   python -m agents.train --hyperparams agents/hyperparams/ppo_carve.yml --imitate stops --batched ...
 IceCarve-v2:
   n_envs: 16
   n_timesteps: 0
