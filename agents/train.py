@@ -103,7 +103,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="warm start: DAgger from this scripted teacher before RL ('stops', the memoryless tracer, "
                         "labels any state consistently; agents/imitate.py; the recipe is "
                         "agents/hyperparams/ppo_carve.yml: agents.policies.CarvePolicy with goto actions)")
-    p.add_argument("--imitate-iterations", type=positive_int, default=6,
+    p.add_argument("--imitate-iterations", type=positive_int, default=4,
                    help="DAgger iterations (default: %(default)s)")
     p.add_argument("--imitate-episodes", type=positive_int, default=32,
                    help="episodes per iteration (default: %(default)s)")
