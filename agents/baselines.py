@@ -482,7 +482,7 @@ class StopsPolicy:
 
     def stops(self, target: np.ndarray) -> list[Stop]:
         """The stops covering boolean ``target`` (cached)."""
-        key = target.tobytes() + bytes(target.shape)
+        key = target.tobytes() + str(target.shape).encode()
         if key not in self._stops:
             if len(self._stops) > 256:  # a target per episode: keep the cache bounded
                 self._stops.clear()
