@@ -126,6 +126,13 @@ def emitter_cells(obs: dict[str, np.ndarray], nx: int, ny: int) -> np.ndarray:
     return np.stack([(e[:, 0] + 1) / 2 * nx - 0.5, (e[:, 1] + 1) / 2 * ny - 0.5], axis=1)
 
 
+def _read_obs(obs: Any, geom: TaskGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(observed depth (ny, nx) float64, boolean target (ny, nx), emitter positions (n, 2) [cells]) of ``obs``."""
+    o = as_dict_obs(obs, geom)
+    depth = np.asarray(o["depth"][0], dtype=np.float64)
+    return depth, np.asarray(o["target"][0]) >= 0.5, emitter_cells(o, geom.nx, geom.ny)
+
+
 def _move_towards(pos: np.ndarray, goal: np.ndarray, cells_per_action: float) -> tuple[np.ndarray, bool]:
     """The (dx, dy) action that moves from ``pos`` towards ``goal`` [cells], and whether it arrives this step."""
     step = (goal - pos) / cells_per_action
@@ -412,10 +419,7 @@ class TracePolicy:
     def __call__(self, obs: Any) -> np.ndarray:
         """Returns the action for this observation (dict or flat)."""
         g = self.geom
-        o = as_dict_obs(obs, g)
-        depth = np.asarray(o["depth"][0], dtype=np.float64)
-        target = np.asarray(o["target"][0]) >= 0.5
-        pos = emitter_cells(o, g.nx, g.ny)
+        depth, target, pos = _read_obs(obs, g)
         depth_sum = float(depth.sum())
         fresh_ice = depth_sum <= 1e-9 < self._last_depth_sum  # every episode starts with nothing carved
         if self._target is None or not np.array_equal(target, self._target) or fresh_ice:
@@ -492,10 +496,7 @@ class StopsPolicy:
     def __call__(self, obs: Any) -> np.ndarray:
         """Returns the action for this observation (dict or flat)."""
         g = self.geom
-        o = as_dict_obs(obs, g)
-        depth = np.asarray(o["depth"][0], dtype=np.float64)
-        target = np.asarray(o["target"][0]) >= 0.5
-        pos = emitter_cells(o, g.nx, g.ny)
+        depth, target, pos = _read_obs(obs, g)
         open_ = [s.xy for s in self.stops(target) if depth[s.cells].min() < self.depth_goal]
         action = np.zeros((g.n_emitters, 3), dtype=np.float32)
         action[:, 2] = -1.0
