@@ -1009,7 +1009,7 @@ class ColumnModel:
             raise ValueError(f"threads must be >= 1 or None (every core), got {threads!r}")
         bounds = np.linspace(0, self.n_worlds, min(n_threads, self.n_worlds) + 1).round().astype(int)
         self._ranges = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
-        self._pool = ThreadPoolExecutor(len(self._ranges)) if len(self._ranges) > 1 else None
+        self._pool = ThreadPoolExecutor(len(self._ranges) - 1) if len(self._ranges) > 1 else None
         self._recorded = None  # per range, its recorded launches (made at the first update)
 
     def _inputs(self, dt: float, quiet_k: float = QUIET_K) -> list:
@@ -1111,8 +1111,12 @@ class ColumnModel:
         due = [bool((lateral_dt[a:b] > 0.0).any()) for a, b in self._ranges]
         if self._pool is None:
             self._replay(self._recorded[0], dt, due[0])
-        else:  # Warp runs a CPU launch on one thread and releases the GIL: one range of worlds per core
-            for f in [self._pool.submit(self._replay, rec, dt, d) for rec, d in zip(self._recorded, due, strict=True)]:
+        else:  # Warp runs a CPU launch on one thread and releases the GIL: one range of worlds per core, the last
+            # on this thread (a hand-off to a waiting worker costs as much as a world's update)
+            futures = [self._pool.submit(self._replay, rec, dt, d)
+                       for rec, d in zip(self._recorded[:-1], due[:-1], strict=True)]
+            self._replay(self._recorded[-1], dt, due[-1])
+            for f in futures:
                 f.result()
         out = self.readout.numpy()
         sums = out[:, nx * ny:].astype(np.float64)

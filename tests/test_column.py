@@ -292,10 +292,8 @@ def test_a_still_emitter_heats_the_ice_as_at_the_surface_flux_level(device):
     """The emitter held still at full power from the same seeded reset as the surface-flux reference (``python
     -m benchmarks.column_reference``). Until the top cell under the nozzle has melted (6 steps) the jets' heat into
     the ice after every step is within 5 % of the reference's (measured +1.8 .. +3.3 %). The pit then deepens faster
-    at the column level (benchmarks/results/column_still.md, ``python -m benchmarks.column_still``): the column
-    level at 2.5 mm stays within 5 % of itself at 5 mm over all 60 steps, while the surface-flux level at 5 mm falls
-    to 0.89 of it by 60 steps and at 2.5 mm to 0.95: the particle level's exposed area in a pit one or two
-    particles wide is the coarse one, and it converges toward the column level's."""
+    at the column level, where the surface-flux level's pit is a particle or two wide: the next test compares the
+    two where both resolve it."""
     from benchmarks.column_reference import STILL_STEPS, config_hash
 
     z = np.load(REFERENCE)
@@ -309,6 +307,24 @@ def test_a_still_emitter_heats_the_ice_as_at_the_surface_flux_level(device):
     ratio = np.array(heat[:6]) / z["still.heat"][:6]
     print(f"\nheat into the ice / surface_flux's over 6 steps: {ratio.min():.4f} .. {ratio.max():.4f}, after "
           f"{STILL_STEPS}: {heat[-1] / z['still.heat'][-1]:.4f}")
+    assert np.abs(ratio - 1.0).max() <= 0.05
+
+
+def test_a_still_emitter_heats_the_ice_as_the_resolved_surface_flux_level_does(device):
+    """The same still emitter where both levels resolve the pit: over a block of half the default width, the
+    emitter over its centre, at 1.25 mm (benchmarks/column_reference.py ``still_fine``). The jets' heat into the
+    ice after each of the 60 steps is within 5 % of the surface-flux level's (measured +3.8 % at most; at 5 and
+    2.5 mm the surface-flux level's pits, a few particles wide, take up to 10 and 5 % less: benchmarks/results/
+    column_still.md, where the two levels converge toward each other as the spacing shrinks)."""
+    from benchmarks.column_reference import FINE_SPACING, HALF_BLOCK, STILL_STEPS, config_hash, still_episode
+
+    z = np.load(REFERENCE)
+    heat, _, cfg = still_episode("column", device, FINE_SPACING, HALF_BLOCK)
+    assert str(z["still_fine.config_hash"]) == config_hash(dataclasses.replace(cfg, preset="surface_flux"))
+    assert len(heat) == STILL_STEPS and np.isfinite(heat).all()
+    ratio = heat / z["still_fine.heat"]
+    print(f"\nheat into the ice / surface_flux's at 1.25 mm over {STILL_STEPS} steps: {ratio.min():.4f} .. "
+          f"{ratio.max():.4f}")
     assert np.abs(ratio - 1.0).max() <= 0.05
 
 
