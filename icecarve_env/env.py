@@ -187,19 +187,26 @@ class IceCarveEnv(gym.Env):
     an unstable step they hold the values of the last finite step.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(self, preset: str = "surface_flux", target: Any = "random_letter", n_emitters: int = 1,
-                 render_mode: str | None = None, device: str | None = None, **task: Any):
+                 render_mode: str | None = None, device: str | None = None, viewer: str = "auto", **task: Any):
+        from .viewer import VIEWERS
+
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
         bad = set(task) - valid
         if bad:
             raise ValueError(f"unknown IceCarve-v2 keyword(s) {sorted(bad)}; valid: "
-                             f"{sorted(valid | {'preset', 'target', 'n_emitters', 'render_mode', 'device'})}")
+                             f"{sorted(valid | {'preset', 'target', 'n_emitters', 'render_mode', 'device', 'viewer'})}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if viewer not in VIEWERS:
+            raise ValueError(f"viewer must be one of {list(VIEWERS)} (render_mode='human'), got {viewer!r}")
         self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
         self.render_mode = render_mode
+        self._viewer_kind = viewer
+        #: the live viewer of render_mode "human" (icecarve_env.viewer), opened at the first frame
+        self.viewer = None
         self._target_spec = target
         self._nx, self._ny = self.cfg.resolution
         self._cell = (self.cfg.block_size[0] / self._nx, self.cfg.block_size[1] / self._ny)
@@ -262,6 +269,8 @@ class IceCarveEnv(gym.Env):
         self._steps = 0
         obs = self._observation()
         self._last_obs = obs
+        if self.render_mode == "human":
+            self.render()
         return self._copy_obs(obs), self._info(reward_terms={}, unstable=False)
 
     def step(self, action):
@@ -299,6 +308,8 @@ class IceCarveEnv(gym.Env):
         truncated = self._horizon is not None and self._steps >= self._horizon  # as TimeLimit: with terminated too
         obs = self._observation()
         self._last_obs = obs
+        if self.render_mode == "human":
+            self.render()
         return self._copy_obs(obs), reward, terminated, truncated, self._info(reward_terms=terms, unstable=False)
 
     #: the episode bookkeeping a snapshot carries besides the simulation
@@ -331,8 +342,30 @@ class IceCarveEnv(gym.Env):
         return differentiable_rollout(self, actions, heat_weight)
 
     def render(self):
-        if self.render_mode != "rgb_array":
+        """``rgb_array``: the frame, (384, 384, 3) uint8 (icecarve_env/render.py). ``human``: the frame shown in the
+        viewer (a pygame window where there is a display, else a local web page whose address is printed once;
+        icecarve_env/viewer.py), paced to ``metadata["render_fps"]``, and None; reset and step call it."""
+        if self.render_mode is None:
             return None
+        if self._target_mask is None:
+            raise RuntimeError("call reset() before render()")
+        frame = self._frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        if self.viewer is None:
+            from .viewer import make_viewer
+
+            self.viewer = make_viewer(self._viewer_kind, title="IceCarve", fps=self.metadata["render_fps"])
+        self.viewer.show(frame)
+        return None
+
+    def close(self):
+        if self.viewer is not None:
+            self.viewer.close()
+            self.viewer = None
+        super().close()
+
+    def _frame(self) -> np.ndarray:
         if self._renderer is None:
             from .render import SurfaceRenderer
 

@@ -146,8 +146,11 @@ class SurfaceRenderer:
         self._frost = (1.0 + 0.012 * fine / max(float(fine.std()), 1e-6)
                        + 0.035 * coarse / max(float(coarse.std()), 1e-6)).astype(np.float32)
         self._lut = _albedo_ramp(np.linspace(0.0, 2.0, 256, dtype=np.float32))
+        self._lut_planes = [np.ascontiguousarray(self._lut[:, c], dtype=np.float32) for c in range(3)]
+        self._under_planes = [np.ascontiguousarray(self._under[..., c]) for c in range(3)]
         self._font = _load_font(max(10, round(min(self.height, self.width) / 30)))
         self._contour_cache: tuple[tuple, bytes, list[np.ndarray]] | None = None
+        self._legend = None  # ((depth scale, name), (RGBA crop, its corner) or None)
 
     # ------------------------------------------------------------------------------------------------ public
     def world_to_pixel(self, xy: np.ndarray) -> np.ndarray:
@@ -219,16 +222,22 @@ class SurfaceRenderer:
         has_ice = np.isfinite(heights)
 
         # 3. Shading terms on the map grid, resampled to the image.
-        rgb = self._shade(heights, has_ice, depth_scale)
+        planes = self._shade(heights, has_ice, depth_scale)
 
         # 4a. Melt water: translucent blue tint where water particles are.
         water = active & (media == _WATER)
         if np.any(water):
             alpha = self._to_image(self._water_layers(positions[water]))
-            alpha = (0.6 * (1.0 - np.exp(-0.9 * np.maximum(alpha, 0.0))))[..., None]
-            rgb = rgb * (1.0 - alpha) + _WATER_RGB * alpha
+            alpha = 0.6 * (1.0 - np.exp(-0.9 * np.maximum(alpha, 0.0)))
+            planes = [p * (1.0 - alpha) + _WATER_RGB[c] * alpha for c, p in enumerate(planes)]
 
-        img = Image.fromarray(np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8))
+        rgb8 = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        for c, p in enumerate(planes):
+            p *= 255.0
+            p += 0.5
+            np.clip(p, 0, 255, out=p)
+            rgb8[..., c] = p  # truncates, as astype(uint8) does
+        img = Image.fromarray(rgb8)
         # 4b. Overlays.
         self._draw_block_frame(img)
         self._draw_target(img, np.asarray(target_mask, np.float64))
@@ -259,14 +268,14 @@ class SurfaceRenderer:
         out = src.resize((self.width, self.height), Image.Resampling.BILINEAR, box=self._box)
         return np.asarray(out, dtype=np.float32)
 
-    def _shade(self, heights: np.ndarray, has_ice: np.ndarray, depth_scale: float) -> np.ndarray:
-        """Lit RGB float image (H, W, 3) in [0, 1] of the height field over the background."""
+    def _shade(self, heights: np.ndarray, has_ice: np.ndarray, depth_scale: float) -> list[np.ndarray]:
+        """Lit RGB float image in [0, 1] of the height field over the background, as its three (H, W) planes."""
         c = self.cell
         floor_z = float(self.lo[2]) - 0.5 * self.spacing
         top_z = float(self.hi[2])
         cover = self._to_map(has_ice.astype(np.float32), 0.0)
         if not np.any(has_ice):
-            return self._under.copy()
+            return [p.copy() for p in self._under_planes]
         # Heights for normals: holes take their nearest ice column's height so walls don't tilt the normals
         # at the coverage edge (the edge itself is drawn by the coverage); heights for shadows: holes at the floor.
         _, (ix, iy) = ndimage.distance_transform_edt(~has_ice, return_indices=True)
@@ -294,21 +303,26 @@ class SurfaceRenderer:
         spec = (0.40 * n64 + 0.08 * n8) * light_i
 
         # Albedo ramp over the carved depth (look-up table): top -> target colour at the target depth -> deep blue.
+        # Channel by channel on (H, W) planes (a look-up into one contiguous column of the table, no (H, W, 3)
+        # temporaries): a third of the time of the broadcast form.
         lut_i = np.clip(depth_i * (self._lut.shape[0] - 1) / (2.0 * depth_scale), 0, self._lut.shape[0] - 1)
-        albedo = self._lut[lut_i.astype(np.intp)]
-        key = (0.66 * lam * light_i * self._frost)[..., None]
-        amb = ((0.30 + 0.16 * light_i) * self._frost)[..., None]
-        ice = albedo * (key * _KEY_RGB + amb * _SKY_RGB)
-        ice += spec[..., None]
-        return self._compose(ice, cover_i)
-
-    def _compose(self, ice: np.ndarray, cover: np.ndarray) -> np.ndarray:
-        """Ice over the floor (inside the block's footprint) over the background."""
-        cv = np.clip(cover, 0.0, 1.0)[..., None]
-        ice -= self._under
-        ice *= cv
-        ice += self._under
-        return ice
+        idx = lut_i.astype(np.intp)
+        key = 0.66 * lam * light_i * self._frost
+        amb = (0.30 + 0.16 * light_i) * self._frost
+        cv = np.clip(cover_i, 0.0, 1.0)
+        out = []
+        for c in range(3):
+            plane = np.take(self._lut_planes[c], idx)
+            light_c = key * _KEY_RGB[c]
+            light_c += amb * _SKY_RGB[c]
+            plane *= light_c
+            plane += spec
+            # ice over the floor (inside the block's footprint) over the background
+            plane -= self._under_planes[c]
+            plane *= cv
+            plane += self._under_planes[c]
+            out.append(plane)
+        return out
 
     def _footprint(self) -> np.ndarray:
         """Antialiased image mask (H, W) of the block's (x, y) footprint."""
@@ -435,7 +449,19 @@ class SurfaceRenderer:
         return img
 
     def _draw_legend(self, img: Image.Image, depth_scale: float, name: str) -> None:
-        """Depth colour bar (0 .. 2x target depth) with the target depth marked, in the lower margin."""
+        """Depth colour bar (0 .. 2x target depth) with the target depth marked, in the lower margin (drawn once
+        per depth scale into a transparent layer, then pasted)."""
+        key = (float(depth_scale), name)
+        if self._legend is None or self._legend[0] != key:
+            layer = Image.new("RGBA", img.size, (0, 0, 0, 0))
+            self._legend_into(layer, depth_scale, name)
+            box = layer.getbbox()
+            self._legend = (key, None if box is None else (layer.crop(box), box[:2]))
+        if self._legend[1] is not None:
+            crop, at = self._legend[1]
+            img.paste(crop, at, mask=crop)
+
+    def _legend_into(self, img: Image.Image, depth_scale: float, name: str) -> None:
         lo = self.world_to_pixel(self.lo[:2])
         hi = self.world_to_pixel(self.hi[:2])
         margin_px = self.height - lo[1]
@@ -447,7 +473,7 @@ class SurfaceRenderer:
         y0 = max(y0, int(lo[1]) + 3)
         ramp = _albedo_ramp(np.linspace(0.0, 2.0, max(x1 - x0, 2), dtype=np.float32))
         bar = np.broadcast_to((ramp * 255).astype(np.uint8)[None], (bar_h, ramp.shape[0], 3))
-        img.paste(Image.fromarray(np.ascontiguousarray(bar)), (x0, y0))
+        img.paste(Image.fromarray(np.ascontiguousarray(bar)).convert(img.mode), (x0, y0))
         draw = ImageDraw.Draw(img)
         xm = 0.5 * (x0 + x1)
         draw.line([(xm, y0 - 2), (xm, y0 + bar_h + 1)], fill=_TARGET_RGB, width=2)

@@ -45,22 +45,35 @@ class IceCarveVectorEnv(VectorEnv):
     env does). ``target`` may also be a list of specs: each episode then draws one of them.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(self, num_envs: int = 1, preset: str = "surface_flux", target: Any = "random_letter",
-                 n_emitters: int = 1, device: str | None = None, render_mode: str | None = None, **task: Any):
+                 n_emitters: int = 1, device: str | None = None, render_mode: str | None = None,
+                 viewer: str = "auto", render_worlds: int = 16, **task: Any):
+        from .viewer import VIEWERS
+
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if render_mode is not None:
-            raise ValueError("the vector env does not render; render one IceCarve-v2 env instead (render_mode=None)")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if viewer not in VIEWERS:
+            raise ValueError(f"viewer must be one of {list(VIEWERS)} (render_mode='human'), got {viewer!r}")
+        if isinstance(render_worlds, bool) or not isinstance(render_worlds, (int, np.integer)) or render_worlds < 1:
+            raise ValueError(f"render_worlds must be a positive integer (worlds in the rendered grid), got "
+                             f"{render_worlds!r}")
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
         bad = set(task) - valid
         if bad:
-            raise ValueError(f"unknown IceCarve-v2 keyword(s) {sorted(bad)}; valid: "
-                             f"{sorted(valid | {'preset', 'target', 'n_emitters', 'device', 'num_envs'})}")
+            named = {"preset", "target", "n_emitters", "device", "num_envs", "render_mode", "viewer", "render_worlds"}
+            raise ValueError(f"unknown IceCarve-v2 keyword(s) {sorted(bad)}; valid: {sorted(valid | named)}")
         self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
         self.num_envs = int(num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._viewer_kind = viewer
+        self._render_worlds = min(int(render_worlds), self.num_envs)
+        self._renderer = None
+        #: the live viewer of render_mode "human" (icecarve_env.viewer), opened at the first frame
+        self.viewer = None
         self._target_spec = target
         self._nx, self._ny = self.cfg.resolution
         self._cell = (self.cfg.block_size[0] / self._nx, self.cfg.block_size[1] / self._ny)
@@ -124,6 +137,8 @@ class IceCarveVectorEnv(VectorEnv):
         obs = self._observation()
         self._last_obs = obs
         infos = self._infos(np.zeros(W, dtype=bool), {})
+        if self.render_mode == "human":
+            self.render()
         return self._copy(obs), infos
 
     def step(self, actions):
@@ -183,6 +198,8 @@ class IceCarveVectorEnv(VectorEnv):
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._last_obs = obs
+        if self.render_mode == "human":
+            self.render()
         return self._copy(obs), reward.astype(np.float64), terminated, truncated, infos
 
     #: the per-world episode bookkeeping a snapshot carries besides the simulation
@@ -201,7 +218,53 @@ class IceCarveVectorEnv(VectorEnv):
         m = self._maps.evaluate(self._carved)
         self._iou, self._depth_error = m["iou"], m["depth_error"]
 
+    #: side of one world's tile in the rendered grid [px]
+    TILE = 192
+
+    def render(self):
+        """A grid of the first ``render_worlds`` worlds' frames (as IceCarve-v2 renders one, each TILE px square,
+        ceil(sqrt(n)) per row), (h, w, 3) uint8 for ``rgb_array``; for ``human`` shown in the viewer (paced to
+        ``metadata["render_fps"]``) and None; step and reset call it."""
+        if self.render_mode is None:
+            return None
+        if not self._ready:
+            raise RuntimeError("call reset() before render()")
+        frame = self._grid()
+        if self.render_mode == "rgb_array":
+            return frame
+        if self.viewer is None:
+            from .viewer import make_viewer
+
+            self.viewer = make_viewer(self._viewer_kind, title=f"IceCarve x {self.num_envs}",
+                                      fps=self.metadata["render_fps"])
+        self.viewer.show(frame)
+        return None
+
+    def _grid(self) -> np.ndarray:
+        if self._renderer is None:
+            from .render import SurfaceRenderer
+
+            self._renderer = SurfaceRenderer(self._block_lo, self._block_hi, self.sim.config.spacing,
+                                             image_size=(self.TILE, self.TILE), show_legend=False)
+        s, n = self.sim, self._render_worlds
+        pos, media, active, liquid = s.positions(), s.media(), s.active(), s.liquid_fraction()
+        per = s.n_particles // s.n_worlds  # both levels keep their worlds' particles (cells) world-major
+        cols = int(np.ceil(np.sqrt(n)))
+        rows = -(-n // cols)
+        out = np.zeros((rows * self.TILE, cols * self.TILE, 3), dtype=np.uint8)
+        for w in range(n):
+            part = slice(w * per, (w + 1) * per)
+            tile = self._renderer.render(pos[part], media[part], active[part], liquid[part], self._maps.mask[w],
+                                         self._emitter_xy[w].copy(), self._power[w].copy(), self.cfg.target_depth,
+                                         text=f"{w}: {self._target_name[w]} {self._score[w]:.2f}")
+            r, c = divmod(w, cols)
+            out[r * self.TILE:(r + 1) * self.TILE, c * self.TILE:(c + 1) * self.TILE] = tile[:self.TILE, :self.TILE]
+        return out
+
     def close(self, **kwargs) -> None:
+        if self.viewer is not None:
+            self.viewer.close()
+            self.viewer = None
         self.sim = None
 
     # Internals ----------------------------------------------------------------------------------------------

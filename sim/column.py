@@ -1404,11 +1404,13 @@ class ColumnSimulation(EmitterAccess):
         return {k: float(v[w]) for k, v in self.ledger_arrays().items()}
 
     def _cells(self) -> np.ndarray:
-        nx, ny, nz = self._size
-        dx = self.config.spacing
-        i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
-        c = self._origin + (np.stack([i, j, k], axis=-1).reshape(-1, 3) + 0.5) * dx
-        return np.tile(c, (self.n_worlds, 1))
+        if getattr(self, "_cell_centres", None) is None:  # fixed: made once
+            nx, ny, nz = self._size
+            dx = self.config.spacing
+            i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+            c = self._origin + (np.stack([i, j, k], axis=-1).reshape(-1, 3) + 0.5) * dx
+            self._cell_centres = np.tile(c, (self.n_worlds, 1))
+        return self._cell_centres.copy()
 
     def _fill(self) -> np.ndarray:
         """Each cell's ice fraction, (cells,) world-major like :meth:`positions`."""

@@ -31,6 +31,8 @@ module needs only Warp and NumPy.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -94,6 +96,56 @@ def metaball_field(
     field[i, j, k] = iso - volume * phi
 
 
+@wp.kernel
+def metaball_top(
+    grid: wp.uint64,
+    lower: wp.vec3,
+    cell: float,
+    h: float,
+    iso: float,
+    volume: float,
+    i0: int,
+    k_top: int,
+    # Particles:
+    x: wp.array[wp.vec3],
+    weight: wp.array[float],
+    # Out:
+    top: wp.array2d[int],
+    phi_in: wp.array2d[float],
+    phi_out: wp.array2d[float],
+):
+    """The highest node of column (i, j) whose phi reaches ``iso`` (top[i, j]; -1: none), its phi and the phi of
+    the node above it (0 above the grid): what :func:`top_sheet` reads of the whole grid, found walking down from
+    the top and stopping at the first node inside, so an intact block costs a few nodes per column. The walk starts
+    at node k_top, above which no particle lies within h (phi is 0 there). phi is summed as :func:`metaball_field`
+    sums it (same gather, same order): the same values bit for bit. Threads cover the columns from row i0 on (the
+    CPU splits the grid between threads)."""
+    ii, j = wp.tid()
+    i = ii + i0
+    found = int(-1)
+    f_in = float(0.0)
+    f_out = float(0.0)
+    prev = float(0.0)
+    for s in range(k_top + 1):
+        k = k_top - s
+        p = lower + wp.vec3(float(i), float(j), float(k)) * cell
+        phi = float(0.0)
+        for idx in wp.hash_grid_query(grid, p, h):
+            r = wp.length(p - x[idx])
+            if r < h:
+                phi += weight[idx] * cubic_w(r, h)
+        v = float(0.0) - (float(0.0) - volume * phi)  # as metaball_field stores it and _phi negates it back
+        if v >= iso:
+            found = k
+            f_in = v
+            f_out = prev
+            break
+        prev = v
+    top[i, j] = found
+    phi_in[i, j] = f_in
+    phi_out[i, j] = f_out
+
+
 def particle_weights(media: np.ndarray, active: np.ndarray, liquid_fraction: np.ndarray, select=("ice",),
                      drained: bool = False) -> np.ndarray:
     """Share w_j in [0, 1] of each particle in the selected media, (n,) float32.
@@ -153,6 +205,32 @@ def _weighted(positions, weights) -> tuple[np.ndarray, np.ndarray]:
     return x[keep], w[keep]
 
 
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    """A thread pool of n workers, kept for the process."""
+    if n not in _POOLS:
+        _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="icecarve-surface")
+    return _POOLS[n]
+
+
+def _cpu_threads() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def _particle_grid(x: np.ndarray, w: np.ndarray, h: float, dev):
+    """The particles (positions, weights) on ``dev`` and their hash grid of cells of width h: a query of radius h
+    visits the 27 cells around a node. One slot per cell of the particles' box (at most 128 per axis; beyond that
+    cells share slots, which costs time, not correctness)."""
+    xs = wp.array(x.astype(np.float32), dtype=wp.vec3, device=dev)
+    ws = wp.array(w, dtype=wp.float32, device=dev)
+    hdims = np.clip(np.ceil((x.max(axis=0) - x.min(axis=0)) / h).astype(int) + 2, 1, 128)
+    grid = wp.HashGrid(int(hdims[0]), int(hdims[1]), int(hdims[2]), device=dev)
+    grid.build(xs, h)
+    return xs, ws, grid
+
+
 def _field(x: np.ndarray, w: np.ndarray, spacing: float, lower: np.ndarray, dims, cell: float, smoothing: float,
            iso: float, device) -> wp.array3d:
     """iso - phi at the nodes lower + (i, j, k) * cell of a ``dims`` grid, on ``device`` (kernel metaball_field)."""
@@ -166,13 +244,7 @@ def _field(x: np.ndarray, w: np.ndarray, spacing: float, lower: np.ndarray, dims
         field.fill_(float(iso))  # phi = 0 everywhere
         return field
     h = float(smoothing) * spacing
-    xs = wp.array(x.astype(np.float32), dtype=wp.vec3, device=dev)
-    ws = wp.array(w, dtype=wp.float32, device=dev)
-    # Hash cells of width h: a query of radius h visits the 27 cells around a node. One slot per cell of the
-    # particles' box (at most 128 per axis; beyond that cells share slots, which costs time, not correctness).
-    hdims = np.clip(np.ceil((x.max(axis=0) - x.min(axis=0)) / h).astype(int) + 2, 1, 128)
-    grid = wp.HashGrid(int(hdims[0]), int(hdims[1]), int(hdims[2]), device=dev)
-    grid.build(xs, h)
+    xs, ws, grid = _particle_grid(x, w, h, dev)
     wp.launch(metaball_field, dims, inputs=[grid.id, wp.vec3(*np.asarray(lower, np.float32)), float(cell), h,
                                             float(iso), float(spacing) ** 3, xs, ws],
               outputs=[field], device=dev)
@@ -232,14 +304,49 @@ def top_sheet(phi: np.ndarray, z0: float, cell: float, iso: float = ISO) -> np.n
 
 def height_map(positions: np.ndarray, weights: np.ndarray, spacing: float, lower, shape, cell: float, *,
                iso: float = ISO, smoothing: float = SMOOTHING, device: str | None = None) -> np.ndarray:
-    """The top of the metaball iso-surface seen from above: :func:`top_sheet` of :func:`metaball_grid`.
+    """The top of the metaball iso-surface seen from above: :func:`top_sheet` of :func:`metaball_grid`, the same
+    values, computed by walking down each column from the top (:func:`metaball_top`) instead of on the whole grid.
 
     Same arguments as :func:`metaball_grid`; returns heights (nx, ny) [m] of the columns at x = lower[0] + i * cell,
     y = lower[1] + j * cell, NaN where a column holds none of the weighted particles' surface.
     """
     _check_field_args(spacing, cell, iso, smoothing)
-    phi = _phi(positions, weights, spacing, lower, shape, cell, smoothing, device)
-    return top_sheet(phi, float(np.asarray(lower, np.float64).reshape(3)[2]), cell, iso)
+    lower = np.asarray(lower, np.float64).reshape(3)
+    shape = tuple(int(d) for d in shape)
+    if len(shape) != 3 or min(shape) < 1:
+        raise ValueError(f"shape must be 3 positive node counts, got {shape!r}")
+    x, w = _weighted(positions, weights)
+    if x.shape[0] == 0:
+        return np.full(shape[:2], np.nan)
+    dev = wp.get_device(device)
+    h = float(smoothing) * spacing
+    xs, ws, grid = _particle_grid(x, w, h, dev)
+    # nodes above the highest particle by more than h have phi = 0: the walks start below them
+    k_top = int(min(shape[2] - 1, np.floor((float(x[:, 2].max()) + h - lower[2]) / cell) + 1))
+    top = wp.empty(shape[:2], dtype=int, device=dev)
+    f_in, f_out = (wp.empty(shape[:2], dtype=wp.float32, device=dev) for _ in range(2))
+
+    def rows(a: int, b: int) -> None:
+        wp.launch(metaball_top, (b - a, shape[1]), inputs=[grid.id, wp.vec3(*lower.astype(np.float32)), float(cell),
+                                                          h, float(iso), float(spacing) ** 3, a, k_top, xs, ws],
+                  outputs=[top, f_in, f_out], device=dev)
+
+    n_threads = min(_cpu_threads(), shape[0] - 1) if dev.is_cpu else 1
+    if n_threads > 1:  # Warp runs a CPU launch on one thread and releases the GIL: one share of the rows per core
+        rows(0, 1)  # first on this thread, which loads the kernel's module once
+        bounds = np.linspace(1, shape[0], n_threads + 1).round().astype(int)
+        futures = [_pool(n_threads - 1).submit(rows, int(a), int(b))
+                   for a, b in zip(bounds[:-2], bounds[1:-1], strict=True)]
+        rows(int(bounds[-2]), int(bounds[-1]))  # the last share on this thread
+        for f in futures:
+            f.result()
+    else:
+        rows(0, shape[0])
+    k = top.numpy()
+    # as top_sheet interpolates (in float64, from the float32 field)
+    f_in, f_out = f_in.numpy().astype(np.float64), f_out.numpy().astype(np.float64)
+    frac = np.clip((f_in - iso) / np.maximum(f_in - f_out, 1e-12), 0.0, 1.0)
+    return np.where(k >= 0, lower[2] + (k + frac) * cell, np.nan)
 
 
 def metaball_surface(positions: np.ndarray, weights: np.ndarray, spacing: float, *, resolution: int = 2,

@@ -103,7 +103,7 @@ def test_bad_keywords_raise(device):
     with pytest.raises(ValueError, match="map_resolution"):
         gym.make("IceCarve-v2", map_resolution=500, device=device)
     with pytest.raises(ValueError, match="render_mode"):
-        IceCarveEnv(render_mode="human", device=device)
+        IceCarveEnv(render_mode="window", device=device)
     env = _make(device)
     with pytest.raises(ValueError, match="target"):
         env.reset(seed=0, options={"taget": "A"})
