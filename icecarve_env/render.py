@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import warp as wp
 from PIL import Image, ImageDraw, ImageFont
 from scipy import ndimage
 from skimage import measure
@@ -55,7 +56,84 @@ _BACKGROUND_TOP = np.array([0.10, 0.12, 0.16], np.float32)
 _BACKGROUND_BOTTOM = np.array([0.05, 0.06, 0.08], np.float32)
 _WATER_RGB = np.array([0.10, 0.40, 0.85], np.float32)
 _TARGET_RGB = (255, 140, 20)
+#: Planes of the map stack the pixel kernel samples: slopes d/dx, d/dy, carved depth [m], light factor, ice
+#: cover, water alpha
+_GX, _GY, _DEPTH, _LIGHT, _COVER, _WATER_ALPHA = range(6)
 _HALO_RGB = (25, 25, 30)
+
+
+@wp.func
+def _bilinear(maps: wp.array3d[float], plane: int, x: float, y: float):
+    """Bilinear sample of a map plane at continuous node indices (x, y), clamped to the map."""
+    nx = maps.shape[1]
+    ny = maps.shape[2]
+    xc = wp.clamp(x, 0.0, float(nx - 1))
+    yc = wp.clamp(y, 0.0, float(ny - 1))
+    i0 = wp.min(int(wp.floor(xc)), nx - 2)
+    j0 = wp.min(int(wp.floor(yc)), ny - 2)
+    fx = xc - float(i0)
+    fy = yc - float(j0)
+    a = maps[plane, i0, j0] * (1.0 - fx) + maps[plane, i0 + 1, j0] * fx
+    b = maps[plane, i0, j0 + 1] * (1.0 - fx) + maps[plane, i0 + 1, j0 + 1] * fx
+    return a * (1.0 - fy) + b * fy
+
+
+@wp.kernel
+def shade_pixels(
+    maps: wp.array3d[float],
+    box: wp.vec4,
+    light: wp.vec3,
+    half_vec: wp.vec3,
+    lut_scale: float,
+    lut: wp.array[wp.vec3],
+    frost: wp.array2d[float],
+    under: wp.array2d[wp.vec3],
+    key_rgb: wp.vec3,
+    sky_rgb: wp.vec3,
+    water_rgb: wp.vec3,
+    # Out:
+    out: wp.array3d[wp.uint8],
+):
+    """One pixel (row r, column c) of the lit ice over the background (SurfaceRenderer, pipeline step 3): the map
+    planes (_GX.._WATER_ALPHA, (6, mx, my)) sampled bilinearly at the pixel's centre (``box``: the view's left,
+    top, right and bottom edges in map cells), a Lambert + Blinn-Phong model with the light
+    factor (cast shadow, occlusion), the depth's albedo from ``lut`` (index depth x lut_scale), the frost texture,
+    coverage over the floor and background (``under``) and the melt water's tint; written as uint8 RGB."""
+    r, c = wp.tid()
+    h = out.shape[0]
+    w = out.shape[1]
+    x = box[0] + (float(c) + 0.5) * (box[2] - box[0]) / float(w) - 0.5
+    y = box[1] - (float(r) + 0.5) * (box[1] - box[3]) / float(h) - 0.5
+    gx = _bilinear(maps, 0, x, y)
+    gy = _bilinear(maps, 1, x, y)
+    depth = _bilinear(maps, 2, x, y)
+    lit = _bilinear(maps, 3, x, y)
+    cover = wp.clamp(_bilinear(maps, 4, x, y), 0.0, 1.0)
+    water = _bilinear(maps, 5, x, y)
+    inv = 1.0 / wp.sqrt(gx * gx + gy * gy + 1.0)
+    lam = wp.max((light[2] - light[0] * gx - light[1] * gy) * inv, 0.0)
+    ndh = wp.max((half_vec[2] - half_vec[0] * gx - half_vec[1] * gy) * inv, 0.0)
+    n2 = ndh * ndh
+    n4 = n2 * n2
+    n8 = n4 * n4
+    n16 = n8 * n8
+    n32 = n16 * n16
+    n64 = n32 * n32
+    spec = (0.40 * n64 + 0.08 * n8) * lit
+    n_lut = lut.shape[0]
+    k = int(wp.clamp(depth * lut_scale, 0.0, float(n_lut - 1)))
+    albedo = lut[k]
+    f = frost[r, c]
+    key = 0.66 * lam * lit * f
+    amb = (0.30 + 0.16 * lit) * f
+    ice = wp.cw_mul(albedo, key * key_rgb + amb * sky_rgb) + wp.vec3(spec, spec, spec)
+    bg = under[r, c]
+    rgb = bg + (ice - bg) * cover
+    if water > 0.0:
+        alpha = 0.6 * (1.0 - wp.exp(-0.9 * water))
+        rgb = rgb * (1.0 - alpha) + water_rgb * alpha
+    for ch in range(3):
+        out[r, c, ch] = wp.uint8(int(wp.clamp(rgb[ch] * 255.0 + 0.5, 0.0, 255.0)))
 
 
 class SurfaceRenderer:
@@ -122,9 +200,9 @@ class SurfaceRenderer:
         self.map_pad = ((int(pad_lo[0]), int(pad_hi[0])), (int(pad_lo[1]), int(pad_hi[1])))
         self.m0 = self.f0[:2] - pad_lo * c
         self.mshape = (int(n_xy[0] + pad_lo[0] + pad_hi[0]), int(n_xy[1] + pad_lo[1] + pad_hi[1]))
-        m_top = self.m0[1] + self.mshape[1] * c
-        self._box = (float((self.view_lo[0] - self.m0[0]) / c), float((m_top - self.view_hi[1]) / c),
-                     float((self.view_hi[0] - self.m0[0]) / c), float((m_top - self.view_lo[1]) / c))
+        # the view's left, top, right and bottom edges in map cells (from m0, the map's lower corner)
+        lo_c, hi_c = (self.view_lo - self.m0) / c, (self.view_hi - self.m0) / c
+        self._map_box = (float(lo_c[0]), float(hi_c[1]), float(hi_c[0]), float(lo_c[1]))
 
         # Light from the upper left (-x, +y), 40 degrees above the horizon; the camera looks straight down.
         az, el = math.radians(135.0), math.radians(40.0)
@@ -146,8 +224,10 @@ class SurfaceRenderer:
         self._frost = (1.0 + 0.012 * fine / max(float(fine.std()), 1e-6)
                        + 0.035 * coarse / max(float(coarse.std()), 1e-6)).astype(np.float32)
         self._lut = _albedo_ramp(np.linspace(0.0, 2.0, 256, dtype=np.float32))
-        self._lut_planes = [np.ascontiguousarray(self._lut[:, c], dtype=np.float32) for c in range(3)]
-        self._under_planes = [np.ascontiguousarray(self._under[..., c]) for c in range(3)]
+        dev = wp.get_device(device)
+        self._statics = {"lut": wp.array(self._lut, dtype=wp.vec3, device=dev),
+                         "frost": wp.array(self._frost, dtype=float, device=dev),
+                         "under": wp.array(self._under, dtype=wp.vec3, device=dev)}
         self._font = _load_font(max(10, round(min(self.height, self.width) / 30)))
         self._contour_cache: tuple[tuple, bytes, list[np.ndarray]] | None = None
         self._legend = None  # ((depth scale, name), (RGBA crop, its corner) or None)
@@ -222,21 +302,10 @@ class SurfaceRenderer:
         has_ice = np.isfinite(heights)
 
         # 3. Shading terms on the map grid, resampled to the image.
-        planes = self._shade(heights, has_ice, depth_scale)
-
-        # 4a. Melt water: translucent blue tint where water particles are.
+        # 4a. Melt water: translucent blue tint where water particles are (shaded with the ice).
         water = active & (media == _WATER)
-        if np.any(water):
-            alpha = self._to_image(self._water_layers(positions[water]))
-            alpha = 0.6 * (1.0 - np.exp(-0.9 * np.maximum(alpha, 0.0)))
-            planes = [p * (1.0 - alpha) + _WATER_RGB[c] * alpha for c, p in enumerate(planes)]
-
-        rgb8 = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        for c, p in enumerate(planes):
-            p *= 255.0
-            p += 0.5
-            np.clip(p, 0, 255, out=p)
-            rgb8[..., c] = p  # truncates, as astype(uint8) does
+        rgb8 = self._shade(heights, has_ice, depth_scale, self._water_layers(positions[water]) if np.any(water)
+                           else None)
         img = Image.fromarray(rgb8)
         # 4b. Overlays.
         self._draw_block_frame(img)
@@ -262,67 +331,37 @@ class SurfaceRenderer:
             return np.pad(a, self.map_pad, mode="edge")
         return np.pad(a, self.map_pad, mode="constant", constant_values=value)
 
-    def _to_image(self, a: np.ndarray) -> np.ndarray:
-        """Resample a map-grid array (mx, my) to the image (H, W), bilinearly (Pillow, float32)."""
-        src = Image.fromarray(np.ascontiguousarray(a.T[::-1], dtype=np.float32))
-        out = src.resize((self.width, self.height), Image.Resampling.BILINEAR, box=self._box)
-        return np.asarray(out, dtype=np.float32)
-
-    def _shade(self, heights: np.ndarray, has_ice: np.ndarray, depth_scale: float) -> list[np.ndarray]:
-        """Lit RGB float image in [0, 1] of the height field over the background, as its three (H, W) planes."""
+    def _shade(self, heights: np.ndarray, has_ice: np.ndarray, depth_scale: float,
+               water: np.ndarray | None) -> np.ndarray:
+        """Lit RGB image (H, W, 3) uint8 of the height field over the background, with the melt water's tint
+        (``water``: its alpha source on the map grid, or None): the map planes here, the pixels in
+        :func:`shade_pixels`."""
         c = self.cell
         floor_z = float(self.lo[2]) - 0.5 * self.spacing
         top_z = float(self.hi[2])
-        cover = self._to_map(has_ice.astype(np.float32), 0.0)
-        if not np.any(has_ice):
-            return [p.copy() for p in self._under_planes]
-        # Heights for normals: holes take their nearest ice column's height so walls don't tilt the normals
-        # at the coverage edge (the edge itself is drawn by the coverage); heights for shadows: holes at the floor.
-        _, (ix, iy) = ndimage.distance_transform_edt(~has_ice, return_indices=True)
-        h_fill = self._to_map(heights[ix, iy], "edge").astype(np.float32)
-        h_cast = self._to_map(np.where(has_ice, heights, floor_z), floor_z).astype(np.float32)
-
-        gx, gy = np.gradient(h_fill, c)
-        depth = np.clip(top_z - h_fill, 0.0, None)
-        light = self._shadow(h_cast) * self._occlusion(h_fill)
-
-        gx_i, gy_i, depth_i = self._to_image(gx), self._to_image(gy), self._to_image(depth)
-        light_i, cover_i = self._to_image(light), self._to_image(cover)
-        # The map arrays are (x, y) and _to_image flips them into image rows, so gx, gy are d/dx, d/dy in world axes.
-        inv = 1.0 / np.sqrt(gx_i * gx_i + gy_i * gy_i + 1.0)
-        lx, ly, lz = (float(v) for v in self.light)
-        hx, hy, hz = (float(v) for v in self.half_vec)
-        lam = np.maximum((lz - lx * gx_i - ly * gy_i) * inv, 0.0)
-        ndh = np.maximum((hz - hx * gx_i - hy * gy_i) * inv, 0.0)
-        n8 = ndh * ndh
-        n8 *= n8
-        n8 *= n8
-        n64 = n8 * n8
-        n64 *= n64
-        n64 *= n64
-        spec = (0.40 * n64 + 0.08 * n8) * light_i
-
-        # Albedo ramp over the carved depth (look-up table): top -> target colour at the target depth -> deep blue.
-        # Channel by channel on (H, W) planes (a look-up into one contiguous column of the table, no (H, W, 3)
-        # temporaries): a third of the time of the broadcast form.
-        lut_i = np.clip(depth_i * (self._lut.shape[0] - 1) / (2.0 * depth_scale), 0, self._lut.shape[0] - 1)
-        idx = lut_i.astype(np.intp)
-        key = 0.66 * lam * light_i * self._frost
-        amb = (0.30 + 0.16 * light_i) * self._frost
-        cv = np.clip(cover_i, 0.0, 1.0)
-        out = []
-        for c in range(3):
-            plane = np.take(self._lut_planes[c], idx)
-            light_c = key * _KEY_RGB[c]
-            light_c += amb * _SKY_RGB[c]
-            plane *= light_c
-            plane += spec
-            # ice over the floor (inside the block's footprint) over the background
-            plane -= self._under_planes[c]
-            plane *= cv
-            plane += self._under_planes[c]
-            out.append(plane)
-        return out
+        maps = np.zeros((6,) + self.mshape, dtype=np.float32)
+        if np.any(has_ice):
+            # Heights for normals: holes take their nearest ice column's height so walls don't tilt the normals
+            # at the coverage edge (the edge itself is drawn by the coverage); heights for shadows: holes at the
+            # floor.
+            _, (ix, iy) = ndimage.distance_transform_edt(~has_ice, return_indices=True)
+            h_fill = self._to_map(heights[ix, iy], "edge").astype(np.float32)
+            h_cast = self._to_map(np.where(has_ice, heights, floor_z), floor_z).astype(np.float32)
+            maps[_GX], maps[_GY] = np.gradient(h_fill, c)
+            maps[_DEPTH] = np.clip(top_z - h_fill, 0.0, None)
+            maps[_LIGHT] = self._shadow(h_cast) * self._occlusion(h_fill)
+            maps[_COVER] = self._to_map(has_ice.astype(np.float32), 0.0)
+        if water is not None:
+            maps[_WATER_ALPHA] = np.maximum(water, 0.0)
+        dev = self._statics["lut"].device
+        out = wp.empty((self.height, self.width, 3), dtype=wp.uint8, device=dev)
+        st = self._statics
+        wp.launch(shade_pixels, (self.height, self.width),
+                  inputs=[wp.array(maps, dtype=float, device=dev), wp.vec4(*self._map_box), wp.vec3(*self.light),
+                          wp.vec3(*self.half_vec), float((self._lut.shape[0] - 1) / (2.0 * depth_scale)), st["lut"],
+                          st["frost"], st["under"], wp.vec3(*_KEY_RGB), wp.vec3(*_SKY_RGB), wp.vec3(*_WATER_RGB)],
+                  outputs=[out], device=dev)
+        return out.numpy()
 
     def _footprint(self) -> np.ndarray:
         """Antialiased image mask (H, W) of the block's (x, y) footprint."""

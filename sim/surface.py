@@ -322,7 +322,7 @@ def height_map(positions: np.ndarray, weights: np.ndarray, spacing: float, lower
     h = float(smoothing) * spacing
     xs, ws, grid = _particle_grid(x, w, h, dev)
     # nodes above the highest particle by more than h have phi = 0: the walks start below them
-    k_top = int(min(shape[2] - 1, np.floor((float(x[:, 2].max()) + h - lower[2]) / cell) + 1))
+    k_top = int(min(shape[2] - 1, np.floor((float(x[:, 2].max()) + h - lower[2]) / cell)))
     top = wp.empty(shape[:2], dtype=int, device=dev)
     f_in, f_out = (wp.empty(shape[:2], dtype=wp.float32, device=dev) for _ in range(2))
 
