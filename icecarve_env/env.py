@@ -125,6 +125,10 @@ def make_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Space]:
     return action, observation_space(cfg)
 
 
+#: Styles of render(): "top" (the top face from above, target and emitters drawn) or "raytrace"
+RENDER_STYLES = ("top", "raytrace")
+
+
 class IceCarveEnv(gym.Env):
     """Carve a target symbol into the top of a block of ice (anchored; free with ``free_ice=True``) with
     hair-dryer-like heat emitters.
@@ -190,18 +194,22 @@ class IceCarveEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(self, preset: str = "surface_flux", target: Any = "random_letter", n_emitters: int = 1,
-                 render_mode: str | None = None, device: str | None = None, viewer: str = "auto", **task: Any):
+                 render_mode: str | None = None, device: str | None = None, viewer: str = "auto",
+                 render_style: str = "top", **task: Any):
         from .viewer import VIEWERS
 
         valid = {f.name for f in dataclasses.fields(EnvConfig)} - {"preset", "n_emitters"}
         bad = set(task) - valid
         if bad:
-            raise ValueError(f"unknown IceCarve-v2 keyword(s) {sorted(bad)}; valid: "
-                             f"{sorted(valid | {'preset', 'target', 'n_emitters', 'render_mode', 'device', 'viewer'})}")
+            named = {"preset", "target", "n_emitters", "render_mode", "device", "viewer", "render_style"}
+            raise ValueError(f"unknown IceCarve-v2 keyword(s) {sorted(bad)}; valid: {sorted(valid | named)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if viewer not in VIEWERS:
             raise ValueError(f"viewer must be one of {list(VIEWERS)} (render_mode='human'), got {viewer!r}")
+        if render_style not in RENDER_STYLES:
+            raise ValueError(f"render_style must be one of {list(RENDER_STYLES)}, got {render_style!r}")
+        self.render_style = render_style
         self.cfg = EnvConfig(preset=preset, n_emitters=n_emitters, **task)
         self.render_mode = render_mode
         self._viewer_kind = viewer
@@ -342,7 +350,10 @@ class IceCarveEnv(gym.Env):
         return differentiable_rollout(self, actions, heat_weight)
 
     def render(self):
-        """``rgb_array``: the frame, (384, 384, 3) uint8 (icecarve_env/render.py). ``human``: the frame shown in the
+        """``rgb_array``: the frame, (384, 384, 3) uint8: the carved top face seen from above with the target
+        outline and the emitters (``render_style="top"``, icecarve_env/render.py), or the block's ice and water
+        surfaces ray-traced from an oblique camera (``"raytrace"``, icecarve_viz/raytrace.py, a few tenths of a
+        second a frame on a CPU). ``human``: the frame shown in the
         viewer (a pygame window where there is a display, else a local web page whose address is printed once;
         icecarve_env/viewer.py), paced to ``metadata["render_fps"]``, and None; reset and step call it."""
         if self.render_mode is None:
@@ -366,6 +377,16 @@ class IceCarveEnv(gym.Env):
         super().close()
 
     def _frame(self) -> np.ndarray:
+        if self.render_style == "raytrace":
+            from icecarve_viz.raytrace import Camera, raytrace
+            from sim.surface import particle_surface
+
+            meshes = {m: vf for m in ("ice", "water") if len((vf := particle_surface(self.sim, media=(m,)))[1])}
+            if meshes:
+                return raytrace(meshes, (384, 384), camera=Camera(elevation=50.0), samples=1,
+                                ground_z=float(self._block_lo[2]), light=(-0.75, -0.3, 0.5), device=self.sim.device,
+                                progress=False)
+            return np.zeros((384, 384, 3), dtype=np.uint8)
         if self._renderer is None:
             from .render import SurfaceRenderer
 

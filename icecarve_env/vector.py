@@ -248,7 +248,7 @@ class IceCarveVectorEnv(VectorEnv):
                                              image_size=(self.TILE, self.TILE), show_legend=False)
         s, n = self.sim, self._render_worlds
         pos, media, active, liquid = s.positions(), s.media(), s.active(), s.liquid_fraction()
-        per = s.n_particles // s.n_worlds  # both levels keep their worlds' particles (cells) world-major
+        per = s.particles_per_world  # both levels keep their worlds' particles (cells) world-major
         cols = int(np.ceil(np.sqrt(n)))
         rows = -(-n // cols)
         out = np.zeros((rows * self.TILE, cols * self.TILE, 3), dtype=np.uint8)

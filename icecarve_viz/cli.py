@@ -6,7 +6,7 @@ import argparse
 
 from sim.scenes import SCENES, SIZES
 
-from .runner import run
+from .runner import STYLES, run
 
 
 def _parse_value(text: str):
@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the scene's placement jitter")
     ap.add_argument("--mesh", action="store_true", help="also export the final ice surface (OBJ, needs trimesh)")
     ap.add_argument("--no-render", action="store_true", help="only simulate and print the measured numbers")
+    ap.add_argument("--render", choices=STYLES, default="particles",
+                    help="frames of the particles (default), or the ice and water surfaces ray-traced")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scene parameter or SimConfig field, e.g. --set ice_speedup=100 (repeatable)")
     args = ap.parse_args(argv)
@@ -50,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         k, v = item.split("=", 1)
         overrides[k.strip()] = _parse_value(v.strip())
     res = run(args.name, size=args.size, seed=args.seed, seconds=args.seconds, frames=args.frames, out=args.out,
-              device=args.device, mesh=args.mesh, render=not args.no_render, **overrides)
+              device=args.device, mesh=args.mesh, render=not args.no_render, style=args.render, **overrides)
     s = res["sim"]
     print(f"{args.name}: {s.n_particles} particles on {s.device}, {s.time:.3f} s simulated in {res['wall_s']:.1f} s "
           f"({s.n_substeps} substeps)")

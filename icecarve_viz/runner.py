@@ -12,7 +12,6 @@ from sim import scenes
 from sim.surface import export_mesh, particle_surface
 
 from .frames import render_frame
-from .mesh import render_mesh
 from .video import open_video
 
 if TYPE_CHECKING:
@@ -39,21 +38,49 @@ def summary_text(spec: SceneSpec, meta: dict, sim: Simulation, metrics: dict) ->
     return head + "\n" + "\n".join(lines)
 
 
+#: Frame styles of :func:`run`: the particles (side and top views, air by temperature), or the ice and water
+#: surfaces ray-traced (icecarve_viz/raytrace.py)
+STYLES = ("particles", "raytrace")
+#: Image size (width, height) [px, multiples of 16 for the video codec] and rays per pixel per axis of the
+#: ray-traced frames
+RAYTRACE_SIZE = (768, 576)
+RAYTRACE_SAMPLES = 2
+
+
+def raytraced_frame(sim, size: tuple[int, int] = RAYTRACE_SIZE, samples: int = RAYTRACE_SAMPLES, camera=None,
+                    progress: bool = False):
+    """The ice and water surfaces of world 0 (``sim.particle_surface``), ray-traced (:func:`raytrace`); None
+    when neither is left."""
+    from .raytrace import raytrace
+
+    meshes = {}
+    for medium in ("ice", "water"):
+        v, f = particle_surface(sim, media=(medium,))
+        if len(f):
+            meshes[medium] = (v, f)
+    if not meshes:
+        return None
+    return raytrace(meshes, size, camera=camera, samples=samples, device=sim.device, progress=progress)
+
+
 def run(name: str, size: str = "small", seed: int = 0, seconds: float | None = None, frames: int = 30,
         out: str | Path | None = "out/scenes", device: str | None = None, mesh: bool = False, render: bool = True,
-        progress: bool = True, **overrides) -> dict:
+        progress: bool = True, style: str = "particles", **overrides) -> dict:
     """Build a scene (:func:`sim.scenes.build`), run it for ``seconds`` in ``frames`` steps and measure its mechanism.
 
     The scene's ``drive`` (moving emitters) is called before every step of at most ``meta["control_interval"]``.
     With ``render`` it writes ``out/<name>.mp4`` (or .gif), ``out/<name>_first.png``, ``_middle.png`` and
-    ``_last.png``; with ``mesh`` also the final ice surface ``out/<name>_ice.obj`` (marching cubes, needs trimesh)
-    and a shaded still of it, ``out/<name>_ice.png``.
+    ``_last.png``, in ``style`` (:data:`STYLES`: the particles' views, or the surfaces ray-traced, RAYTRACE_SIZE);
+    with ``mesh`` also the final ice surface ``out/<name>_ice.obj`` (marching cubes, needs trimesh) and a
+    ray-traced still of it, ``out/<name>_ice.png``.
 
     Returns:
         dict with ``sim``, ``meta``, ``metrics`` (the scene's measure at the end), ``files`` (paths written) and
         ``wall_s``.
     """
     spec = scenes.get(name)
+    if style not in STYLES:
+        raise ValueError(f"style must be one of {list(STYLES)}, got {style!r}")
     if not (isinstance(frames, int) and frames >= 1):
         raise ValueError(f"frames must be a positive integer, got {frames!r}")
     sim, meta = spec.build(size=size, seed=seed, device=device, **overrides)
@@ -73,7 +100,11 @@ def run(name: str, size: str = "small", seed: int = 0, seconds: float | None = N
     def snapshot(k: int) -> None:
         if writer is None:
             return
-        img = render_frame(sim, meta, summary_text(spec, meta, sim, spec.measure(sim, meta)))
+        img = None
+        if style == "raytrace":
+            img = raytraced_frame(sim)
+        if img is None:  # the particles' views (or nothing left to ray-trace)
+            img = render_frame(sim, meta, summary_text(spec, meta, sim, spec.measure(sim, meta)))
         writer.append_data(img)
         if k in stills:
             import imageio.v2 as iio
@@ -114,8 +145,14 @@ def run(name: str, size: str = "small", seed: int = 0, seconds: float | None = N
         if len(f):
             out.mkdir(parents=True, exist_ok=True)
             files.append(export_mesh(v, f, out / f"{name}_ice.obj"))
-            files.append(render_mesh(v, f, out / f"{name}_ice.png",
-                                     title=f"{name} ({spec.figure}): ice surface at t = {sim.time:.2f} s"))
+            still = out / f"{name}_ice.png"
+            from PIL import Image
+
+            from .raytrace import raytrace
+
+            Image.fromarray(raytrace({"ice": (v, f)}, RAYTRACE_SIZE, samples=RAYTRACE_SAMPLES, device=sim.device,
+                                     progress=progress)).save(still)
+            files.append(still)
         else:
             print("no ice left: no mesh written", file=sys.stderr)
     return dict(sim=sim, meta=meta, metrics=metrics, files=files, wall_s=time.perf_counter() - t0)

@@ -1308,6 +1308,11 @@ class ColumnSimulation(EmitterAccess):
         """Cells in all worlds (the level has no particles; cells are its unit of work)."""
         return int(np.prod(self._size)) * self.n_worlds
 
+    @property
+    def particles_per_world(self) -> int:
+        """Cells of one world (the per-cell read-backs are world-major, as the particle levels' are)."""
+        return int(np.prod(self._size))
+
     def _derive(self, out: np.ndarray | None = None) -> None:
         """Depth maps, enthalpy and melted mass of every world from an update's read-back ``out``
         (ColumnModel.step), or from the state on the device when None (after a reset or restore)."""
