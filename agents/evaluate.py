@@ -403,6 +403,17 @@ def positive_int(text: str) -> int:
     return _int_at_least(text, 1)
 
 
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number > 0, got {text!r}") from None
+    if not (np.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"a number > 0, got {text!r}")
+    return x
+
+
 def count_int(text: str) -> int:
     """argparse type: an integer >= 0."""
     return _int_at_least(text, 0)

@@ -188,13 +188,15 @@ def held_out_score(act: Callable[[Any], np.ndarray], env_kwargs: dict[str, Any],
 def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: str | None, n_envs: int,
            iterations: int, episodes: int, epochs: int, batch_size: int = 256, learning_rate: float = 1e-3,
            beta0: float = 1.0, decay: float = 0.5, stay_fraction: float = STAY_FRACTION, seed: int = 0,
-           log_dir: Path | None = None, progress: bool = True, teacher: str = "trace") -> list[dict[str, Any]]:
+           log_dir: Path | None = None, progress: bool = True, teacher: str = "trace",
+           on_iteration: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """DAgger into ``model.policy``, trained in place: a :class:`agents.policies.CarvePolicy` (goto actions) by
     :func:`agents.policies.imitation_loss`, any other SB3 actor-critic policy (velocity actions, e.g.
     MultiInputPolicy with ``agents.extractors.CarveCNN``) by :func:`mean_action_loss`. ``episodes`` per iteration
     over ``n_envs`` batched worlds drawing from ``targets``; ``epochs`` of cloning over all data so far after each.
     Returns (and writes to ``log_dir/imitation.csv``) one row per iteration: the data, the env steps and wall time
-    so far, the losses and the held-out score of the student's mean action."""
+    so far, the losses and the held-out score of the student's mean action; ``on_iteration`` is called with each row
+    once the iteration's model is saved."""
     from .policies import CarvePolicy
 
     policy = model.policy
@@ -248,5 +250,7 @@ def dagger(model, env_kwargs: dict[str, Any], targets: list[Any], sim_device: st
                 if new_file:
                     w.writeheader()
                 w.writerow(row)
+        if on_iteration is not None:
+            on_iteration(dict(row))
     venv.close()
     return rows

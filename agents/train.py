@@ -34,13 +34,14 @@ import datetime as dt
 import os
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from agents.evaluate import count_int, horizon_arg, positive_int
+from agents.evaluate import count_int, horizon_arg, positive_float, positive_int
 from agents.files import replacing, save_model, write_csv, write_json, write_text
 
 # torch, Stable-Baselines3 and yaml (the agents extra) are imported where they are used: --help and the flags'
@@ -109,6 +110,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="episodes per iteration (default: %(default)s)")
     p.add_argument("--imitate-epochs", type=positive_int, default=15,
                    help="cloning epochs over all data after each iteration (default: %(default)s)")
+    p.add_argument("--imitate-learning-rate", type=positive_float, default=1e-3,
+                   help="Adam's learning rate of the cloning (default: %(default)s)")
     p.add_argument("--imitate-n-envs", type=positive_int, default=16,
                    help="batched worlds of the DAgger rollouts (default: %(default)s)")
     p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True, help="SB3's (tqdm + rich)")
@@ -438,8 +441,10 @@ def _read_csv(path: Path) -> dict[str, Any]:
 
 
 # 7. Main: make envs -> model -> callbacks -> learn -> save -> evaluate -> plot ------------------------------------
-def main(argv: list[str] | None = None) -> dict[str, Any]:
-    """Trains, saves and evaluates one agent; returns the final evaluation rows (see ``final_eval.csv``)."""
+def main(argv: list[str] | None = None, report: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Trains, saves and evaluates one agent; returns the final evaluation rows (see ``final_eval.csv``).
+    ``report`` (e.g. agents/sweep.py's, for Ray Tune) is called with each DAgger iteration's row (agents.imitate
+    CSV_FIELDS) and at the end with the final evaluation of the mean action (``final_score``, ``final_iou``)."""
     args = parse_args(argv)
     run, algo_kwargs = load_hyperparams(args)
     check_task(run["env_kwargs"], run["targets"])
@@ -490,7 +495,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     current = {"model": model}  # the model being trained (the warm start replaces it)
     try:
         wall, remaining = _learn(args, run, current, algo, train_env, eval_env, log_dir,
-                                 (AtomicCheckpointCallback, EpisodeInfoCallback, ScoreEvalCallback, CallbackList))
+                                 (AtomicCheckpointCallback, EpisodeInfoCallback, ScoreEvalCallback, CallbackList),
+                                 report)
     except KeyboardInterrupt:  # Ctrl-C: keep what was learned, say how to go on, no traceback
         model = current["model"]
         final = save_model(model, log_dir / "final_model")
@@ -532,10 +538,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
              f"{env_kwargs['horizon']}-step episodes): {model.num_timesteps} timesteps, {n_envs} env(s)")
     eval_label = f"evaluation ({'mean action' if args.deterministic_eval else 'sampled actions'})"
     print(f"learning curve: {plot_learning_curve(log_dir, log_dir / 'learning_curve.png', title, eval_label)}")
+    if report is not None:
+        det = rows[0]
+        report({"final_score": det["score_mean"], "final_iou": det["iou_mean"], "wall_s": round(wall, 1)})
     return {"rows": rows, "wall_s": wall}
 
 
-def _learn(args, run, current: dict, algo, train_env, eval_env, log_dir: Path, classes) -> tuple[float, int]:
+def _learn(args, run, current: dict, algo, train_env, eval_env, log_dir: Path, classes,
+           report: Callable[[dict[str, Any]], None] | None = None) -> tuple[float, int]:
     """The warm start (if any) and the RL stage of ``current["model"]`` (replaced by the warm start's best
     iteration); returns (wall time [s], timesteps trained)."""
     AtomicCheckpointCallback, EpisodeInfoCallback, ScoreEvalCallback, CallbackList = classes
@@ -548,8 +558,8 @@ def _learn(args, run, current: dict, algo, train_env, eval_env, log_dir: Path, c
 
         t0 = time.perf_counter()
         dagger(model, env_kwargs, targets, args.sim_device, args.imitate_n_envs, args.imitate_iterations,
-               args.imitate_episodes, args.imitate_epochs, seed=args.seed, log_dir=log_dir,
-               progress=args.progress_bar, teacher=args.imitate)
+               args.imitate_episodes, args.imitate_epochs, learning_rate=args.imitate_learning_rate, seed=args.seed,
+               log_dir=log_dir, progress=args.progress_bar, teacher=args.imitate, on_iteration=report)
         imitation_wall = time.perf_counter() - t0
         model = current["model"] = algo.load(log_dir / "imitation_model", env=train_env, device=args.device,
                                              tensorboard_log=str(log_dir / "tb"))  # the best by validation score

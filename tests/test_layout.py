@@ -76,3 +76,16 @@ def test_solver_holds_the_substep_in_a_short_file():
     """sim/solver.py, the substep and its passes, stays within its line budget."""
     n = len((ROOT / "sim" / "solver.py").read_text().splitlines())
     assert n <= SOLVER_MAX_LINES, f"sim/solver.py has {n} lines (budget {SOLVER_MAX_LINES})"
+
+
+def test_only_the_sweep_module_imports_ray():
+    """Ray is the optional ``sweep`` extra: no module but agents/sweep.py imports it."""
+    users = []
+    for pkg in ("sim", "icecarve_env", "icecarve_viz", "agents", "benchmarks"):
+        for path in (ROOT / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+                if any(n == "ray" or n.startswith("ray.") for n in names):
+                    users.append(str(path.relative_to(ROOT)))
+    assert sorted(set(users)) == ["agents/sweep.py"]
