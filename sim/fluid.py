@@ -429,8 +429,8 @@ def pack_neighbor_view(
     walls, (wall velocity [m/s], boundary volume [m^3]), view_m = (m_j [kg], rho_j [kg/m^3], mu_j [Pa s], c_j =
     sqrt(k_j) [sqrt(Pa)]) with j's medium's viscosity and stiffness. The pass then loads three values per neighbour
     instead of seven arrays' and two material tables' worth, and takes no square root per neighbour
-    (tools/gather_layout.py measures it against the seven-array pass; the same arithmetic in the same order,
-    so bit for bit the same). Written after the phase change, which the density and heat pass's view
+    (on an H200 at 1M particles the pass took 0.62 ms against 0.83 ms reading the seven arrays, docs/performance.md;
+    on the CPU the same results bit for bit, on a GPU to rounding). Written after the phase change, which the density and heat pass's view
     (:func:`pack_density_view`) precedes."""
     j = wp.tid()
     xj = x[j]

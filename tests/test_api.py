@@ -58,7 +58,14 @@ def _assert_same_run_without(device, heat_form, switch: str):
         off.step(0.5)
     assert (~on.active()).sum() > 0, "nothing drained"
     assert np.array_equal(on.state.particle_enthalpy.numpy(), off.state.particle_enthalpy.numpy())
-    assert on.energy_ledger() == off.energy_ledger()
+    if device == "cpu":
+        assert on.energy_ledger() == off.energy_ledger()
+    else:  # the ledger's sums are atomic adds, whose order (hence last bit) varies on a GPU (H200: 16th digit);
+        # balance_error is a difference of totals, so its rounding scales with them
+        led = off.energy_ledger()
+        scale = abs(led["total_enthalpy"])
+        for k, v in on.energy_ledger().items():
+            assert v == pytest.approx(led[k], rel=1e-12, abs=1e-12 * scale), k
     assert np.array_equal(on.depth_map(), off.depth_map())
     return on
 
@@ -197,7 +204,8 @@ def test_reset_restores_the_built_state(device):
     assert s.time == 0.0 and s.energy_ledger()["heat_emitter"] == 0.0
     s.step(1.0)
     np.testing.assert_array_equal(s.depth_map(), d1)
-    assert s.energy_ledger()["heat_emitter"] == led1["heat_emitter"]
+    # exact on the CPU; a GPU's atomic sums round in another order (H200: 16th digit)
+    assert s.energy_ledger()["heat_emitter"] == pytest.approx(led1["heat_emitter"], rel=0 if device == "cpu" else 1e-12)
 
 
 def test_snapshot_restore_continues_the_run_exactly(device, tmp_path):
@@ -222,8 +230,10 @@ def test_snapshot_restore_continues_the_run_exactly(device, tmp_path):
     np.testing.assert_allclose(s2.positions(), s.positions(), rtol=0, atol=tol * 0.05)
     np.testing.assert_allclose(s2.temperatures(), s.temperatures(), rtol=tol, atol=tol)
     np.testing.assert_allclose(s2.depth_map(), s.depth_map(), rtol=tol, atol=tol * 1e-3)
-    for k, v in s.energy_ledger().items():
-        assert s2.energy_ledger()[k] == pytest.approx(v, rel=tol + 1e-12, abs=1e-12), k
+    led = s.energy_ledger()
+    scale = abs(led["total_enthalpy"])  # balance_error is a difference of such totals: its rounding scales with them
+    for k, v in led.items():
+        assert s2.energy_ledger()[k] == pytest.approx(v, rel=tol + 1e-12, abs=1e-12 + tol * 1e-5 * scale), k
     small = _carving_scene(device, "paper", thermal_factor=200.0)
     with pytest.raises(ValueError, match="does not fit this simulation"):
         small.restore(s.snapshot())
