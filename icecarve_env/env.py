@@ -6,6 +6,7 @@ The paper's Fig. 12 task, over the ``sim`` simulator. See ``IceCarveEnv`` for th
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -15,7 +16,7 @@ from gymnasium import spaces
 import sim
 
 from .config import EnvConfig
-from .observations import Observer, observation_space
+from .observations import Observer, clip, observation_space
 from .rewards import TargetMaps, reward_terms
 from .targets import make_target
 
@@ -67,7 +68,7 @@ def check_action(action, shape: tuple) -> np.ndarray:
         raise ValueError(f"action contains NaN or inf: {a}")
     if (np.abs(a) > 1.0 + 1e-6).any():
         raise ValueError(f"action values must lie in [-1, 1] (the action space), got {a}")
-    return np.clip(a, -1.0, 1.0)
+    return clip(a, -1.0, 1.0)
 
 
 def move_emitters(cfg: EnvConfig, xy: np.ndarray, a_xy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -79,10 +80,10 @@ def move_emitters(cfg: EnvConfig, xy: np.ndarray, a_xy: np.ndarray, lo: np.ndarr
     """
     reach = cfg.max_emitter_speed * cfg.step_duration
     if cfg.action_mode == "velocity":
-        return np.clip(xy + a_xy * reach, lo, hi)
+        return clip(xy + a_xy * reach, lo, hi)
     d = lo + (a_xy + 1.0) / 2.0 * (hi - lo) - xy
     scale = np.maximum(np.abs(d).max(axis=-1, keepdims=True) / reach, 1.0)
-    return np.clip(xy + d / scale, lo, hi)
+    return clip(xy + d / scale, lo, hi)
 
 
 def snapshot_env(env, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -296,7 +297,7 @@ class IceCarveEnv(gym.Env):
             self.sim.step(self.cfg.step_duration)
             carved = self.sim.depth_map()
             ledger = self.sim.energy_ledger()
-            if not (np.isfinite(carved).all() and all(np.isfinite(v) for v in ledger.values())):
+            if not (np.isfinite(carved).all() and math.isfinite(sum(ledger.values()))):  # a sum is NaN/inf if any is
                 raise sim.UnstableSimulationError("non-finite carved depth or ledger")
         except sim.UnstableSimulationError:
             info = self._info(reward_terms={k: 0.0 for k in ("score_progress", "energy")}, unstable=True)

@@ -22,6 +22,11 @@ from gymnasium import spaces
 MAP_KEYS = ("depth", "target", "deficit", "emitter_maps")
 
 
+def clip(x, lo, hi):
+    """np.clip's values (NaN kept) at a third of its call overhead, which counts at one env's per-step sizes."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def footprint_sigma(cfg) -> float:
     """Width [m] of an emitter's footprint in the maps: max(one map cell, the nozzle's diameter)."""
     nx, ny = cfg.resolution
@@ -75,19 +80,19 @@ class Observer:
         """(W, 3 ne) float32: per emitter x, y scaled from the work area and power from [0, 1] to [-1, 1]."""
         s = 2.0 * (xy - self.lo) / (self.hi - self.lo) - 1.0
         v = np.concatenate([s, 2.0 * power[..., None] - 1.0], axis=-1)
-        return np.clip(v.reshape(xy.shape[0], -1), -1.0, 1.0).astype(np.float32)
+        return clip(v.reshape(xy.shape[0], -1), -1.0, 1.0).astype(np.float32)
 
     def observe(self, carved: np.ndarray, maps, xy: np.ndarray, power: np.ndarray, time_left: np.ndarray):
         """Observations of every world: ``carved`` (W, ny, nx) [m], ``maps`` the worlds' TargetMaps, emitters at
         ``xy`` (W, ne, 2) with ``power`` (W, ne), ``time_left`` (W,) in [0, 1]. A dict of (W, ...) arrays, or (W, n)
         for obs_mode "flat"."""
         td = self.cfg.target_depth
-        depth = np.clip(carved / (2.0 * td), 0.0, 1.0).astype(np.float32)
-        deficit = np.clip((maps.depth_map - carved) / td, 0.0, 1.0).astype(np.float32)
+        depth = clip(carved / (2.0 * td), 0.0, 1.0).astype(np.float32)
+        deficit = clip((maps.depth_map - carved) / td, 0.0, 1.0).astype(np.float32)
         em = self.emitter_maps(xy, power)
         emit = self.emitter_vector(xy, power)
         target = maps.mask_obs
-        left = np.clip(np.asarray(time_left, dtype=np.float32).reshape(-1, 1), 0.0, 1.0)
+        left = clip(np.asarray(time_left, dtype=np.float32).reshape(-1, 1), np.float32(0.0), np.float32(1.0))
         if self.cfg.obs_mode == "flat":
             W = carved.shape[0]
             return np.concatenate([depth.reshape(W, -1), target.reshape(W, -1), deficit.reshape(W, -1),

@@ -90,7 +90,8 @@ class TargetMaps:
         np.abs(diff, out=diff)
         err = diff.sum(axis=(1, 2))
         potential = 1.0 - err / self.norm[sel]
-        out = dict(score=np.clip(potential, 0.0, 1.0), potential=potential, depth_error=err / self._cells)
+        score = np.minimum(np.maximum(potential, 0.0), 1.0)  # np.clip's values at less call overhead
+        out = dict(score=score, potential=potential, depth_error=err / self._cells)
         np.greater_equal(carved, self.iou_threshold, out=hit)
         n_hit = np.count_nonzero(hit, axis=(1, 2))
         np.logical_and(hit, self._inside[sel], out=hit)

@@ -59,6 +59,7 @@ update's emitter positions and powers (the adjoint kernels are built only for it
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -875,6 +876,14 @@ def jet_windows(position: np.ndarray, direction: np.ndarray, origin, dx: float, 
     W, ne = position.shape[:2]
     if ne == 0:
         return np.zeros((W, 4), dtype=np.int32)
+    if W * ne == 1:  # one env: the same arithmetic on floats, without numpy's per-call cost
+        px, py = float(position[0, 0, 0]) - float(origin[0]), float(position[0, 0, 1]) - float(origin[1])
+        r = (r_max if float(np.asarray(direction)[0, 0, 2]) <= -1.0 + 1e-6 else math.hypot(reach, r_max)) / dx
+        ux, uy = px / dx - 0.5, py / dx - 0.5
+        n0, n1 = int(cols[0]), int(cols[1])
+        return np.array([[min(max(math.floor(ux - r) - 1, 0), n0), min(max(math.ceil(ux + r) + 2, 0), n0),
+                          min(max(math.floor(uy - r) - 1, 0), n1), min(max(math.ceil(uy + r) + 2, 0), n1)]],
+                        dtype=np.int32)
     down = np.asarray(direction)[..., 2] <= -1.0 + 1e-6
     radius = r_max / dx if down.all() else (np.where(down, r_max, np.hypot(reach, r_max)) / dx)[..., None]
     u = (position[..., :2] - np.asarray(origin, dtype=np.float64)[:2]) / dx - 0.5  # cell centres: (i + 1/2) dx

@@ -430,8 +430,8 @@ def pack_neighbor_view(
     sqrt(k_j) [sqrt(Pa)]) with j's medium's viscosity and stiffness. The pass then loads three values per neighbour
     instead of seven arrays' and two material tables' worth, and takes no square root per neighbour
     (on an H200 at 1M particles the pass took 0.62 ms against 0.83 ms reading the seven arrays, docs/performance.md;
-    on the CPU the same results bit for bit, on a GPU to rounding). Written after the phase change, which the density and heat pass's view
-    (:func:`pack_density_view`) precedes."""
+    on the CPU the same results bit for bit, on a GPU to rounding). Written after the phase change, which the
+    density and heat pass's view (:func:`pack_density_view`) precedes."""
     j = wp.tid()
     xj = x[j]
     mj = medium[j]
