@@ -79,6 +79,12 @@ def main(argv: list[str] | None = None) -> None:
                                                          r["image"] == image and r["device"] == device and
                                                          r["machine"] == args.machine)]
     date = dt.date.today().isoformat()
+    # compile the ray tracer's kernels first (on a GPU that took 43 s): the times below are the frames'
+    import numpy as np
+
+    tet = (np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.01]]),
+           np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+    raytrace({"ice": tet}, (8, 8), samples=1, device=args.device, progress=False)
     for name in tqdm(args.scenes, desc="gallery", unit="scene"):
         row = dict(first_frame(name, args.size, out, tuple(args.image), args.samples, args.device), device=device,
                    machine=args.machine, date=date)
