@@ -10,8 +10,8 @@ either the same way.
   in it back (``/key``). It needs no display: open its ``url`` in any browser, on this machine or through an SSH
   tunnel (``ssh -L 8765:localhost:8765 host``).
 
-:func:`make_viewer` picks one: ``"auto"`` is pygame when it imports and a display exists (``DISPLAY`` or
-``WAYLAND_DISPLAY`` set, or macOS / Windows), else the web page.
+:func:`make_viewer` picks one: ``"auto"`` is pygame when it imports and a display exists (``DISPLAY``,
+``WAYLAND_DISPLAY`` or ``SDL_VIDEODRIVER`` set, or macOS / Windows), else the web page.
 """
 
 from __future__ import annotations
