@@ -90,7 +90,9 @@ def run(name: str, size: str = "small", seed: int = 0, seconds: float | None = N
     out = Path(out) if out is not None else None
     files = []
     writer = None
-    stills = {0: "first", frames // 2: "middle", frames: "last"}
+    stills = {0: "first", frames: "last"}
+    if 0 < frames // 2 < frames:  # one frame: no middle (it would overwrite the first)
+        stills[frames // 2] = "middle"
     if render:
         if out is None:
             raise ValueError("render=True needs an output directory (out)")

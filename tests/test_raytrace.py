@@ -79,7 +79,7 @@ def test_scene_command_line_writes_raytraced_frames(tmp_path):
     res = run("split", size="small", seconds=0.005, frames=2, out=tmp_path, device="cpu", style="raytrace",
               progress=False)
     last = tmp_path / "split_last.png"
-    assert last in res["files"]
+    assert {last, tmp_path / "split_first.png", tmp_path / "split_middle.png"} <= set(res["files"])
     img = np.asarray(Image.open(last))
     assert img.shape == (RAYTRACE_SIZE[1], RAYTRACE_SIZE[0], 3) and img.std() > 10
     with pytest.raises(ValueError, match="style"):
