@@ -204,8 +204,11 @@ def run_sweep(spec: dict[str, Any], out: str | os.PathLike, name: str, *, addres
     res = {"cpu": float(spec["resources"].get("cpu", 1)), "gpu": float(spec["resources"].get("gpu", 0))}
     trainable = tune.with_resources(trainable, res)
     if not ray.is_initialized():
+        # workers import this checkout first (installed or not), then whatever PYTHONPATH the driver has
+        path = os.pathsep.join(p for p in (str(Path(__file__).resolve().parent.parent), os.environ.get("PYTHONPATH"))
+                               if p)
         ray.init(address=address, include_dashboard=False, log_to_driver=verbose > 1,
-                 runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).resolve().parent.parent)}})
+                 runtime_env={"env_vars": {"PYTHONPATH": path}})
     t0 = time.perf_counter()
     path = storage / name
     if resume:
