@@ -379,10 +379,9 @@ class IceCarveEnv(gym.Env):
 
     def _frame(self) -> np.ndarray:
         if self.render_style == "raytrace":
-            from icecarve_viz.raytrace import Camera, raytrace
-            from sim.surface import particle_surface
+            from icecarve_viz.raytrace import Camera, raytrace, surface_meshes
 
-            meshes = {m: vf for m in ("ice", "water") if len((vf := particle_surface(self.sim, media=(m,)))[1])}
+            meshes = surface_meshes(self.sim)
             if meshes:
                 return raytrace(meshes, (384, 384), camera=Camera(elevation=50.0), samples=1,
                                 ground_z=float(self._block_lo[2]), light=(-0.75, -0.3, 0.5), device=self.sim.device,

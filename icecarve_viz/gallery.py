@@ -21,9 +21,8 @@ from pathlib import Path
 from PIL import Image
 
 from sim import scenes
-from sim.surface import particle_surface
 
-from .raytrace import raytrace
+from .raytrace import raytrace, surface_meshes
 
 #: The paper's scenes of the gallery (docs/scenes.md), in its order
 GALLERY = ("teapot", "viscosity_x5", "convection_on", "floating", "symbol", "icicles", "split")
@@ -36,11 +35,7 @@ def first_frame(name: str, size: str, out: Path, image: tuple[int, int], samples
     spec = scenes.get(name)
     sim, _ = spec.build(size=size, seed=0, device=device)
     t0 = time.perf_counter()
-    meshes = {}
-    for medium in ("ice", "water"):
-        v, f = particle_surface(sim, media=(medium,))
-        if len(f):
-            meshes[medium] = (v, f)
+    meshes = surface_meshes(sim)
     t1 = time.perf_counter()
     img = raytrace(meshes, image, samples=samples, device=sim.device, progress=False)
     t2 = time.perf_counter()

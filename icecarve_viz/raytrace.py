@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import warp as wp
 
-__all__ = ["Camera", "MEDIA", "Medium", "raytrace", "vertex_normals"]
+from sim.kernels import cpu_threads
+
+__all__ = ["Camera", "MEDIA", "Medium", "raytrace", "surface_meshes", "vertex_normals"]
 
 #: Most internal reflections a refracted ray takes before its leftover light is dropped
 MAX_INSIDE = 3
@@ -273,6 +274,20 @@ def trace_pixels(s: Scene, row0: int, eye: wp.vec3, fwd: wp.vec3, right: wp.vec3
         image[r, c, ch] = acc[ch]
 
 
+def surface_meshes(sim, world: int = 0) -> dict:
+    """Medium name -> (vertices, faces) of each MEDIA medium's surface in one world of a simulation
+    (``sim.particle_surface``, marching cubes of the particles' field), the empty ones left out: what
+    :func:`raytrace` takes."""
+    from sim.surface import particle_surface
+
+    out = {}
+    for medium in MEDIA:
+        v, f = particle_surface(sim, media=(medium,), world=world)
+        if len(f):
+            out[medium] = (v, f)
+    return out
+
+
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted vertex normals (V, 3), unit length (faces counter-clockwise seen from outside)."""
     v = np.asarray(vertices, np.float64)
@@ -372,8 +387,7 @@ def raytrace(meshes: dict, size: tuple[int, int] = (640, 480), *, camera: Camera
     band(*bands[0])  # on this thread first: loads the kernel's module once
     if bar is not None:
         bar.update(1)
-    n_threads = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1) \
-        if dev.is_cpu else 1
+    n_threads = cpu_threads() if dev.is_cpu else 1
     if n_threads > 1 and len(bands) > 1:  # Warp runs a CPU launch on one thread and releases the GIL
         with ThreadPoolExecutor(n_threads) as pool:
             for fut in [pool.submit(band, *b) for b in bands[1:]]:

@@ -51,13 +51,9 @@ def raytraced_frame(sim, size: tuple[int, int] = RAYTRACE_SIZE, samples: int = R
                     progress: bool = False):
     """The ice and water surfaces of world 0 (``sim.particle_surface``), ray-traced (:func:`raytrace`); None
     when neither is left."""
-    from .raytrace import raytrace
+    from .raytrace import raytrace, surface_meshes
 
-    meshes = {}
-    for medium in ("ice", "water"):
-        v, f = particle_surface(sim, media=(medium,))
-        if len(f):
-            meshes[medium] = (v, f)
+    meshes = surface_meshes(sim)
     if not meshes:
         return None
     return raytrace(meshes, size, camera=camera, samples=samples, device=sim.device, progress=progress)

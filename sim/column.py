@@ -60,7 +60,6 @@ update's emitter positions and powers (the adjoint kernels are built only for it
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -68,7 +67,7 @@ import warp as wp
 
 from .control import EmitterAccess, EmitterControl
 from .emitters import jet_depletion, jet_effectiveness, jet_heat_transfer_coefficient
-from .kernels import MODULE_OPTIONS
+from .kernels import MODULE_OPTIONS, cpu_threads
 
 wp.set_module_options(MODULE_OPTIONS)
 
@@ -1012,8 +1011,7 @@ class ColumnModel:
         # process may use, at most one per world): Warp's CPU backend runs each launch on one thread.
         n_threads = 1
         if self._per_row:
-            n_threads = min(self.n_worlds, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                            else (os.cpu_count() or 1)) if threads is None else int(threads)
+            n_threads = min(self.n_worlds, cpu_threads()) if threads is None else int(threads)
         if n_threads < 1:
             raise ValueError(f"threads must be >= 1 or None (every core), got {threads!r}")
         bounds = np.linspace(0, self.n_worlds, min(n_threads, self.n_worlds) + 1).round().astype(int)

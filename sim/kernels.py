@@ -7,6 +7,7 @@ their formula so every kernel agrees.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import warp as wp
@@ -23,6 +24,12 @@ PI = wp.constant(math.pi)
 #:   from 83 to 80 (2 to 3 blocks), the two passes that gather over neighbours and wait on memory. The same
 #:   arithmetic per thread, so results are bit for bit those of the grid-stride launch.
 MODULE_OPTIONS = {"enable_backward": False, "default_grid_stride": False}
+
+
+def cpu_threads() -> int:
+    """Cores this process may use: Warp's CPU backend runs each launch on one thread, so host code that splits
+    work into parallel launches takes one share per core."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 @wp.func

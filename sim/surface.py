@@ -31,14 +31,13 @@ module needs only Warp and NumPy.
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import warp as wp
 
-from .kernels import MODULE_OPTIONS, cubic_w
+from .kernels import MODULE_OPTIONS, cpu_threads, cubic_w
 from .materials import Material, parse_material
 
 wp.set_module_options(MODULE_OPTIONS)  # no adjoints, lean launches (see sim.kernels)
@@ -65,6 +64,18 @@ ICE = int(Material.ICE)
 WATER = int(Material.WATER)
 
 
+@wp.func
+def metaball_phi(grid: wp.uint64, p: wp.vec3, h: float, x: wp.array[wp.vec3], weight: wp.array[float]):
+    """sum_j w_j W(|p - x_j|, h) over the particles in the hash-grid cells around p (phi / V0): one gather, one
+    order, for every kernel that samples the field (so theirs agree bit for bit)."""
+    phi = float(0.0)
+    for idx in wp.hash_grid_query(grid, p, h):
+        r = wp.length(p - x[idx])
+        if r < h:
+            phi += weight[idx] * cubic_w(r, h)
+    return phi
+
+
 @wp.kernel
 def metaball_field(
     grid: wp.uint64,
@@ -88,12 +99,7 @@ def metaball_field(
     """
     i, j, k = wp.tid()
     p = lower + wp.vec3(float(i), float(j), float(k)) * cell
-    phi = float(0.0)
-    for idx in wp.hash_grid_query(grid, p, h):
-        r = wp.length(p - x[idx])
-        if r < h:
-            phi += weight[idx] * cubic_w(r, h)
-    field[i, j, k] = iso - volume * phi
+    field[i, j, k] = iso - volume * metaball_phi(grid, p, h, x, weight)
 
 
 @wp.kernel
@@ -118,7 +124,7 @@ def metaball_top(
     the node above it (0 above the grid): what :func:`top_sheet` reads of the whole grid, found walking down from
     the top and stopping at the first node inside, so an intact block costs a few nodes per column. The walk starts
     at node k_top, above which no particle lies within h (phi is 0 there). phi is summed as :func:`metaball_field`
-    sums it (same gather, same order): the same values bit for bit. Threads cover the columns from row i0 on (the
+    sums it (:func:`metaball_phi`): the same values bit for bit. Threads cover the columns from row i0 on (the
     CPU splits the grid between threads)."""
     ii, j = wp.tid()
     i = ii + i0
@@ -129,11 +135,7 @@ def metaball_top(
     for s in range(k_top + 1):
         k = k_top - s
         p = lower + wp.vec3(float(i), float(j), float(k)) * cell
-        phi = float(0.0)
-        for idx in wp.hash_grid_query(grid, p, h):
-            r = wp.length(p - x[idx])
-            if r < h:
-                phi += weight[idx] * cubic_w(r, h)
+        phi = metaball_phi(grid, p, h, x, weight)
         v = float(0.0) - (float(0.0) - volume * phi)  # as metaball_field stores it and _phi negates it back
         if v >= iso:
             found = k
@@ -213,10 +215,6 @@ def _pool(n: int) -> ThreadPoolExecutor:
     if n not in _POOLS:
         _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="icecarve-surface")
     return _POOLS[n]
-
-
-def _cpu_threads() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def _particle_grid(x: np.ndarray, w: np.ndarray, h: float, dev):
@@ -331,7 +329,7 @@ def height_map(positions: np.ndarray, weights: np.ndarray, spacing: float, lower
                                                           h, float(iso), float(spacing) ** 3, a, k_top, xs, ws],
                   outputs=[top, f_in, f_out], device=dev)
 
-    n_threads = min(_cpu_threads(), shape[0] - 1) if dev.is_cpu else 1
+    n_threads = min(cpu_threads(), shape[0] - 1) if dev.is_cpu else 1
     if n_threads > 1:  # Warp runs a CPU launch on one thread and releases the GIL: one share of the rows per core
         rows(0, 1)  # first on this thread, which loads the kernel's module once
         bounds = np.linspace(1, shape[0], n_threads + 1).round().astype(int)
