@@ -35,8 +35,12 @@ S_LINEAR = 0.9
 EDGE = 1e-3
 #: Adam's moments
 BETAS = (0.9, 0.999)
-#: Dual ascent step of the energy weight per iteration, per relative heat over the budget
-DUAL_STEP = 2.0
+#: Dual ascent step of the energy weight per iteration, per relative heat over the budget (at 2 the plans from
+#: the raster start overran the budget for tens of iterations; at 10 the heat oscillated about it)
+DUAL_STEP = 5.0
+#: Iteration at which a raster start is re-sequenced (:func:`resequence`): after a few iterations the powers show
+#: where heat pays, and Adam has the rest of the iterations to refine the new path
+RESEQUENCE_AT = 5
 
 
 def squash(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,9 +186,75 @@ def _goals_of(start: np.ndarray, actions_xy: np.ndarray, reach: float, lo: np.nd
     return q
 
 
+def _tour(start: np.ndarray, pos: np.ndarray, sel: np.ndarray) -> list[int]:
+    """The steps ``sel`` of one emitter's positions ``pos`` (S, 2) [m], nearest first from ``start`` (Chebyshev
+    distance, the emitter's speed limit being per axis; ties in the path's order)."""
+    left, order, prev = list(sel), [], start
+    while left:
+        k = int(np.argmin(np.abs(pos[left] - prev).max(axis=1)))
+        order.append(left.pop(k))
+        prev = pos[order[-1]]
+    return order
+
+
+def _route(start: np.ndarray, pos: np.ndarray, power: np.ndarray, order: list[int], reach: float) -> list:
+    """Entries (position, power, step or -1) visiting the steps ``order`` of one emitter from ``start``, each
+    reached in a straight line at full speed (``reach`` [m] per step and axis), unpowered while travelling."""
+    entries, prev = [], start
+    for t in order:
+        n = max(1, int(np.ceil(np.abs(pos[t] - prev).max() / reach - 1e-9)))
+        entries += [(prev + (pos[t] - prev) * k / n, 0.0, -1) for k in range(1, n)]
+        entries.append((pos[t], power[t], t))
+        prev = pos[t]
+    return entries
+
+
+def resequence(start: np.ndarray, positions: np.ndarray, powers: np.ndarray, demand: np.ndarray, reach: float,
+               lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The non-local step of :func:`plan`: a path's steps re-sequenced by the gradient's demand for heat.
+
+    Adam moves each step's goal and power a little; it cannot reorder a path, nor give the time a raster spends
+    crossing cells that need no heat to the cells that do. Per emitter, from ``start`` (ne, 2) and the executed
+    ``positions`` (S, ne, 2) [m] with ``powers`` (S, ne) in [0, 1] and ``demand`` (S, ne) = d objective / d power:
+    the steps whose demand is positive are visited nearest first (the most demanding ones if they do not all
+    fit), each reached from the one before in a straight line at full speed, unpowered where that takes more
+    than one step; the steps left over go to the visited ones in proportion to their demand, as a slower
+    crossing toward the next visited step (in place before a travel). A raster's rows then become strokes: on
+    "K", 0.922 after 60 iterations against 0.899 visiting in the raster's order and 0.824 without the step.
+    Returns velocity actions (S, 3 ne) in [-1, 1] (an emitter with no demand keeps its path)."""
+    S, ne = powers.shape
+    out = np.zeros((S, ne, 3))
+    for e in range(ne):
+        pos, g = positions[:, e], demand[:, e]
+        keep = np.nonzero(g > 0.0)[0]
+        if len(keep) == 0:
+            path = list(zip(pos, powers[:, e], strict=True))
+        else:
+            entries = _route(start[e], pos, powers[:, e], _tour(start[e], pos, keep), reach)
+            while len(entries) > S:  # drop the least demanding steps until the route fits
+                keep = np.sort(keep[np.argsort(g[keep])[max(1, (len(entries) - S) // 2):]])
+                entries = _route(start[e], pos, powers[:, e], _tour(start[e], pos, keep), reach)
+            free = S - len(entries)
+            share = g[keep] / g[keep].sum() * free
+            extra = np.floor(share).astype(int)
+            extra[np.argsort(extra - share)[:free - extra.sum()]] += 1  # the remainder by largest fraction
+            extra = dict(zip(keep.tolist(), extra.tolist(), strict=True))
+            path = []
+            for k, (p, pw, t) in enumerate(entries):
+                n = extra[t] if t >= 0 else 0
+                nxt = entries[k + 1][0] if k + 1 < len(entries) and entries[k + 1][2] >= 0 else p
+                path += [(p + (nxt - p) * i / (n + 1), pw) for i in range(n + 1)]
+        prev = start[e]
+        for t, (p, pw) in enumerate(path[:S]):
+            out[t, e, :2] = np.clip((p - prev) / reach, -1.0, 1.0)
+            out[t, e, 2] = 2.0 * pw - 1.0
+            prev = np.clip(prev + out[t, e, :2] * reach, lo, hi)
+    return out.reshape(S, 3 * ne)
+
+
 def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_rate: float = 0.1,
          heat_budget: str | float | None = "trace", heat_weight: float | None = None, progress: bool = True,
-         steps: int | None = None) -> Plan:
+         steps: int | None = None, resequence_at: str | tuple[int, ...] = "auto") -> Plan:
     """Optimise an episode from the env's current state (a ``column`` env with velocity actions, e.g.
     :func:`planning_env`, just reset; its state is left as it is).
 
@@ -197,6 +267,9 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
         heat_weight: the energy term's weight in the objective (default: the env's reward weight).
         progress: a progress bar (tqdm) over the iterations.
         steps: the episode's length (default: the env's horizon).
+        resequence_at: iterations at which the path is re-sequenced (:func:`resequence`) instead of an Adam step;
+            "auto": (RESEQUENCE_AT,) from the raster start, none from the others (the tracer's path already
+            follows the strokes: re-sequenced at the 5th iteration, its plan on "K" scored 0.851 against 0.909).
 
     Returns:
         the best :class:`Plan` within the budget (the initial path's if no iterate is better).
@@ -210,6 +283,13 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
         raise ValueError(f"iterations must be an int >= 0, got {iterations!r}")
     if not (isinstance(learning_rate, (int, float)) and np.isfinite(learning_rate) and learning_rate > 0):
         raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
+    if isinstance(resequence_at, str):
+        if resequence_at != "auto":
+            raise ValueError(f"resequence_at must be 'auto' or a tuple of iterations, got {resequence_at!r}")
+        resequence_at = (RESEQUENCE_AT,) if isinstance(init, str) and init == "raster" else ()
+    resequence_at = tuple(resequence_at)
+    if not all(isinstance(i, int) and 0 <= i for i in resequence_at):
+        raise ValueError(f"resequence_at must hold iterations >= 0, got {resequence_at!r}")
     t0 = time.perf_counter()
     ne = u.cfg.n_emitters
     a0 = initial_actions(u, init, steps) if isinstance(init, str) else np.asarray(init, dtype=np.float64)
@@ -235,6 +315,7 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
     m = [np.zeros_like(q), np.zeros_like(up)]
     v = [np.zeros_like(q), np.zeros_like(up)]
     dual = 0.0
+    n_adam = 0
     history = []
     best = None
     init_score = init_heat = None
@@ -257,6 +338,16 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
         bar.set_postfix(score=f"{score:.3f}", heat=f"{heat:.1f}")
         if it == iterations:
             break
+        if it in resequence_at:  # the non-local step; Adam starts afresh from its path
+            _, p_xy, _, _ = _path(start, q * reach, reach, lo, hi)
+            a_new = resequence(start, p_xy, (a_p + 1.0) / 2.0, r["power_gradient"], reach, lo, hi).reshape(S, ne, 3)
+            q = _goals_of(start, a_new[..., :2], reach, lo, hi) / reach
+            up = unsquash(np.clip(a_new[..., 2], -1.0 + EDGE, 1.0 - EDGE))
+            m = [np.zeros_like(q), np.zeros_like(up)]
+            v = [np.zeros_like(q), np.zeros_like(up)]
+            n_adam = 0
+            continue
+        n_adam += 1
         # Back through the path: L_t = dP_t + L_{t+1} dp_{t+1}/dp_t, dq_t = L_t dp_t/dq_t.
         dpos = r["position_gradient"]
         g_q = np.empty_like(q)
@@ -269,8 +360,8 @@ def plan(env, init: str | np.ndarray = "trace", iterations: int = 30, learning_r
         for k, (x, g) in enumerate(((q, g_q), (up, g_up))):  # Adam, ascending
             m[k] = BETAS[0] * m[k] + (1 - BETAS[0]) * g
             v[k] = BETAS[1] * v[k] + (1 - BETAS[1]) * g * g
-            step = learning_rate * (m[k] / (1 - BETAS[0] ** (it + 1))) / (np.sqrt(v[k] / (1 - BETAS[1] ** (it + 1)))
-                                                                          + 1e-12)
+            step = learning_rate * (m[k] / (1 - BETAS[0] ** n_adam)) / (np.sqrt(v[k] / (1 - BETAS[1] ** n_adam))
+                                                                        + 1e-12)
             x += step
         if budget is not None:
             dual = max(0.0, dual + DUAL_STEP * (heat - budget) / budget)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.planner import execute, initial_actions, plan, squash, unsquash
+from agents.planner import execute, initial_actions, plan, resequence, squash, unsquash
 
 
 def _env(device, preset="column", **kw):
@@ -29,6 +29,36 @@ def test_squash_is_c1_inside_the_bounds_and_inverts():
     inner = np.abs(x) <= 0.9
     np.testing.assert_array_equal(y[inner], x[inner])
     np.testing.assert_allclose(unsquash(y[np.abs(x) < 2.0]), x[np.abs(x) < 2.0], atol=1e-6)
+
+
+def _walk(start, actions, reach, lo, hi):
+    """Executed positions and powers of velocity actions (S, 3) of one emitter."""
+    p, out = np.asarray(start, dtype=np.float64), []
+    for a in actions:
+        p = np.clip(p + a[:2] * reach, lo, hi)
+        out.append((p.copy(), (a[2] + 1.0) / 2.0))
+    return out
+
+
+def test_resequencing_visits_the_demanding_steps_nearest_first_and_gives_them_the_spare_time():
+    """Steps with no demand are dropped, the rest visited nearest first (here not in the path's order), reached at
+    full speed unpowered where the jump is long, and the spare steps go to the demanding ones as slower crossings;
+    every action lies in [-1, 1]."""
+    r, lo, hi = 0.01, np.zeros(2), np.ones(2)
+    xs = np.array([0, 8, 1, 9, 5, 6, 7, 10, 2, 3, 4, 11], dtype=np.float64) * r
+    pos = np.stack([xs, np.full(12, 0.5)], axis=1)[:, None]  # (S, 1, 2)
+    demand = np.full((12, 1), -0.5)
+    demand[:4, 0] = [1.0, 1.0, 1.0, 3.0]  # at x = 0, 8, 1, 9 (in reaches)
+    start = np.array([[0.0, 0.5]])
+    a = resequence(start, pos, np.full((12, 1), 0.5), demand, r, lo, hi)
+    assert a.shape == (12, 3) and np.abs(a).max() <= 1.0
+    walk = _walk(start[0], a, r, lo, hi)
+    powered = [round(float(p[0]) / r, 6) for p, pw in walk if pw > 0.0]
+    travel = [round(float(p[0]) / r, 6) for p, pw in walk if pw == 0.0]
+    assert travel == [2.0, 3.0, 4.0, 5.0, 6.0, 7.0]  # from x = 1 to 8 at full speed, unpowered
+    # nearest first (0, 1, 8, 9, not the path's 0, 8, 1, 9); the two spare steps: one to the most demanding
+    # step (x = 9, the last: in place), one by the largest remainder (x = 0: a slower crossing toward x = 1)
+    assert powered == [0.0, 0.5, 1.0, 8.0, 9.0, 9.0]
 
 
 @pytest.mark.parametrize("init", ["trace", "raster"])
