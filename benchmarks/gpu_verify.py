@@ -20,6 +20,9 @@ of fixed length ends with a clean pack. The default order (``--list`` prints it 
 6. ``skin``, ``lanes``, ``neighbour-build``: the measurements behind the GPU defaults (docs/performance.md "What the
    GPU defaults are").
 
+Stages run only when named: ``sizes`` (64k..4M), ``reorder`` (by cell every 16 / 64 substeps), ``long-paper`` (a
+1000-step episode, resumable across calls from the checkpoint in its folder).
+
 Results are not written into benchmarks/results/: copy or merge them in (``benchmarks.gpu_throughput
 --import-results DIR``; the env rates' rows by preset, n_envs, device and machine).
 """
@@ -77,6 +80,25 @@ def stages(machine: str) -> list[tuple[str, int, list[list[str]], str]]:
     ]
 
 
+def extra_stages(machine: str) -> list[tuple[str, int, list[list[str]], str]]:
+    """Stages run only when named (``--stages``): other sizes, reordering, a long episode (resumable from the
+    checkpoint it leaves in its folder: pass that call's pack to ``--resume``)."""
+    def thr(sub: str) -> list[str]:
+        return _m("benchmarks.gpu_throughput", "--device", "cuda:0", "--machine", machine, "--out", "{out}/" + sub)
+
+    return [
+        ("sizes", 300, [thr("all") + ["--particles", "65536", "262144", "1048576", "4194304"]],
+         "the substep at 64k..4M against the example"),
+        ("reorder", 200, [thr(f"sort-{n}") + ["--particles", "262144", "1048576", "--skip-example", "--sort-interval",
+                                              n] for n in ("16", "64")],
+         "the substep reordered by cell every 16 and 64 substeps"),
+        ("long-paper", 580, [_m("benchmarks.extremes", "--device", "cuda:0", "--machine", machine, "--out", "{out}",
+                                "--sph-steps", "1000", "--max-seconds", "520", "--checkpoint-dir", "{out}/ckpt",
+                                "--only", "paper: 1 world")],
+         "a 1000-step paper episode (benchmarks.extremes), resumable from its checkpoint"),
+    ]
+
+
 def _pack(r: Path, out: Path) -> None:
     tmp = out / "results.tgz.tmp"
     with tarfile.open(tmp, "w:gz") as tar:
@@ -100,21 +122,25 @@ def _resume(src: Path, r: Path) -> list[str]:
 def main(argv=None, table=None) -> int:
     """Run the stages (``table``: :func:`stages` of $ICECARVE_MACHINE); exit status 0 when every stage run
     passed."""
-    table = stages(os.environ.get("ICECARVE_MACHINE", "gpu")) if table is None else table
-    names = [s[0] for s in table]
+    machine = os.environ.get("ICECARVE_MACHINE", "gpu")
+    default = stages(machine) if table is None else table
+    extra = extra_stages(machine) if table is None else []
+    names = [s[0] for s in default + extra]
     ap = argparse.ArgumentParser(prog="python -m benchmarks.gpu_verify", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=os.environ.get("OUT"), help="output folder (default: $OUT)")
     ap.add_argument("--resume", default=None, help="an earlier call's DIR/r or results.tgz")
     ap.add_argument("--budget", type=float, default=None, help="seconds this call may take (stages that would not "
                     "fit in what is left by their timeout are left for the next call)")
     ap.add_argument("--stages", nargs="+", default=None, choices=names, metavar="NAME",
-                    help=f"stages to run, in priority order (default: all of {', '.join(names)})")
+                    help=f"stages to run, in priority order (default: {', '.join(s[0] for s in default)}; also "
+                         f"{', '.join(s[0] for s in extra) or 'none'})")
     ap.add_argument("--list", action="store_true", help="print the stages and exit")
     args = ap.parse_args(argv)
     if args.list:
-        for name, timeout, _, what in table:
-            print(f"{name:16s} {timeout:4d} s  {what}")
+        for name, timeout, _, what in default + extra:
+            print(f"{name:16s} {timeout:4d} s  {what}{'' if name in (s[0] for s in default) else ' (when named)'}")
         return 0
+    table = default if args.stages is None else [s for s in default + extra if s[0] in args.stages]
     if not args.out:
         ap.error("no output folder: pass --out DIR or set $OUT")
     if args.budget is not None and not args.budget > 0:
@@ -127,7 +153,7 @@ def main(argv=None, table=None) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1", ICECARVE_TEST_DEVICE="cuda:0",
                PYTHONPATH=os.pathsep.join([str(root)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
     t0 = time.monotonic()
-    wanted = [s for s in table if (args.stages is None or s[0] in args.stages) and s[0] not in done]
+    wanted = [s for s in table if s[0] not in done]
     status = 0
     for name, timeout, commands, what in wanted:
         left = None if args.budget is None else args.budget - (time.monotonic() - t0)
@@ -162,7 +188,7 @@ def main(argv=None, table=None) -> int:
         else:
             status = 1
         _pack(r, out)
-    left = [s[0] for s in table if (args.stages is None or s[0] in args.stages) and s[0] not in done]
+    left = [s[0] for s in table if s[0] not in done]
     print(f"done: {', '.join(done) or 'none'}; still to run: {', '.join(left) or 'none'}")
     return status
 

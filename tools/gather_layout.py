@@ -14,8 +14,8 @@ The density and heat pass reads a packed view too (two arrays instead of eight).
 the packed passes took 0.623 and 0.533 ms (+0.030 and 0.024 ms packing) against 0.826 and 0.941 ms for the
 seven- and eight-array passes they replaced (benchmarks/results/gather_layout.csv); those copies, kept here as
 baselines until a GPU had timed them, are deleted (git history has them). This script times the packed passes and
-the packing kernels (Warp activity timing on CUDA, wall time on the CPU); on a GPU machine ``bash
-benchmarks/gpu_run.sh`` runs it in several modes.
+the packing kernels (Warp activity timing on CUDA, wall time on the CPU); on a GPU machine ``python -m
+benchmarks.gpu_verify`` runs it (stage ``passes``).
 
 It also times the packed passes compiled other ways from the same source (``launch_variants``): with Warp's
 grid-stride loop, as they were before ``sim.kernels.MODULE_OPTIONS`` made the launches lean, lean without the
