@@ -2,7 +2,9 @@
 
 :func:`plan` maximises the final match score minus the energy term of an episode, open loop, by Adam on the
 gradients of ``IceCarveEnv.differentiable_rollout`` (the ``column`` level on Warp's tape, icecarve_env/gradients.py),
-from an initial path: the ``trace`` policy's episode, or a plain raster over the target's bounding box.
+from an initial path: the ``trace`` policy's episode, or a plain raster over the target's bounding box, which
+after a few iterations is re-sequenced by the gradient's demand for heat (:func:`resequence`: the one step that
+reorders a path, which Adam's small moves cannot).
 
 Parameterisation. The path is optimised in position space, not as velocities: each step t has a goal q_t [m] per
 emitter, and the executed action is a_t = s((q_t - p_{t-1}) / R) with R the step's reach (max_emitter_speed x
@@ -27,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Plan", "PlannerPolicy", "execute", "initial_actions", "plan", "planning_env", "squash"]
+__all__ = ["Plan", "PlannerPolicy", "execute", "initial_actions", "plan", "planning_env", "resequence", "squash"]
 
 #: The squash is the identity on [-S_LINEAR, S_LINEAR] (a path's ordinary moves are represented exactly there)
 S_LINEAR = 0.9
@@ -220,7 +222,7 @@ def resequence(start: np.ndarray, positions: np.ndarray, powers: np.ndarray, dem
     fit), each reached from the one before in a straight line at full speed, unpowered where that takes more
     than one step; the steps left over go to the visited ones in proportion to their demand, as a slower
     crossing toward the next visited step (in place before a travel). A raster's rows then become strokes: on
-    "K", 0.922 after 60 iterations against 0.899 visiting in the raster's order and 0.824 without the step.
+    "K", 0.922 after 60 iterations against 0.895 visiting in the raster's order and 0.824 without the step.
     Returns velocity actions (S, 3 ne) in [-1, 1] (an emitter with no demand keeps its path)."""
     S, ne = powers.shape
     out = np.zeros((S, ne, 3))
