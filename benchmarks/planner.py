@@ -114,7 +114,7 @@ def main(argv=None) -> None:
     ap.add_argument("--two-emitter-iterations", type=int, default=60,
                     help="Adam iterations of the two-emitter case (default: as many simulated steps as the one "
                          "emitter's: its episodes are half as long)")
-    ap.add_argument("--raster-seeds", type=int, default=1, help="run the raster start for the first this many seeds")
+    ap.add_argument("--raster-seeds", type=int, default=3, help="run the raster start for the first this many seeds")
     ap.add_argument("--two-emitter-seeds", type=int, default=1,
                     help="run the two-emitter case for the first this many seeds")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
