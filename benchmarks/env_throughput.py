@@ -12,6 +12,9 @@ the env's own host work (actions, rewards, observations, infos, autoreset), whic
 
     python -m benchmarks.env_throughput --presets surface_flux paper --n-envs 1 16 64 256 --device cuda:0
 
+``--repeats K`` measures every point once per round, K rounds, and writes each point's median (on a machine whose
+speed drifts, the rounds slow every point alike and the ratios between points measured in one run hold).
+
 ``--ppo`` measures instead PPO's training samples per second (stable-baselines3, the shipped hyperparameters of
 agents/hyperparams/ppo.yml, the batched env through agents.vecenv.SB3VecEnv, torch on the CPU): collecting a
 rollout of n_steps per world and the n_epochs of updates on it, after one untimed iteration. Writes
@@ -150,9 +153,13 @@ def main() -> None:
     ap.add_argument("--sort-interval", type=int, nargs="+", default=[None],
                     help="Simulation.sort_interval values to measure in turn (default: the simulation's own); a "
                          "value other than the default is recorded as preset '<preset>_sortN'")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="rounds over all points; each point's median over the rounds is written")
     ap.add_argument("--ppo", action="store_true", help="measure PPO training samples/s instead (ppo_throughput.csv)")
     ap.add_argument("--torch-threads", type=int, default=1, help="--ppo: torch's CPU threads")
     args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error(f"--repeats must be >= 1, got {args.repeats}")
     if args.ppo:
         ppo_path = Path(args.out) / "ppo_throughput.csv"
         for preset, n in itertools.product(args.presets, args.n_envs):
@@ -169,22 +176,30 @@ def main() -> None:
     host_path = Path(args.out) / "env_host_time.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
 
-    # the sort variants of a point run back to back, so that they share the card's state
-    for base, n, sort in itertools.product(args.presets, args.n_envs, args.sort_interval):
-        preset = base if sort is None else f"{base}_sort{sort}"
-        try:
-            rate, dev, particles, ms, ms_sim = measure(base, n, args.steps, args.max_seconds, args.device, sort)
-        except Exception as exc:  # e.g. out of device memory at the largest batch: report, go on
-            print(f"{preset:20s} N={n:4d} failed: {type(exc).__name__}: {exc}", flush=True)
-            continue
-        print(f"{preset:20s} N={n:4d} {rate:10.1f} env-steps/s on {dev} ({args.machine}, {particles} particles); "
-              f"{ms:.3f} ms per step, {ms - ms_sim:.3f} ms of it outside Simulation.step", flush=True)
-        date = dt.date.today().isoformat()
-        merge(path, FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
-                                 env_steps_per_s=f"{rate:.2f}", date=date))
-        merge(host_path, HOST_FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
-                                           ms_per_step=f"{ms:.4f}", ms_in_simulation=f"{ms_sim:.4f}",
-                                           ms_env_host=f"{ms - ms_sim:.4f}", date=date))
+    # the sort variants of a point run back to back, so that they share the card's state; with --repeats every
+    # point is measured once per round, so that a machine whose speed drifts slows all points alike, and the
+    # median of its rounds is written after each round
+    runs: dict[tuple, list] = {}
+    for rnd in range(args.repeats):
+        for base, n, sort in itertools.product(args.presets, args.n_envs, args.sort_interval):
+            preset = base if sort is None else f"{base}_sort{sort}"
+            try:
+                rate, dev, particles, ms, ms_sim = measure(base, n, args.steps, args.max_seconds, args.device, sort)
+            except Exception as exc:  # e.g. out of device memory at the largest batch: report, go on
+                print(f"{preset:20s} N={n:4d} failed: {type(exc).__name__}: {exc}", flush=True)
+                continue
+            print(f"{preset:20s} N={n:4d} {rate:10.1f} env-steps/s on {dev} ({args.machine}, {particles} "
+                  f"particles); {ms:.3f} ms per step, {ms - ms_sim:.3f} ms of it outside Simulation.step"
+                  + (f" (round {rnd + 1} of {args.repeats})" if args.repeats > 1 else ""), flush=True)
+            got = runs.setdefault((preset, n, dev), [])
+            got.append((rate, ms, ms_sim))
+            rate, ms, ms_sim = (float(np.median([g[i] for g in got])) for i in range(3))
+            date = dt.date.today().isoformat()
+            merge(path, FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
+                                     env_steps_per_s=f"{rate:.2f}", date=date))
+            merge(host_path, HOST_FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
+                                               ms_per_step=f"{ms:.4f}", ms_in_simulation=f"{ms_sim:.4f}",
+                                               ms_env_host=f"{ms - ms_sim:.4f}", date=date))
     print(f"wrote {path} and {host_path}")
 
 
