@@ -4,8 +4,12 @@ loadable."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
+import signal
+import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +18,8 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 from agents.files import save_model
 
-__all__ = ["AtomicCheckpointCallback", "EpisodeInfoCallback", "ScoreEvalCallback", "append_csv"]
+__all__ = ["AtomicCheckpointCallback", "EpisodeInfoCallback", "ScoreEvalCallback", "StopOnInterrupt", "append_csv",
+           "stop_on_interrupt"]
 
 
 def append_csv(path: Path, fields, rows) -> None:
@@ -26,6 +31,42 @@ def append_csv(path: Path, fields, rows) -> None:
         if new:
             w.writerow(fields)
         w.writerows(rows)
+
+
+@contextlib.contextmanager
+def stop_on_interrupt():
+    """Within it, a first Ctrl-C (SIGINT) only asks training to stop (``request["asked"]``, which
+    :class:`StopOnInterrupt` reads at the next step) and a second one raises KeyboardInterrupt at once. A
+    KeyboardInterrupt raised wherever the signal lands can cut a model save in the middle (torch's zip writer then
+    raises its own error instead); the request lets the step finish. Outside the main thread (a Ray worker) the
+    signal stays as it was."""
+    request = {"asked": False}
+    if threading.current_thread() is not threading.main_thread():
+        yield request
+        return
+
+    def on_sigint(signum, frame):
+        if request["asked"]:
+            raise KeyboardInterrupt
+        request["asked"] = True
+        print("stopping at the next step (Ctrl-C again to stop at once)", file=sys.stderr, flush=True)
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield request
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class StopOnInterrupt(BaseCallback):
+    """Ends training at the step after :func:`stop_on_interrupt`'s request."""
+
+    def __init__(self, request: dict):
+        super().__init__()
+        self.request = request
+
+    def _on_step(self) -> bool:
+        return not self.request["asked"]
 
 
 class EpisodeInfoCallback(BaseCallback):

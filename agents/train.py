@@ -582,8 +582,14 @@ def _learn(args, run, current: dict, algo, train_env, eval_env, log_dir: Path, c
     remaining = max(run["n_timesteps"] - model.num_timesteps, 0)
     t0 = time.perf_counter()
     if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), tb_log_name=args.algo,
-                    reset_num_timesteps=args.resume is None, progress_bar=args.progress_bar)
+        from agents.callbacks import StopOnInterrupt, stop_on_interrupt
+
+        with stop_on_interrupt() as request:  # Ctrl-C ends training between steps, not inside a save
+            model.learn(total_timesteps=remaining, callback=CallbackList([StopOnInterrupt(request), *callbacks]),
+                        tb_log_name=args.algo, reset_num_timesteps=args.resume is None,
+                        progress_bar=args.progress_bar)
+        if request["asked"]:
+            raise KeyboardInterrupt  # main saves the model and a checkpoint and says how to resume
     wall = time.perf_counter() - t0 + imitation_wall
     return wall, remaining
 

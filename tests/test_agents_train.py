@@ -164,3 +164,25 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes_past_a_cut_off_log_row(tmp_path,
     assert "trained 32 timesteps" in stdout and (tmp_path / "learning_curve.png").is_file()
     rows = _rows(tmp_path / "episodes.csv")
     assert all(r["target"] for r in rows)  # the cut-off row is gone
+
+
+def test_a_first_ctrl_c_asks_training_to_stop_and_a_second_stops_it_at_once():
+    """stop_on_interrupt: the first SIGINT sets the request (no KeyboardInterrupt inside whatever code it lands in,
+    e.g. a model save), the second raises; the previous handler is back afterwards."""
+    import os
+    import signal
+    import threading
+
+    from agents.callbacks import StopOnInterrupt, stop_on_interrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals reach only the main thread")
+    before = signal.getsignal(signal.SIGINT)
+    with stop_on_interrupt() as request:
+        stop = StopOnInterrupt(request)
+        assert stop._on_step()
+        os.kill(os.getpid(), signal.SIGINT)
+        assert request["asked"] and not stop._on_step()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGINT) is before
