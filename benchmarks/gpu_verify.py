@@ -46,14 +46,23 @@ def _m(module: str, *args: str) -> list[str]:
     return [PY, "-m", module, *args]
 
 
+def _cuda(machine: str, sub: str = "") -> list[str]:
+    """The measuring scripts' device, machine and output arguments: the stage's folder, or a part of it."""
+    return ["--device", "cuda:0", "--machine", machine, "--out", "{out}" + (f"/{sub}" if sub else "")]
+
+
+def _thr(machine: str, sub: str = "") -> list[str]:
+    return _m("benchmarks.gpu_throughput", *_cuda(machine, sub))
+
+
 def stages(machine: str) -> list[tuple[str, int, list[list[str]], str]]:
     """(name, kill timeout [s], commands, what it runs) in priority order; ``{out}`` in a command is the stage's
     folder."""
-    def cuda(sub: str = "") -> list[str]:  # a command's folder: the stage's, or a part of it
-        return ["--device", "cuda:0", "--machine", machine, "--out", "{out}" + (f"/{sub}" if sub else "")]
+    def cuda(sub: str = "") -> list[str]:
+        return _cuda(machine, sub)
 
     def thr(sub: str = "") -> list[str]:
-        return _m("benchmarks.gpu_throughput", *cuda(sub))
+        return _thr(machine, sub)
 
     return [
         ("tests", 300, [[PY, "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/test_agreement.py",
@@ -84,7 +93,7 @@ def extra_stages(machine: str) -> list[tuple[str, int, list[list[str]], str]]:
     """Stages run only when named (``--stages``): other sizes, reordering, a long episode (resumable from the
     checkpoint it leaves in its folder: pass that call's pack to ``--resume``)."""
     def thr(sub: str) -> list[str]:
-        return _m("benchmarks.gpu_throughput", "--device", "cuda:0", "--machine", machine, "--out", "{out}/" + sub)
+        return _thr(machine, sub)
 
     return [
         ("sizes", 300, [thr("all") + ["--particles", "65536", "262144", "1048576", "4194304"]],
@@ -92,9 +101,8 @@ def extra_stages(machine: str) -> list[tuple[str, int, list[list[str]], str]]:
         ("reorder", 200, [thr(f"sort-{n}") + ["--particles", "262144", "1048576", "--skip-example", "--sort-interval",
                                               n] for n in ("16", "64")],
          "the substep reordered by cell every 16 and 64 substeps"),
-        ("long-paper", 580, [_m("benchmarks.extremes", "--device", "cuda:0", "--machine", machine, "--out", "{out}",
-                                "--sph-steps", "1000", "--max-seconds", "520", "--checkpoint-dir", "{out}/ckpt",
-                                "--only", "paper: 1 world")],
+        ("long-paper", 580, [_m("benchmarks.extremes", *_cuda(machine), "--sph-steps", "1000", "--max-seconds",
+                                "520", "--checkpoint-dir", "{out}/ckpt", "--only", "paper: 1 world")],
          "a 1000-step paper episode (benchmarks.extremes), resumable from its checkpoint"),
     ]
 
