@@ -24,8 +24,10 @@ from sim import scenes
 
 from .raytrace import raytrace, surface_meshes
 
-#: The paper's scenes of the gallery (docs/scenes.md), in its order
-GALLERY = ("teapot", "viscosity_x5", "convection_on", "floating", "symbol", "icicles", "split")
+#: The paper's scenes of the gallery (docs/scenes.md), in its order, whose first full-size frames differ: at full
+#: size ``convection_on`` is the ``teapot`` scene, and ``viscosity_x5``'s ice before it moves is the teapot's (the
+#: gallery links the teapot's frames for them instead of storing copies)
+GALLERY = ("teapot", "floating", "symbol", "icicles", "split")
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "raytrace_frames.csv"
 FIELDS = ["scene", "figure", "size", "particles", "triangles", "image", "samples", "surface_s", "raytrace_s",
           "device", "machine", "date"]
