@@ -15,10 +15,11 @@ the env's own host work (actions, rewards, observations, infos, autoreset), whic
 ``--repeats K`` measures every point once per round, K rounds, and writes each point's median (on a machine whose
 speed drifts, the rounds slow every point alike and the ratios between points measured in one run hold).
 
-``--ppo`` measures instead PPO's training samples per second (stable-baselines3, the shipped hyperparameters of
-agents/hyperparams/ppo.yml, the batched env through agents.vecenv.SB3VecEnv, torch on the CPU): collecting a
-rollout of n_steps per world and the n_epochs of updates on it, after one untimed iteration. Writes
-ppo_throughput.csv (preset, n_envs, device, machine, torch_threads, samples_per_s, rollout_s, update_s, date).
+``--ppo`` measures instead PPO's training samples per second (stable-baselines3, agents/hyperparams/ppo.yml's entry
+as ``agents.train`` reads it at the given preset, the batched env through agents.vecenv.SB3VecEnv, torch on the CPU
+with ``--torch-threads`` threads, default torch's own): collecting a rollout of n_steps per world and the n_epochs
+of updates on it, after one untimed iteration. Writes ppo_throughput.csv (preset, n_envs, device, machine,
+torch_threads, samples_per_s, rollout_s, update_s, date), a row per torch thread count.
 """
 
 from __future__ import annotations
@@ -96,22 +97,25 @@ PPO_FIELDS = ["preset", "n_envs", "device", "machine", "torch_threads", "samples
               "date"]
 
 
-def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int) -> tuple[float, float, float, str]:
+def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int | None = None
+                ) -> tuple[float, float, float, str]:
     """(training samples per second, seconds collecting one rollout, seconds updating on it, device) with torch on
-    ``torch_threads`` CPU threads."""
+    ``torch_threads`` CPU threads (None: torch's default, which agents.train trains with)."""
     import torch
-    import yaml
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from agents.train import load_hyperparams, parse_args
     from agents.vecenv import SB3VecEnv
 
-    torch.set_num_threads(torch_threads)
-    hyper = yaml.safe_load((Path(__file__).resolve().parent.parent / "agents" / "hyperparams" / "ppo.yml")
-                           .read_text())["IceCarve-v2"]
-    kw = {k: hyper[k] for k in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate",
-                                "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "policy_kwargs")}
-    env = IceCarveVectorEnv(n_envs, preset=preset, target="random", device=device, horizon=100)
+    if torch_threads is not None:
+        torch.set_num_threads(torch_threads)
+    # the shipped entry as agents.train reads it (policy_kwargs evaluated, the features extractor imported), at
+    # this preset, with its env_kwargs (horizon, targets)
+    run, kw = load_hyperparams(parse_args(["--algo", "ppo", "--preset", preset]))
+    targets = run["targets"]
+    env = IceCarveVectorEnv(n_envs, target=targets[0] if len(targets) == 1 else targets, device=device,
+                            **run["env_kwargs"])
     dev = env.sim.device
     venv = SB3VecEnv(env)
     marks = []
@@ -126,7 +130,7 @@ def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int
         def _on_step(self):
             return True
 
-    model = PPO(hyper["policy"], venv, seed=0, device="cpu", verbose=0, **kw)
+    model = PPO(run["policy"], venv, seed=0, device="cpu", verbose=0, **kw)
     per_iter = kw["n_steps"] * n_envs
     t0 = time.perf_counter()
     model.learn(total_timesteps=3 * per_iter, callback=Clock())
@@ -156,20 +160,26 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=1,
                     help="rounds over all points; each point's median over the rounds is written")
     ap.add_argument("--ppo", action="store_true", help="measure PPO training samples/s instead (ppo_throughput.csv)")
-    ap.add_argument("--torch-threads", type=int, default=1, help="--ppo: torch's CPU threads")
+    ap.add_argument("--torch-threads", type=int, nargs="+", default=[None],
+                    help="--ppo: torch's CPU threads, each measured in turn (default: torch's own, as agents.train "
+                         "trains)")
     args = ap.parse_args()
     if args.repeats < 1:
         ap.error(f"--repeats must be >= 1, got {args.repeats}")
     if args.ppo:
         ppo_path = Path(args.out) / "ppo_throughput.csv"
-        for preset, n in itertools.product(args.presets, args.n_envs):
-            rate, rollout, update, dev = measure_ppo(preset, n, args.device, args.torch_threads)
-            print(f"{preset:20s} N={n:4d} PPO {rate:9.1f} samples/s on {dev} ({args.machine}): rollout "
-                  f"{rollout:.2f} s, update {update:.2f} s per iteration", flush=True)
+        import torch
+
+        default_threads = torch.get_num_threads()
+        for preset, n, threads in itertools.product(args.presets, args.n_envs, args.torch_threads):
+            threads = default_threads if threads is None else threads
+            rate, rollout, update, dev = measure_ppo(preset, n, args.device, threads)
+            print(f"{preset:20s} N={n:4d} PPO {rate:9.1f} samples/s on {dev} ({args.machine}, {threads} torch "
+                  f"thread(s)): rollout {rollout:.2f} s, update {update:.2f} s per iteration", flush=True)
             merge(ppo_path, PPO_FIELDS, dict(preset=preset, n_envs=n, device=dev, machine=args.machine,
-                                             torch_threads=args.torch_threads, samples_per_s=f"{rate:.1f}",
+                                             torch_threads=threads, samples_per_s=f"{rate:.1f}",
                                              rollout_s=f"{rollout:.3f}", update_s=f"{update:.3f}",
-                                             date=dt.date.today().isoformat()))
+                                             date=dt.date.today().isoformat()), key=PPO_KEY)
         print(f"wrote {ppo_path}")
         return
     path = Path(args.out) / "env_throughput.csv"
@@ -203,10 +213,14 @@ def main() -> None:
     print(f"wrote {path} and {host_path}")
 
 
-def merge(path: Path, fields: list[str], row: dict) -> None:
-    """Write ``row`` into the CSV at ``path``, replacing a row of the same (preset, n_envs, machine, device); merged
-    and written after every point, so a run cut short keeps what it measured."""
-    key = ("preset", "n_envs", "machine", "device")
+#: what a row of env_throughput.csv / env_host_time.csv is of; a ppo_throughput.csv row is also of its torch threads
+KEY = ("preset", "n_envs", "machine", "device")
+PPO_KEY = KEY + ("torch_threads",)
+
+
+def merge(path: Path, fields: list[str], row: dict, key: tuple[str, ...] = KEY) -> None:
+    """Write ``row`` into the CSV at ``path``, replacing a row of the same ``key`` fields; merged and written after
+    every point, so a run cut short keeps what it measured."""
     old = []
     if path.exists():
         with path.open() as f:

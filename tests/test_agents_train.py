@@ -186,3 +186,13 @@ def test_a_first_ctrl_c_asks_training_to_stop_and_a_second_stops_it_at_once():
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
     assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_ppo_throughput_benchmark_trains_with_the_shipped_entry(device):
+    """benchmarks.env_throughput --ppo builds PPO from agents/hyperparams/ppo.yml as agents.train reads it (the
+    zoo's policy_kwargs expression evaluated: the CarveCNN extractor) and times real iterations."""
+    from benchmarks.env_throughput import measure_ppo
+
+    rate, rollout, update, dev = measure_ppo("column", 2, device, torch_threads=1)
+    assert np.isfinite([rate, rollout, update]).all() and rate > 0 and rollout > 0 and update > 0
+    assert dev == device
