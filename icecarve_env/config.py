@@ -135,15 +135,7 @@ class EnvConfig:
             if not _finite(self.spacing):
                 raise ValueError(f"spacing must be a number of metres or None, got {self.spacing!r}")
             check_range("spacing", self.spacing, *SPACING_RANGE)
-        spacing = self.sim_config().spacing
-        if min(self.block_size[:2]) < 4 * spacing or self.block_size[2] < 2 * spacing:
-            raise ValueError(f"block_size {self.block_size} is too small for the preset's spacing {spacing} m "
-                             f"(need >= 4 spacings across and >= 2 deep)")
-        cols = self.columns
-        if self.map_resolution is not None:
-            if not isinstance(self.map_resolution, int) or not (4 <= self.map_resolution <= min(cols)):
-                raise ValueError(f"map_resolution must be an int in [4, {min(cols)}] (at most one cell per particle "
-                                 f"column at this preset), got {self.map_resolution!r}")
+        # the task's own values first, so that a bad one is named as the env's (not as the SimConfig field it sets)
         if isinstance(self.n_emitters, bool) or not isinstance(self.n_emitters, int) \
                 or not (1 <= self.n_emitters <= 8):
             raise ValueError(f"n_emitters must be an int in [1, 8], got {self.n_emitters!r}")
@@ -158,6 +150,15 @@ class EnvConfig:
         check_range("iou_depth_fraction", self.iou_depth_fraction, 0.01, 1.0)
         check_range("score_threshold", self.score_threshold, 0.0, 1.0)
         check_range("target_min_stroke", self.target_min_stroke, 0.0, min(self.block_size[:2]) / 2)
+        spacing = self.sim_config().spacing
+        if min(self.block_size[:2]) < 4 * spacing or self.block_size[2] < 2 * spacing:
+            raise ValueError(f"block_size {self.block_size} is too small for the preset's spacing {spacing} m "
+                             f"(need >= 4 spacings across and >= 2 deep)")
+        cols = self.columns
+        if self.map_resolution is not None:
+            if not isinstance(self.map_resolution, int) or not (4 <= self.map_resolution <= min(cols)):
+                raise ValueError(f"map_resolution must be an int in [4, {min(cols)}] (at most one cell per particle "
+                                 f"column at this preset), got {self.map_resolution!r}")
         if self.jet_heat_scale is not None:
             check_range("jet_heat_scale", self.jet_heat_scale, 0.0, 100.0)
             if self.preset != "surface_flux":

@@ -254,7 +254,10 @@ def test_task_arguments_are_refused_at_make_or_reset(device):
     env = gym.make("IceCarve-v2", preset="column", device=device, reward={"energy": 0.2})
     assert env.unwrapped.cfg.reward == RewardWeights(energy=0.2)  # a dict of weights is taken as such
     for kw, match in ((dict(reward=None), "reward must be"), (dict(reward={"energie": 1.0}), "unknown reward"),
-                      (dict(reward={"energy": float("nan")}), "energy"), (dict(n_emitters=True), "n_emitters")):
+                      (dict(reward={"energy": float("nan")}), "energy"), (dict(n_emitters=True), "n_emitters"),
+                      # named as the env's arguments, not as the SimConfig fields they set (ice_thermal_factor, ...)
+                      (dict(thermal_factor=float("nan")), "^thermal_factor must"),
+                      (dict(emitter_height=0.0), "^emitter_height must")):
         with pytest.raises(ValueError, match=match):
             gym.make("IceCarve-v2", preset="column", device=device, **kw)
     for e in (env, IceCarveVectorEnv(2, preset="column", device=device)):
