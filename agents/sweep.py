@@ -205,10 +205,10 @@ def run_sweep(spec: dict[str, Any], out: str | os.PathLike, name: str, *, addres
     trainable = tune.with_resources(trainable, res)
     if not ray.is_initialized():
         # workers import this checkout first (installed or not), then whatever PYTHONPATH the driver has
-        path = os.pathsep.join(p for p in (str(Path(__file__).resolve().parent.parent), os.environ.get("PYTHONPATH"))
-                               if p)
+        pythonpath = os.pathsep.join(p for p in (str(Path(__file__).resolve().parent.parent),
+                                                 os.environ.get("PYTHONPATH")) if p)
         ray.init(address=address, include_dashboard=False, log_to_driver=verbose > 1,
-                 runtime_env={"env_vars": {"PYTHONPATH": path}})
+                 runtime_env={"env_vars": {"PYTHONPATH": pythonpath}})
     t0 = time.perf_counter()
     path = storage / name
     if resume:

@@ -97,10 +97,9 @@ PPO_FIELDS = ["preset", "n_envs", "device", "machine", "torch_threads", "samples
               "date"]
 
 
-def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int | None = None
-                ) -> tuple[float, float, float, str]:
+def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int) -> tuple[float, float, float, str]:
     """(training samples per second, seconds collecting one rollout, seconds updating on it, device) with torch on
-    ``torch_threads`` CPU threads (None: torch's default, which agents.train trains with)."""
+    ``torch_threads`` CPU threads."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -108,8 +107,7 @@ def measure_ppo(preset: str, n_envs: int, device: str | None, torch_threads: int
     from agents.train import load_hyperparams, parse_args
     from agents.vecenv import SB3VecEnv
 
-    if torch_threads is not None:
-        torch.set_num_threads(torch_threads)
+    torch.set_num_threads(torch_threads)
     # the shipped entry as agents.train reads it (policy_kwargs evaluated, the features extractor imported), at
     # this preset, with its env_kwargs (horizon, targets)
     run, kw = load_hyperparams(parse_args(["--algo", "ppo", "--preset", preset]))
